@@ -1,0 +1,628 @@
+//! Scenario files: one serde tree in TOML (`deny_unknown_fields` everywhere), parsed once into
+//! a validated [`Scenario`] ("parse, don't validate"). Every field documents its unit and
+//! default. Errors are one line naming the file, the field and, for TOML syntax and type
+//! errors, the line and column.
+
+use crate::formation::{FormationController, FormationGains};
+use crate::jacobi::JacobiTransform;
+use crate::model::{VehicleParams, VehicleState};
+use crate::orientation::{HeadingGains, ObserverGains, OrientationConfig};
+use crate::trajectory::Trajectory;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Why a scenario could not be loaded. Each variant displays as one line.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{path}: cannot read the scenario: {source}")]
+    Read {
+        /// The scenario path.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is empty (or only whitespace/comments).
+    #[error("{path}: the scenario file is empty")]
+    Empty {
+        /// The scenario path.
+        path: PathBuf,
+    },
+    /// TOML syntax, an unknown field, a missing field or a wrong type.
+    #[error("{path}:{line}:{column}: {field}{message}")]
+    Syntax {
+        /// The scenario path.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// "`a.b`: " naming the field when known, else empty.
+        field: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// The file parsed but a value is not acceptable.
+    #[error("{path}: `{field}`: {message}")]
+    Invalid {
+        /// The scenario path.
+        path: PathBuf,
+        /// The dotted field path.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A named vehicle model preset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The ODIN vehicle of Section V (ERRATA item 1).
+    Odin,
+}
+
+/// A vehicle model table: a preset, explicit fields, or a preset with fields overridden.
+/// Without a preset every physical field is required.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Preset to start from. Default: `odin` for the fleet model, none for a per-vehicle override.
+    pub preset: Option<Preset>,
+    /// m, kg.
+    pub mass_kg: Option<f64>,
+    /// X_udot, kg (negative).
+    pub x_udot_kg: Option<f64>,
+    /// Y_vdot, kg (negative).
+    pub y_vdot_kg: Option<f64>,
+    /// X_u, kg/s (negative).
+    pub x_u_kg_per_s: Option<f64>,
+    /// Y_v, kg/s (negative).
+    pub y_v_kg_per_s: Option<f64>,
+    /// N_r, kg m^2/s (negative).
+    pub n_r_kg_m2_per_s: Option<f64>,
+    /// I_z, kg m^2.
+    pub i_z_kg_m2: Option<f64>,
+    /// Limit on |tau_x|, N. Default: none.
+    pub max_surge_force_n: Option<f64>,
+    /// Limit on |tau_psi|, N m. Default: none.
+    pub max_yaw_moment_nm: Option<f64>,
+}
+
+/// Which Jacobi transform to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JacobiKind {
+    /// Eq. (20), N = 3.
+    Paper3,
+    /// Eq. (53), N = 6.
+    Paper6,
+    /// Orthonormal Helmert rows, any N >= 2 (ERRATA item 17).
+    Helmert,
+    /// `rows` given in the scenario.
+    Custom,
+}
+
+/// The `[formation]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationConfig {
+    /// The Jacobi transform. Required.
+    pub jacobi: JacobiKind,
+    /// N-1 shape rows of N entries, each summing to 0; only with `jacobi = "custom"`.
+    pub rows: Option<Vec<Vec<f64>>>,
+    /// Desired Jacobi vectors rho_id, m (N-1 pairs). Give this or `slots_m`.
+    pub rho_d_m: Option<Vec<[f64; 2]>>,
+    /// Desired vehicle positions relative to the formation center, m (N pairs, in id order).
+    pub slots_m: Option<Vec<[f64; 2]>>,
+}
+
+/// The `[control]` table. Defaults are ERRATA item 20.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Shape gain k_1^p of eq. (43), 1/s^2. Default 0.25.
+    pub shape_k1_per_s2: f64,
+    /// Shape gain k_2^p of eq. (43), 1/s. Default 0.5.
+    pub shape_k2_per_s: f64,
+    /// Center gain k_1^q of eq. (44), 1/s^2. Default 0.25.
+    pub center_k1_per_s2: f64,
+    /// Center gain k_2^q of eq. (44), 1/s. Default 0.5.
+    pub center_k2_per_s: f64,
+    /// Heading gain k_1^psi of eq. (50), 1/s^2. Default 9.
+    pub heading_k1_per_s2: f64,
+    /// Heading gain k_2^psi of eq. (50), 1/s. Default 2.25.
+    pub heading_k2_per_s: f64,
+    /// Observer poles, 1/s, negative. Default [-10, -10].
+    pub observer_poles_per_s: [f64; 2],
+    /// |u_i| below which psi_d is held, m/s^2. Default 1e-9.
+    pub command_deadband_mps2: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        let f = FormationGains::default();
+        let h = HeadingGains::default();
+        Self {
+            shape_k1_per_s2: f.shape_k1_per_s2,
+            shape_k2_per_s: f.shape_k2_per_s,
+            center_k1_per_s2: f.center_k1_per_s2,
+            center_k2_per_s: f.center_k2_per_s,
+            heading_k1_per_s2: h.k1_per_s2,
+            heading_k2_per_s: h.k2_per_s,
+            observer_poles_per_s: [-10.0, -10.0],
+            command_deadband_mps2: 1e-9,
+        }
+    }
+}
+
+/// One `[[vehicles]]` entry: identity and initial state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Vehicle id; the ids of a scenario are exactly 1..N. Vehicle i is column i of Phi.
+    pub id: u32,
+    /// Initial world x, m.
+    pub x_m: f64,
+    /// Initial world y, m.
+    pub y_m: f64,
+    /// Initial yaw, rad. Default 0.
+    #[serde(default)]
+    pub psi_rad: f64,
+    /// Initial surge velocity, m/s. Default 0.
+    #[serde(default)]
+    pub u_mps: f64,
+    /// Initial sway velocity, m/s. Default 0.
+    #[serde(default)]
+    pub v_mps: f64,
+    /// Initial yaw rate, rad/s. Default 0.
+    #[serde(default)]
+    pub r_radps: f64,
+    /// Per-vehicle model override (fields not given come from the fleet model).
+    pub model: Option<ModelConfig>,
+}
+
+/// The whole scenario file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Name used in reports. Default: the file stem.
+    pub name: Option<String>,
+    /// Free text.
+    pub description: Option<String>,
+    /// Simulated duration, s; a multiple of `dt_s`. Required.
+    pub duration_s: f64,
+    /// Integration step, s (also the control period). Default 0.01.
+    #[serde(default = "default_dt_s")]
+    pub dt_s: f64,
+    /// Fleet vehicle model. Default: `preset = "odin"`.
+    #[serde(default)]
+    pub vehicle_model: ModelConfig,
+    /// Jacobi transform and desired shape. Required.
+    pub formation: FormationConfig,
+    /// Desired center path. Required.
+    pub trajectory: Trajectory,
+    /// Gains. Default: ERRATA item 20.
+    #[serde(default)]
+    pub control: ControlConfig,
+    /// The vehicles, N >= 2 of them.
+    pub vehicles: Vec<VehicleConfig>,
+}
+
+fn default_dt_s() -> f64 {
+    0.01
+}
+
+/// One vehicle of a validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSpec {
+    /// Id, 1..N.
+    pub vehicle_id: u32,
+    /// Its model.
+    pub params: VehicleParams,
+    /// Its state at t = 0.
+    pub initial: VehicleState,
+}
+
+/// A validated scenario: everything a run needs, consistent by construction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Report name.
+    pub name: String,
+    /// The file it came from.
+    pub source: PathBuf,
+    /// The configuration as written (for summaries and for handing to child processes).
+    pub config: ScenarioConfig,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Integration step and control period, s.
+    pub dt_s: f64,
+    /// Number of steps; rows are written for steps 0..=steps.
+    pub steps: u64,
+    /// Vehicles sorted by id (index i holds id i + 1).
+    pub vehicles: Vec<VehicleSpec>,
+    /// The coordinator's controller.
+    pub formation: FormationController,
+    /// Slots: desired positions relative to the center, m, by vehicle index.
+    pub slots_m: Vec<Vector2<f64>>,
+    /// The vehicles' orientation loop configuration.
+    pub orientation: OrientationConfig,
+}
+
+impl Scenario {
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates scenario text; `path` is used in messages and for the default name.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let meaningful = text.lines().any(|l| {
+            let l = l.trim();
+            !l.is_empty() && !l.starts_with('#')
+        });
+        if !meaningful {
+            return Err(ScenarioError::Empty {
+                path: path.to_owned(),
+            });
+        }
+        let syntax = |e: toml::de::Error, field: String| {
+            let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
+            let field = if field.is_empty() || field == "." {
+                String::new()
+            } else {
+                format!("`{field}`: ")
+            };
+            ScenarioError::Syntax {
+                path: path.to_owned(),
+                line,
+                column,
+                field,
+                message: e.message().replace('\n', " ").trim().to_owned(),
+            }
+        };
+        let de = toml::Deserializer::parse(text).map_err(|e| syntax(e, String::new()))?;
+        let config: ScenarioConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let field = e.path().to_string();
+            syntax(e.into_inner(), field)
+        })?;
+        Self::from_config(config, path)
+    }
+
+    /// Validates an already-parsed configuration.
+    pub fn from_config(config: ScenarioConfig, path: &Path) -> Result<Self, ScenarioError> {
+        let invalid = |field: &str, message: String| ScenarioError::Invalid {
+            path: path.to_owned(),
+            field: field.to_owned(),
+            message,
+        };
+        let finite = |field: &str, x: f64| {
+            if x.is_finite() {
+                Ok(x)
+            } else {
+                Err(invalid(field, format!("must be a finite number, got {x}")))
+            }
+        };
+        // Time.
+        let dt_s = finite("dt_s", config.dt_s)?;
+        if dt_s <= 0.0 {
+            return Err(invalid("dt_s", format!("must be > 0, got {dt_s}")));
+        }
+        let duration_s = finite("duration_s", config.duration_s)?;
+        if duration_s <= 0.0 {
+            return Err(invalid(
+                "duration_s",
+                format!("must be > 0, got {duration_s}"),
+            ));
+        }
+        let steps_f = (duration_s / dt_s).round();
+        if (steps_f * dt_s - duration_s).abs() > 1e-9 * duration_s.max(1.0) {
+            return Err(invalid(
+                "duration_s",
+                format!("{duration_s} s is not a multiple of dt_s = {dt_s} s"),
+            ));
+        }
+        if steps_f > 1e9 {
+            return Err(invalid(
+                "duration_s",
+                format!("{steps_f} steps is more than 1e9"),
+            ));
+        }
+        let steps = steps_f as u64;
+
+        // Control.
+        let c = config.control;
+        for (field, x) in [
+            ("control.shape_k1_per_s2", c.shape_k1_per_s2),
+            ("control.shape_k2_per_s", c.shape_k2_per_s),
+            ("control.center_k1_per_s2", c.center_k1_per_s2),
+            ("control.center_k2_per_s", c.center_k2_per_s),
+            ("control.heading_k1_per_s2", c.heading_k1_per_s2),
+            ("control.heading_k2_per_s", c.heading_k2_per_s),
+        ] {
+            if !(finite(field, x)? > 0.0) {
+                return Err(invalid(field, format!("must be > 0, got {x}")));
+            }
+        }
+        for x in c.observer_poles_per_s {
+            if !(finite("control.observer_poles_per_s", x)? < 0.0) {
+                return Err(invalid(
+                    "control.observer_poles_per_s",
+                    format!("poles must be < 0, got {x}"),
+                ));
+            }
+        }
+        if !(finite("control.command_deadband_mps2", c.command_deadband_mps2)? >= 0.0) {
+            return Err(invalid(
+                "control.command_deadband_mps2",
+                "must be >= 0".into(),
+            ));
+        }
+
+        // Vehicles: ids exactly 1..N, unique.
+        let n = config.vehicles.len();
+        if n < 2 {
+            return Err(invalid(
+                "vehicles",
+                format!("a formation needs at least 2 vehicles, got {n}"),
+            ));
+        }
+        let mut seen = vec![false; n];
+        for (i, v) in config.vehicles.iter().enumerate() {
+            let field = format!("vehicles[{i}].id");
+            let idx = (v.id as usize).wrapping_sub(1);
+            if v.id == 0 || idx >= n {
+                return Err(invalid(
+                    &field,
+                    format!("id {} is outside 1..={n} (ids are 1..N)", v.id),
+                ));
+            }
+            if seen[idx] {
+                return Err(invalid(&field, format!("duplicate vehicle id {}", v.id)));
+            }
+            seen[idx] = true;
+        }
+        let fleet_model = resolve_model(&config.vehicle_model, Some(Preset::Odin), None)
+            .map_err(|(f, m)| invalid(&format!("vehicle_model.{f}"), m))?;
+        let mut vehicles: Vec<VehicleSpec> = Vec::with_capacity(n);
+        for (i, v) in config.vehicles.iter().enumerate() {
+            let at = |f: &str| format!("vehicles[{i}].{f}");
+            let initial = VehicleState {
+                x_m: finite(&at("x_m"), v.x_m)?,
+                y_m: finite(&at("y_m"), v.y_m)?,
+                psi_rad: finite(&at("psi_rad"), v.psi_rad)?,
+                u_mps: finite(&at("u_mps"), v.u_mps)?,
+                v_mps: finite(&at("v_mps"), v.v_mps)?,
+                r_radps: finite(&at("r_radps"), v.r_radps)?,
+            };
+            let params = match &v.model {
+                None => fleet_model,
+                Some(m) => resolve_model(m, None, Some(&fleet_model))
+                    .map_err(|(f, m)| invalid(&at(&format!("model.{f}")), m))?,
+            };
+            vehicles.push(VehicleSpec {
+                vehicle_id: v.id,
+                params,
+                initial,
+            });
+        }
+        vehicles.sort_by_key(|v| v.vehicle_id);
+
+        // Formation.
+        let f = &config.formation;
+        let jacobi = match f.jacobi {
+            JacobiKind::Paper3 | JacobiKind::Paper6 | JacobiKind::Helmert if f.rows.is_some() => {
+                return Err(invalid(
+                    "formation.rows",
+                    "only allowed with jacobi = \"custom\"".into(),
+                ));
+            }
+            JacobiKind::Paper3 if n != 3 => Err(crate::jacobi::JacobiError::WrongVehicleCount {
+                name: "paper3",
+                expected: 3,
+                actual: n,
+            }),
+            JacobiKind::Paper6 if n != 6 => Err(crate::jacobi::JacobiError::WrongVehicleCount {
+                name: "paper6",
+                expected: 6,
+                actual: n,
+            }),
+            JacobiKind::Paper3 => JacobiTransform::paper3(),
+            JacobiKind::Paper6 => JacobiTransform::paper6(),
+            JacobiKind::Helmert => JacobiTransform::helmert(n),
+            JacobiKind::Custom => {
+                let rows = f.rows.as_ref().ok_or_else(|| {
+                    invalid("formation.rows", "required with jacobi = \"custom\"".into())
+                })?;
+                if rows.len() + 1 != n {
+                    return Err(invalid(
+                        "formation.rows",
+                        format!(
+                            "{} vehicles need {} shape rows, got {}",
+                            n,
+                            n - 1,
+                            rows.len()
+                        ),
+                    ));
+                }
+                JacobiTransform::from_shape_rows(rows)
+            }
+        }
+        .map_err(|e| {
+            invalid(
+                if f.jacobi == JacobiKind::Custom {
+                    "formation.rows"
+                } else {
+                    "formation.jacobi"
+                },
+                e.to_string(),
+            )
+        })?;
+        let to_vecs = |field: &str, v: &[[f64; 2]]| -> Result<Vec<Vector2<f64>>, ScenarioError> {
+            v.iter()
+                .map(|p| Ok(Vector2::new(finite(field, p[0])?, finite(field, p[1])?)))
+                .collect()
+        };
+        let (rho_d_m, slots_m) = match (&f.rho_d_m, &f.slots_m) {
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    "formation",
+                    "give either rho_d_m or slots_m, not both".into(),
+                ));
+            }
+            (None, None) => {
+                return Err(invalid("formation", "missing rho_d_m (or slots_m)".into()))
+            }
+            (Some(r), None) => {
+                if r.len() + 1 != n {
+                    return Err(invalid(
+                        "formation.rho_d_m",
+                        format!(
+                            "{n} vehicles need {} desired Jacobi vectors, got {}",
+                            n - 1,
+                            r.len()
+                        ),
+                    ));
+                }
+                let rho = to_vecs("formation.rho_d_m", r)?;
+                let slots = jacobi.slots_from_shape(&rho);
+                (rho, slots)
+            }
+            (None, Some(s)) => {
+                if s.len() != n {
+                    return Err(invalid(
+                        "formation.slots_m",
+                        format!("{n} vehicles need {n} slots, got {}", s.len()),
+                    ));
+                }
+                let raw = to_vecs("formation.slots_m", s)?;
+                let rho = jacobi.shape_from_slots(&raw);
+                // Re-derive so that the slots are centered (their offset carries no shape).
+                let slots = jacobi.slots_from_shape(&rho);
+                (rho, slots)
+            }
+        };
+        let trajectory = config.trajectory.clone();
+        for (field, x) in trajectory.numbers() {
+            finite(&format!("trajectory.{field}"), x)?;
+        }
+        let drag_rate_per_s = vehicles
+            .iter()
+            .map(|v| v.params.surge_drag_rate_per_s())
+            .sum::<f64>()
+            / n as f64;
+        let formation = FormationController {
+            jacobi,
+            rho_d_m,
+            gains: FormationGains {
+                shape_k1_per_s2: c.shape_k1_per_s2,
+                shape_k2_per_s: c.shape_k2_per_s,
+                center_k1_per_s2: c.center_k1_per_s2,
+                center_k2_per_s: c.center_k2_per_s,
+            },
+            drag_rate_per_s,
+            trajectory,
+        };
+        let orientation = OrientationConfig {
+            heading: HeadingGains {
+                k1_per_s2: c.heading_k1_per_s2,
+                k2_per_s: c.heading_k2_per_s,
+            },
+            observer: ObserverGains::from_poles(c.observer_poles_per_s, dt_s),
+            command_deadband_mps2: c.command_deadband_mps2,
+        };
+        let name = config.name.clone().unwrap_or_else(|| {
+            path.file_stem().map_or_else(
+                || "scenario".to_owned(),
+                |s| s.to_string_lossy().into_owned(),
+            )
+        });
+        Ok(Self {
+            name,
+            source: path.to_owned(),
+            config,
+            duration_s,
+            dt_s,
+            steps,
+            vehicles,
+            formation,
+            slots_m,
+            orientation,
+        })
+    }
+
+    /// Number of vehicles N.
+    pub fn n(&self) -> usize {
+        self.vehicles.len()
+    }
+
+    /// Simulation time of step k, s (computed, never accumulated, so every process agrees).
+    pub fn time_s(&self, step: u64) -> f64 {
+        step as f64 * self.dt_s
+    }
+}
+
+/// Resolves a model table against a preset (fleet) or a base model (per-vehicle override).
+/// Errors are (field, message).
+fn resolve_model(
+    m: &ModelConfig,
+    default_preset: Option<Preset>,
+    base: Option<&VehicleParams>,
+) -> Result<VehicleParams, (String, String)> {
+    let start = match (m.preset.or(default_preset), base) {
+        (Some(Preset::Odin), _) => Some(VehicleParams::odin()),
+        (None, Some(b)) => Some(*b),
+        (None, None) => None,
+    };
+    let pick = |name: &str, given: Option<f64>, from: Option<f64>| {
+        given.or(from).ok_or_else(|| {
+            (
+                name.to_owned(),
+                "required when no preset is given".to_owned(),
+            )
+        })
+    };
+    let s = start.as_ref();
+    let p = VehicleParams {
+        mass_kg: pick("mass_kg", m.mass_kg, s.map(|p| p.mass_kg))?,
+        x_udot_kg: pick("x_udot_kg", m.x_udot_kg, s.map(|p| p.x_udot_kg))?,
+        y_vdot_kg: pick("y_vdot_kg", m.y_vdot_kg, s.map(|p| p.y_vdot_kg))?,
+        x_u_kg_per_s: pick("x_u_kg_per_s", m.x_u_kg_per_s, s.map(|p| p.x_u_kg_per_s))?,
+        y_v_kg_per_s: pick("y_v_kg_per_s", m.y_v_kg_per_s, s.map(|p| p.y_v_kg_per_s))?,
+        n_r_kg_m2_per_s: pick(
+            "n_r_kg_m2_per_s",
+            m.n_r_kg_m2_per_s,
+            s.map(|p| p.n_r_kg_m2_per_s),
+        )?,
+        i_z_kg_m2: pick("i_z_kg_m2", m.i_z_kg_m2, s.map(|p| p.i_z_kg_m2))?,
+        max_surge_force_n: m
+            .max_surge_force_n
+            .or(base.and_then(|b| b.max_surge_force_n)),
+        max_yaw_moment_nm: m
+            .max_yaw_moment_nm
+            .or(base.and_then(|b| b.max_yaw_moment_nm)),
+    };
+    p.validate().map_err(|e| {
+        let field = match &e {
+            crate::model::ParamError::NotFinite { field, .. }
+            | crate::model::ParamError::NonPositiveInertia { field, .. }
+            | crate::model::ParamError::PositiveDamping { field, .. }
+            | crate::model::ParamError::BadLimit { field, .. } => (*field).to_owned(),
+        };
+        (field, e.to_string())
+    })?;
+    Ok(p)
+}
+
+/// 1-based line and column of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset.min(text.len())).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
