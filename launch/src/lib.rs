@@ -1,1 +1,57 @@
-//! placeholder
+//! The `shoal` launcher: the user's entry point. It validates scenarios, runs them (in one
+//! process, or as N vehicle processes plus a coordinator), supervises the processes, and writes
+//! the results directory: CSVs, `summary.json`, plots.
+
+pub mod check;
+pub mod cli;
+pub mod output;
+pub mod plot;
+pub mod run;
+pub mod summary;
+
+/// An error caused by the user's input (bad scenario, bad arguments, non-empty --out):
+/// `shoal` exits with code 2 for these, 1 for everything else.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// Exit code for an error: 2 for bad input anywhere in its chain, 1 otherwise.
+pub fn exit_code_for(e: &anyhow::Error) -> u8 {
+    let bad = e
+        .chain()
+        .any(|c| c.is::<BadInput>() || c.is::<shoal_shared::scenario::ScenarioError>());
+    if bad {
+        2
+    } else {
+        1
+    }
+}
+
+/// Runs a parsed command line.
+pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
+    match cli.command {
+        cli::Command::Run {
+            scenario,
+            out,
+            mode,
+            force,
+            quiet,
+            no_plots,
+        } => run::run(&run::RunOptions {
+            scenario,
+            out,
+            mode,
+            force,
+            quiet,
+            plots: !no_plots,
+        }),
+        cli::Command::Check { scenario } => check::check(&scenario),
+        cli::Command::Plot { dir } => {
+            let written = plot::render_run(&dir)?;
+            for p in written {
+                println!("{}", p.display());
+            }
+            Ok(())
+        }
+    }
+}

@@ -16,7 +16,7 @@
 //!
 //! Text uses a bundled DejaVu Sans (`assets/DejaVuSans.ttf`, registered with plotters'
 //! `ab_glyph` font backend), so rendering needs no system fonts. Long series are
-//! decimated (at most about [`MAX_POINTS`] points each), and every output file is written
+//! decimated (at most about 2000 points each), and every output file is written
 //! under a temporary name and renamed into place, so an interrupted run never leaves a
 //! file that looks complete.
 
@@ -30,6 +30,7 @@ use std::sync::Once;
 
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use serde::Deserialize;
@@ -39,7 +40,7 @@ const WIDTH: u32 = 1200;
 /// Height of every figure in pixels.
 const HEIGHT: u32 = 800;
 /// Upper bound on the points drawn per series (longer series are decimated).
-pub const MAX_POINTS: usize = 2000;
+const MAX_POINTS: usize = 2000;
 /// Simulation time between heading markers / formation outlines on the trajectories plot.
 const MARKER_PERIOD_S: f64 = 50.0;
 /// Values at or below zero are clamped to this floor on log-scale axes.
@@ -138,7 +139,9 @@ fn read_csv(path: &Path, required: &[&str]) -> Result<Table> {
     let mut want: Vec<Option<usize>> = vec![None; header.len()];
     for (slot, col) in required.iter().enumerate() {
         let pos = header.iter().position(|h| h == col).ok_or_else(|| {
-            anyhow!("{name}: line 1: header has no column `{col}` (header missing?): `{header_line}`")
+            anyhow!(
+                "{name}: line 1: header has no column `{col}` (header missing?): `{header_line}`"
+            )
         })?;
         want[pos] = Some(slot);
     }
@@ -427,7 +430,10 @@ fn decimate_minmax(t: &[f64], y: &[f64], max_points: usize) -> Vec<(f64, f64)> {
     let n = t.len().min(y.len());
     let finite = |i: usize| t[i].is_finite() && y[i].is_finite();
     if n <= max_points {
-        return (0..n).filter(|&i| finite(i)).map(|i| (t[i], y[i])).collect();
+        return (0..n)
+            .filter(|&i| finite(i))
+            .map(|i| (t[i], y[i]))
+            .collect();
     }
     let buckets = (max_points / 2).max(1);
     let size = n.div_ceil(buckets);
@@ -470,7 +476,7 @@ fn decimate_path(x: &[f64], y: &[f64], max_points: usize) -> Vec<(f64, f64)> {
         .map(|i| (x[i], y[i]))
         .collect();
     let last = n - 1;
-    if last % stride != 0 && x[last].is_finite() && y[last].is_finite() {
+    if !last.is_multiple_of(stride) && x[last].is_finite() && y[last].is_finite() {
         out.push((x[last], y[last]));
     }
     out
@@ -562,6 +568,28 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
+/// Formats a tick value on a linear axis spanning `span`: rounding noise near zero
+/// shows as 0, and enough decimals are kept to tell neighbouring ticks apart.
+fn fmt_tick(v: f64, span: f64) -> String {
+    let span = span.abs();
+    if span > 0.0 && v.abs() < 1e-9 * span {
+        return "0".to_string();
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) || span <= 0.0 {
+        return fmt_num(v);
+    }
+    let sig = (2 - a.log10().floor() as i32).max(0);
+    let step = (-(span / 10.0).log10().floor() as i32).max(0);
+    let decimals = sig.max(step).min(12) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 /// Wraps an angle to (-pi, pi].
 fn wrap_pi(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
@@ -592,12 +620,24 @@ enum Shape {
 fn event_style(kind: &str) -> (Shape, RGBColor, String) {
     match kind {
         "fault_injected" => (Shape::Cross, RGBColor(200, 0, 0), "fault injected".into()),
-        "fault_detected" => (Shape::Diamond, RGBColor(255, 140, 0), "fault detected".into()),
+        "fault_detected" => (
+            Shape::Diamond,
+            RGBColor(255, 140, 0),
+            "fault detected".into(),
+        ),
         "reconfigured" => (Shape::Square, RGBColor(0, 90, 200), "reconfigured".into()),
         "rejoined" => (Shape::Circle, RGBColor(0, 160, 60), "rejoined".into()),
         "restarted" => (Shape::Star, RGBColor(150, 60, 200), "restarted".into()),
-        "safe_mode" => (Shape::TriangleDown, RGBColor(40, 40, 40), "safe mode".into()),
-        other => (Shape::TriangleUp, RGBColor(120, 120, 120), other.replace('_', " ")),
+        "safe_mode" => (
+            Shape::TriangleDown,
+            RGBColor(40, 40, 40),
+            "safe mode".into(),
+        ),
+        other => (
+            Shape::TriangleUp,
+            RGBColor(120, 120, 120),
+            other.replace('_', " "),
+        ),
     }
 }
 
@@ -616,7 +656,10 @@ fn marker_polygon(shape: Shape, s: i32) -> Vec<(i32, i32)> {
                     f64::from(s) * 0.6
                 };
                 let a = -std::f64::consts::FRAC_PI_2 + f64::from(k) * std::f64::consts::PI / 5.0;
-                ((rad * a.cos()).round() as i32, (rad * a.sin()).round() as i32)
+                (
+                    (rad * a.cos()).round() as i32,
+                    (rad * a.sin()).round() as i32,
+                )
             })
             .collect(),
         Shape::Circle | Shape::Cross => Vec::new(),
@@ -725,6 +768,8 @@ enum Glyph {
     Heading(RGBColor),
     /// An arrow pointing right.
     Arrow(RGBColor),
+    /// A note without a symbol.
+    Blank,
 }
 
 struct LegendItem {
@@ -830,6 +875,7 @@ fn draw_legend<DB: DrawingBackend>(
                 ))
                 .plot("drawing legend")?;
             }
+            Glyph::Blank => {}
         }
         for (k, l) in item.label.lines().enumerate() {
             area.draw(&Text::new(
@@ -850,15 +896,23 @@ fn frame<DB: DrawingBackend>(
     title: &str,
 ) -> Result<(DrawingArea<DB, Shift>, DrawingArea<DB, Shift>)> {
     root.fill(&WHITE).plot("filling background")?;
-    let body = root
-        .titled(title, (FONT, TITLE_SIZE).into_font().color(&BLACK))
+    let (band, body) = root.split_vertically(52);
+    let style = TextStyle::from((FONT, TITLE_SIZE).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    let (w, _) = band.dim_in_pixel();
+    let cx = i32::try_from(w / 2).unwrap_or(0);
+    band.draw(&Text::new(title.to_string(), (cx, 28), style))
         .plot("drawing title")?;
     let (main, side) = body.split_horizontally(WIDTH - LEGEND_W);
     Ok((main, side))
 }
 
-type Chart2d<'a, DB> =
-    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+type Chart2d<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
 
 /// Builds a linear chart on `area` with the standard label areas.
 fn linear_chart<'a, DB: DrawingBackend>(
@@ -870,11 +924,17 @@ fn linear_chart<'a, DB: DrawingBackend>(
         .margin_top(10)
         .margin_bottom(5)
         .margin_left(10)
-        .margin_right(20)
+        .margin_right(30)
         .x_label_area_size(50)
         .y_label_area_size(85)
         .build_cartesian_2d(x, y)
         .plot("building chart")
+}
+
+/// Widths of a linear chart's x and y ranges.
+fn span_of<DB: DrawingBackend>(chart: &Chart2d<'_, DB>) -> (f64, f64) {
+    let (x, y) = (chart.x_range(), chart.y_range());
+    (x.end - x.start, y.end - y.start)
 }
 
 /// Builds a chart whose ranges cover `b` with the same metres per pixel on both axes.
@@ -945,9 +1005,12 @@ fn draw_time_panels<DB: DrawingBackend>(
         for &h in &panel.hlines {
             ext.add(h);
         }
-        let mut chart = linear_chart(area, t_range.clone(), ext.padded())?;
+        let y_range = ext.padded();
+        let (xs, ys) = (t_range.end - t_range.start, y_range.end - y_range.start);
+        let mut chart = linear_chart(area, t_range.clone(), y_range)?;
         mesh!(chart, "time t [s]", panel.y_desc.as_str())
-            .y_label_formatter(&|v| fmt_num(*v))
+            .x_label_formatter(&|v| fmt_tick(*v, xs))
+            .y_label_formatter(&|v| fmt_tick(*v, ys))
             .draw()
             .plot("drawing axes")?;
         let pa = chart.plotting_area();
@@ -1061,11 +1124,11 @@ fn draw_trajectories<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Ru
     for i in 0..f.qcd_x.len() {
         b.add(f.qcd_x[i], f.qcd_y[i]);
     }
-    let chart = equal_aspect_chart(&main, b, 0.04)?;
-    let mut chart = chart;
+    let mut chart = equal_aspect_chart(&main, b, 0.04)?;
+    let (xs, ys) = span_of(&chart);
     mesh!(chart, "x [m]", "y [m]")
-        .x_label_formatter(&|v| fmt_num(*v))
-        .y_label_formatter(&|v| fmt_num(*v))
+        .x_label_formatter(&|v| fmt_tick(*v, xs))
+        .y_label_formatter(&|v| fmt_tick(*v, ys))
         .draw()
         .plot("drawing axes")?;
     let xr = chart.x_range();
@@ -1191,7 +1254,13 @@ fn draw_velocities<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run)
         },
     ];
     let title = format!("{}: surge and sway velocities", run.scenario);
-    draw_time_panels(root, &title, run.time_range(), &panels, &vehicle_legend(run))
+    draw_time_panels(
+        root,
+        &title,
+        run.time_range(),
+        &panels,
+        &vehicle_legend(run),
+    )
 }
 
 fn draw_heading<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> Result<()> {
@@ -1362,11 +1431,16 @@ fn draw_shape<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> R
     }
     let arrows = jacobi_arrows(&run.phi, &slots);
     let mut chart = equal_aspect_chart(&main, b, 0.12)?;
-    mesh!(chart, "x relative to formation centre [m]", "y relative to centre [m]")
-        .x_label_formatter(&|v| fmt_num(*v))
-        .y_label_formatter(&|v| fmt_num(*v))
-        .draw()
-        .plot("drawing axes")?;
+    let (xs, ys) = span_of(&chart);
+    mesh!(
+        chart,
+        "x relative to formation centre [m]",
+        "y relative to centre [m]"
+    )
+    .x_label_formatter(&|v| fmt_tick(*v, xs))
+    .y_label_formatter(&|v| fmt_tick(*v, ys))
+    .draw()
+    .plot("drawing axes")?;
     let xr = chart.x_range();
     let yr = chart.y_range();
     let extent = (xr.end - xr.start).max(yr.end - yr.start);
@@ -1383,31 +1457,38 @@ fn draw_shape<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> R
         let mut ring: Vec<(f64, f64)> = order.iter().map(|&i| (slots[i][0], slots[i][1])).collect();
         ring.push(ring[0]);
         draw_curve(pa, &Curve::solid(ring, OUTLINE_GREY, 2))?;
-        legend.push(LegendItem::line("formation outline", OUTLINE_GREY, 2, false));
+        legend.push(LegendItem::line(
+            "formation outline",
+            OUTLINE_GREY,
+            2,
+            false,
+        ));
     }
 
     // Jacobi arrows.
-    let label_style = TextStyle::from((FONT, 17).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
+    let label_style =
+        TextStyle::from((FONT, 17).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
     let head = 0.035 * extent;
-    let mut degenerate = 0;
+    let tiny = 1e-6 * extent.max(1e-9);
+    // Zero-length vectors (both weighted means coincide), grouped by location.
+    // (location, [(label, colour)]) of each group.
+    type ZeroGroup = ((f64, f64), Vec<(String, RGBColor)>);
+    let mut zero_groups: Vec<ZeroGroup> = Vec::new();
     for (k, a) in arrows.iter().enumerate() {
         let color = PALETTE[(k + 3) % PALETTE.len()];
         let (dx, dy) = (a.to.0 - a.from.0, a.to.1 - a.from.1);
         let len = dx.hypot(dy);
         let name = format!("ρ{}", a.row + 1);
-        if len < 1e-6 * extent.max(1e-9) {
-            // Zero-length vector: the two weighted means coincide.
+        if len < tiny {
             draw_marker(pa, a.to, Shape::Circle, color, 5)?;
-            pa.draw(
-                &(EmptyElement::at(a.to)
-                    + Text::new(
-                        format!("{name} = 0"),
-                        (40, -14 - 18 * degenerate),
-                        label_style.color(&color),
-                    )),
-            )
-            .plot("drawing label")?;
-            degenerate += 1;
+            let entry = (format!("{name} = 0"), color);
+            match zero_groups
+                .iter_mut()
+                .find(|g| (g.0 .0 - a.to.0).hypot(g.0 .1 - a.to.1) < tiny)
+            {
+                Some(g) => g.1.push(entry),
+                None => zero_groups.push((a.to, vec![entry])),
+            }
         } else {
             let (ux, uy) = (dx / len, dy / len);
             let h = head.min(0.4 * len);
@@ -1421,13 +1502,13 @@ fn draw_shape<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> R
             ];
             pa.draw(&Polygon::new(tri, color.filled()))
                 .plot("drawing arrow")?;
-            // Label beside the arrow, 70 % of the way along, offset to its left.
-            let at = (
-                a.from.0 + 0.7 * dx + 0.03 * extent * px,
-                a.from.1 + 0.7 * dy + 0.03 * extent * py,
-            );
-            pa.draw(&Text::new(name.clone(), at, label_style.color(&color)))
-                .plot("drawing label")?;
+            // Label 70 % of the way along, 18 px to the arrow's left (pixel y is down).
+            let at = (a.from.0 + 0.7 * dx, a.from.1 + 0.7 * dy);
+            let off = ((18.0 * px).round() as i32, (-18.0 * py).round() as i32);
+            pa.draw(
+                &(EmptyElement::at(at) + Text::new(name.clone(), off, label_style.color(&color))),
+            )
+            .plot("drawing label")?;
         }
         let value = run
             .rho_d
@@ -1439,17 +1520,70 @@ fn draw_shape<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> R
             Glyph::Arrow(color),
         ));
     }
+    // Label zero-length vectors in the direction least crowded by arrows and slots.
+    for (at, labels) in &zero_groups {
+        let mut taken: Vec<f64> = Vec::new();
+        let mut add = |p: (f64, f64)| {
+            if (p.0 - at.0).hypot(p.1 - at.1) > tiny {
+                taken.push((p.1 - at.1).atan2(p.0 - at.0));
+            }
+        };
+        for a in &arrows {
+            add(a.from);
+            add(a.to);
+        }
+        for s in &slots {
+            add((s[0], s[1]));
+        }
+        let clearance = |ang: f64| {
+            taken
+                .iter()
+                .map(|&t| wrap_pi(ang - t).abs())
+                .fold(std::f64::consts::PI, f64::min)
+        };
+        let mut best = 0.0;
+        for k in 0..24 {
+            let ang = f64::from(k) * std::f64::consts::PI / 12.0;
+            if clearance(ang) > clearance(best) + 1e-9 {
+                best = ang;
+            }
+        }
+        let (c, s) = (best.cos(), best.sin());
+        let h = if c > 0.3 {
+            HPos::Left
+        } else if c < -0.3 {
+            HPos::Right
+        } else {
+            HPos::Center
+        };
+        let style = TextStyle::from((FONT, 17).into_font()).pos(Pos::new(h, VPos::Center));
+        let n = labels.len() as f64;
+        for (j, (text, color)) in labels.iter().enumerate() {
+            let dy = (j as f64 - 0.5 * (n - 1.0)) * 20.0;
+            let off = ((30.0 * c).round() as i32, (-30.0 * s + dy).round() as i32);
+            pa.draw(&(EmptyElement::at(*at) + Text::new(text.clone(), off, style.color(color))))
+                .plot("drawing label")?;
+        }
+    }
 
     // Formation centre and the slots, labelled by vehicle id.
     draw_marker(pa, (0.0, 0.0), Shape::Cross, BLACK, 6)?;
-    legend.push(LegendItem::new("formation centre", Glyph::Marker(Shape::Cross, BLACK)));
-    let id_style = TextStyle::from((FONT, 20).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
+    legend.push(LegendItem::new(
+        "formation centre",
+        Glyph::Marker(Shape::Cross, BLACK),
+    ));
+    let id_style =
+        TextStyle::from((FONT, 20).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
     for (i, s) in slots.iter().enumerate() {
         let color = vehicle_color(i);
         draw_marker(pa, (s[0], s[1]), Shape::Circle, color, 8)?;
         // Push the label outward from the centre.
         let r = s[0].hypot(s[1]);
-        let (ox, oy) = if r > 1e-9 { (s[0] / r, s[1] / r) } else { (0.0, 1.0) };
+        let (ox, oy) = if r > 1e-9 {
+            (s[0] / r, s[1] / r)
+        } else {
+            (0.0, 1.0)
+        };
         let off = ((22.0 * ox).round() as i32, (-22.0 * oy).round() as i32);
         pa.draw(
             &(EmptyElement::at((s[0], s[1]))
@@ -1481,11 +1615,18 @@ fn draw_errors<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> 
     let f = &run.formation;
     let clamp = |v: &[f64]| -> Vec<f64> {
         v.iter()
-            .map(|&x| if x.is_finite() && x > LOG_FLOOR { x } else { LOG_FLOOR })
+            .map(|&x| {
+                if x.is_finite() && x > LOG_FLOOR {
+                    x
+                } else {
+                    LOG_FLOOR
+                }
+            })
             .collect()
     };
     let shape = clamp(&f.shape_error);
     let center = clamp(&f.center_error);
+    let clamped = shape.iter().chain(&center).any(|&v| v == LOG_FLOOR);
     let mut ext = Extent::new();
     ext.add_all(&shape);
     ext.add_all(&center);
@@ -1503,12 +1644,14 @@ fn draw_errors<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> 
         .margin_top(10)
         .margin_bottom(5)
         .margin_left(10)
-        .margin_right(20)
+        .margin_right(30)
         .x_label_area_size(50)
         .y_label_area_size(85)
         .build_cartesian_2d(t_range.clone(), y_range.clone().log_scale())
         .plot("building chart")?;
+    let ts = t_range.end - t_range.start;
     mesh!(chart, "time t [s]", "error [m] (log scale)")
+        .x_label_formatter(&|v| fmt_tick(*v, ts))
         .y_label_formatter(&|v| fmt_num(*v))
         .draw()
         .plot("drawing axes")?;
@@ -1536,11 +1679,27 @@ fn draw_errors<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> 
         pa,
         &Curve::solid(decimate_minmax(&f.t, &center, MAX_POINTS), center_c, 2),
     )?;
-    legend.push(LegendItem::line("shape error\nΣ_k |ρ_k − ρ_kd|", shape_c, 2, false));
-    legend.push(LegendItem::line("centre error\n|q_c − q_cd|", center_c, 2, false));
+    legend.push(LegendItem::line(
+        "shape error\nΣ_k |ρ_k − ρ_kd|",
+        shape_c,
+        2,
+        false,
+    ));
+    legend.push(LegendItem::line(
+        "centre error\n|q_c − q_cd|",
+        center_c,
+        2,
+        false,
+    ));
     for kind in &kinds_seen {
         let (_, color, label) = event_style(kind);
         legend.push(LegendItem::line(label, color, 2, true));
+    }
+    if clamped {
+        legend.push(LegendItem::new(
+            format!("values ≤ 0 are drawn\nat {}", fmt_num(LOG_FLOOR)),
+            Glyph::Blank,
+        ));
     }
     draw_legend(&side, &legend)
 }
@@ -1580,16 +1739,20 @@ fn draw_latency<DB: DrawingBackend>(
         .margin_top(10)
         .margin_bottom(5)
         .margin_left(10)
-        .margin_right(20)
+        .margin_right(30)
         .x_label_area_size(50)
         .y_label_area_size(85)
         .build_cartesian_2d(x_range.clone().log_scale(), 0.0..1.02)
         .plot("building chart")?;
-    mesh!(chart, "latency [µs] (log scale)", "fraction of samples ≤ latency")
-        .x_label_formatter(&|v| fmt_num(*v))
-        .y_label_formatter(&|v| fmt_num(*v))
-        .draw()
-        .plot("drawing axes")?;
+    mesh!(
+        chart,
+        "latency [µs] (log scale)",
+        "fraction of samples ≤ latency"
+    )
+    .x_label_formatter(&|v| fmt_num(*v))
+    .y_label_formatter(&|v| fmt_tick(*v, 1.0))
+    .draw()
+    .plot("drawing axes")?;
     let pa = chart.plotting_area();
     for q in [0.5, 0.99] {
         let line = vec![(x_range.start, q), (x_range.end, q)];
@@ -1608,7 +1771,12 @@ fn draw_latency<DB: DrawingBackend>(
         let color = vehicle_color(k);
         let n = v.len();
         if n == 0 {
-            legend.push(LegendItem::line(format!("{name}\n(no samples)"), color, 3, false));
+            legend.push(LegendItem::line(
+                format!("{name}\n(no samples)"),
+                color,
+                3,
+                false,
+            ));
             continue;
         }
         let quant = |q: f64| v[((q * n as f64).ceil() as usize).clamp(1, n) - 1];
@@ -1721,7 +1889,14 @@ pub fn render_latency_cdfs(
     }
     ensure_font()?;
     fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
-    write_figure(out_dir, name, &Figure::Latency { title: name, series })
+    write_figure(
+        out_dir,
+        name,
+        &Figure::Latency {
+            title: name,
+            series,
+        },
+    )
 }
 
 #[cfg(test)]
@@ -1750,7 +1925,12 @@ mod tests {
 
     impl Drop for TempDir {
         fn drop(&mut self) {
-            let _ = fs::remove_dir_all(&self.0);
+            // Set SHOAL_PLOT_KEEP_TEST_DIRS=1 to keep the rendered plots for inspection.
+            if std::env::var_os("SHOAL_PLOT_KEEP_TEST_DIRS").is_some() {
+                eprintln!("kept {}", self.0.display());
+            } else {
+                let _ = fs::remove_dir_all(&self.0);
+            }
         }
     }
 
@@ -1820,8 +2000,13 @@ mod tests {
                 qx += x / s.n as f64;
                 qy += y / s.n as f64;
                 // Unwrapped yaw that grows past pi for the sinusoid run.
-                let psi = heading + 0.5 * decay * (0.3 * t + phase).sin()
-                    + if s.sinusoid { std::f64::consts::TAU } else { 0.0 };
+                let psi = heading
+                    + 0.5 * decay * (0.3 * t + phase).sin()
+                    + if s.sinusoid {
+                        std::f64::consts::TAU
+                    } else {
+                        0.0
+                    };
                 writeln!(
                     traj,
                     "{t},{},{x},{y},{psi},{},{},{},{},{},{heading},0,0",
@@ -1839,7 +2024,12 @@ mod tests {
                 form.push_str("1e-3,-2e-3,");
             }
             let shape_err = if t > 100.0 { 0.0 } else { 10.0 * decay.powi(6) };
-            writeln!(form, "{shape_err},{}", ((qx - cx).hypot(qy - cy)).max(1e-12)).unwrap();
+            writeln!(
+                form,
+                "{shape_err},{}",
+                ((qx - cx).hypot(qy - cy)).max(1e-12)
+            )
+            .unwrap();
         }
         fs::write(dir.join("trajectory.csv"), traj).unwrap();
         fs::write(dir.join("formation.csv"), form).unwrap();
@@ -1889,11 +2079,21 @@ mod tests {
             let svg = dir.join(format!("{name}.svg"));
             assert!(written.contains(&png) && written.contains(&svg), "{name}");
             let bytes = fs::read(&png).unwrap();
-            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}.png signature");
-            assert!(bytes.len() > 8 * 1024, "{name}.png only {} bytes", bytes.len());
+            assert!(
+                bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+                "{name}.png signature"
+            );
+            assert!(
+                bytes.len() > 8 * 1024,
+                "{name}.png only {} bytes",
+                bytes.len()
+            );
             let text = fs::read_to_string(&svg).unwrap();
             assert!(text.contains("<svg"), "{name}.svg");
-            assert!(text.matches("<text").count() >= 5, "{name}.svg has no labels");
+            assert!(
+                text.matches("<text").count() >= 5,
+                "{name}.svg has no labels"
+            );
             assert!(
                 text.contains("<polyline") || text.contains("<path"),
                 "{name}.svg has no lines"
@@ -1902,7 +2102,10 @@ mod tests {
         // No temporary files are left behind.
         for entry in fs::read_dir(dir).unwrap() {
             let name = entry.unwrap().file_name();
-            assert!(!name.to_string_lossy().contains(".tmp-"), "{name:?} left over");
+            assert!(
+                !name.to_string_lossy().contains(".tmp-"),
+                "{name:?} left over"
+            );
         }
     }
 
@@ -1974,7 +2177,9 @@ mod tests {
         let written = render_run(&tmp.0).unwrap();
         check_outputs(&tmp.0.join("plots"), &written, &NAMES);
         // Decimated SVGs stay small: 3 vehicles x 2 panels x ~2000 points.
-        let svg = fs::metadata(tmp.0.join("plots/velocities.svg")).unwrap().len();
+        let svg = fs::metadata(tmp.0.join("plots/velocities.svg"))
+            .unwrap()
+            .len();
         assert!(svg < 2_000_000, "velocities.svg is {svg} bytes");
         eprintln!("full-size render took {:?}", start.elapsed());
     }
@@ -1997,26 +2202,38 @@ mod tests {
         // Last line cut mid-row (no trailing newline).
         fs::write(&traj_path, &good[..good.len() - 7]).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("trajectory.csv") && err.contains("line"), "{err}");
+        assert!(
+            err.contains("trajectory.csv") && err.contains("line"),
+            "{err}"
+        );
 
         // A row with too few fields in the middle of the file.
         let mut lines: Vec<&str> = good.lines().collect();
         lines[5] = "0.4,2,1.0";
         fs::write(&traj_path, lines.join("\n") + "\n").unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("trajectory.csv") && err.contains("line 6"), "{err}");
+        assert!(
+            err.contains("trajectory.csv") && err.contains("line 6"),
+            "{err}"
+        );
 
         // Header missing.
         let body: String = good.lines().skip(1).map(|l| format!("{l}\n")).collect();
         fs::write(&traj_path, body).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("trajectory.csv") && err.contains("line 1"), "{err}");
+        assert!(
+            err.contains("trajectory.csv") && err.contains("line 1"),
+            "{err}"
+        );
 
         // Not a number.
         let bad = good.replacen("\n0,1,", "\n0,1,abc", 1);
         fs::write(&traj_path, bad).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("trajectory.csv") && err.contains("line 2"), "{err}");
+        assert!(
+            err.contains("trajectory.csv") && err.contains("line 2"),
+            "{err}"
+        );
 
         // Empty file.
         fs::write(&traj_path, "").unwrap();
@@ -2029,7 +2246,10 @@ mod tests {
         let form = fs::read_to_string(&form_path).unwrap();
         fs::write(&form_path, &form[..form.len() / 2]).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("formation.csv") && err.contains("line"), "{err}");
+        assert!(
+            err.contains("formation.csv") && err.contains("line"),
+            "{err}"
+        );
         fs::remove_file(&form_path).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
         assert!(err.contains("formation.csv"), "{err}");
@@ -2040,7 +2260,10 @@ mod tests {
         let sum = fs::read_to_string(&sum_path).unwrap();
         fs::write(&sum_path, &sum[..sum.len() / 2]).unwrap();
         let err = format!("{:#}", render_run(&tmp.0).unwrap_err());
-        assert!(err.contains("summary.json") && err.contains("line"), "{err}");
+        assert!(
+            err.contains("summary.json") && err.contains("line"),
+            "{err}"
+        );
 
         // Restored inputs render again.
         fs::write(&sum_path, &sum).unwrap();
@@ -2053,11 +2276,17 @@ mod tests {
         let out = tmp.0.join("bench");
         let mut state = 12345u64;
         let mut rand = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
-        let shm: Vec<f64> = (0..20_000).map(|_| 2.0 + 3.0 * rand().powi(3) * 10.0).collect();
-        let udp: Vec<f64> = (0..5_000).map(|_| 40.0 * (1.0 + 4.0 * rand().powi(4))).collect();
+        let shm: Vec<f64> = (0..20_000)
+            .map(|_| 2.0 + 3.0 * rand().powi(3) * 10.0)
+            .collect();
+        let udp: Vec<f64> = (0..5_000)
+            .map(|_| 40.0 * (1.0 + 4.0 * rand().powi(4)))
+            .collect();
         let series = vec![
             ("iceoryx2".to_string(), shm),
             ("udp".to_string(), udp),

@@ -160,7 +160,7 @@ impl JacobiTransform {
         let singular_values = phi.clone().svd(false, false).singular_values;
         let max_sv = singular_values.max();
         let min_sv = singular_values.min();
-        if !(min_sv > max_sv * 1e-14) {
+        if min_sv.is_nan() || min_sv <= max_sv * 1e-14 {
             return Err(JacobiError::Singular);
         }
         let cond = max_sv / min_sv;

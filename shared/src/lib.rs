@@ -10,6 +10,7 @@
 pub mod formation;
 pub mod integrator;
 pub mod jacobi;
+pub mod logging;
 pub mod model;
 pub mod orientation;
 pub mod record;

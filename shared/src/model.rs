@@ -30,19 +30,17 @@ pub struct VehicleParams {
     pub max_yaw_moment_nm: Option<f64>,
 }
 
-/// Why a parameter table is not a physical vehicle.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Why a parameter table is not a physical vehicle. Displays as "`field`: reason".
+#[derive(Debug, Clone, PartialEq)]
 pub enum ParamError {
     /// A parameter is NaN or infinite.
-    #[error("`{field}` must be finite, got {value}")]
     NotFinite {
         /// The offending field name.
         field: &'static str,
         /// Its value.
         value: f64,
     },
-    /// The surge or sway inertia m - X_udot / m - Y_vdot is not positive.
-    #[error("`{field}`: {what} = {value} must be > 0")]
+    /// The surge or sway inertia m - X_udot / m - Y_vdot (or I_z) is not positive.
     NonPositiveInertia {
         /// The field that makes it so.
         field: &'static str,
@@ -52,7 +50,6 @@ pub enum ParamError {
         value: f64,
     },
     /// A damping coefficient is positive (it would inject energy).
-    #[error("`{field}` = {value} must be <= 0 (SNAME damping coefficients are negative)")]
     PositiveDamping {
         /// The offending field name.
         field: &'static str,
@@ -60,7 +57,6 @@ pub enum ParamError {
         value: f64,
     },
     /// An actuator limit is not a positive finite number.
-    #[error("`{field}` = {value} must be a positive finite number")]
     BadLimit {
         /// The offending field name.
         field: &'static str,
@@ -68,6 +64,38 @@ pub enum ParamError {
         value: f64,
     },
 }
+
+impl ParamError {
+    /// The parameter's field name.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::NotFinite { field, .. }
+            | Self::NonPositiveInertia { field, .. }
+            | Self::PositiveDamping { field, .. }
+            | Self::BadLimit { field, .. } => field,
+        }
+    }
+
+    /// What is wrong, without the field name.
+    pub fn reason(&self) -> String {
+        match self {
+            Self::NotFinite { value, .. } => format!("must be finite, got {value}"),
+            Self::NonPositiveInertia { what, value, .. } => format!("{what} = {value} must be > 0"),
+            Self::PositiveDamping { value, .. } => {
+                format!("{value} must be <= 0 (SNAME damping coefficients are negative)")
+            }
+            Self::BadLimit { value, .. } => format!("{value} must be a positive finite number"),
+        }
+    }
+}
+
+impl std::fmt::Display for ParamError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}`: {}", self.field(), self.reason())
+    }
+}
+
+impl std::error::Error for ParamError {}
 
 impl VehicleParams {
     /// The ODIN vehicle of Section V as corrected in ERRATA item 1.

@@ -16,12 +16,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("{path}: cannot read the scenario: {source}")]
+    #[error("{path}: cannot read the scenario: {io}")]
     Read {
         /// The scenario path.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (shown in the message, not chained, so it is said once).
+        io: std::io::Error,
     },
     /// The file is empty (or only whitespace/comments).
     #[error("{path}: the scenario file is empty")]
@@ -253,9 +253,9 @@ pub struct Scenario {
 impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        let text = std::fs::read_to_string(path).map_err(|io| ScenarioError::Read {
             path: path.to_owned(),
-            source,
+            io,
         })?;
         Self::from_toml_str(&text, path)
     }
@@ -345,19 +345,19 @@ impl Scenario {
             ("control.heading_k1_per_s2", c.heading_k1_per_s2),
             ("control.heading_k2_per_s", c.heading_k2_per_s),
         ] {
-            if !(finite(field, x)? > 0.0) {
+            if finite(field, x)? <= 0.0 {
                 return Err(invalid(field, format!("must be > 0, got {x}")));
             }
         }
         for x in c.observer_poles_per_s {
-            if !(finite("control.observer_poles_per_s", x)? < 0.0) {
+            if finite("control.observer_poles_per_s", x)? >= 0.0 {
                 return Err(invalid(
                     "control.observer_poles_per_s",
                     format!("poles must be < 0, got {x}"),
                 ));
             }
         }
-        if !(finite("control.command_deadband_mps2", c.command_deadband_mps2)? >= 0.0) {
+        if finite("control.command_deadband_mps2", c.command_deadband_mps2)? < 0.0 {
             return Err(invalid(
                 "control.command_deadband_mps2",
                 "must be >= 0".into(),
@@ -607,15 +607,8 @@ fn resolve_model(
             .max_yaw_moment_nm
             .or(base.and_then(|b| b.max_yaw_moment_nm)),
     };
-    p.validate().map_err(|e| {
-        let field = match &e {
-            crate::model::ParamError::NotFinite { field, .. }
-            | crate::model::ParamError::NonPositiveInertia { field, .. }
-            | crate::model::ParamError::PositiveDamping { field, .. }
-            | crate::model::ParamError::BadLimit { field, .. } => (*field).to_owned(),
-        };
-        (field, e.to_string())
-    })?;
+    p.validate()
+        .map_err(|e| (e.field().to_owned(), e.reason()))?;
     Ok(p)
 }
 

@@ -1,1 +1,229 @@
-//! placeholder
+//! Support for Shoal's integration tests, which start the real `shoal`, `shoal-vehicle` and
+//! `shoal-coordinator` binaries: locating them, private temp directories, per-test iceoryx2
+//! prefixes, waits with deadlines (never sleeps as synchronisation), and an RAII guard that
+//! kills a child's whole process group if a test panics.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A scenario shipped in `scenarios/`.
+pub fn scenario(name: &str) -> PathBuf {
+    repo_root().join("scenarios").join(name)
+}
+
+/// A workspace binary, built next to the test executable (target/<profile>/NAME).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built (run the tests with `cargo test --workspace`)",
+        path.display()
+    );
+    path
+}
+
+/// A name unique to this test process and call, for directories and iceoryx2 prefixes.
+pub fn unique(tag: &str) -> String {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "{tag}{}x{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// A directory under the system temp dir, removed on drop.
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// Creates a fresh directory.
+    pub fn new(tag: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("shoal-test-{}", unique(tag)));
+        std::fs::create_dir_all(&p).expect("create temp dir");
+        Self(p)
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// A path inside it.
+    pub fn join(&self, p: &str) -> PathBuf {
+        self.0.join(p)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A child started in its own process group; dropping the guard SIGKILLs the whole group
+/// (the launcher and everything it spawned) unless it was already reaped.
+pub struct ChildGuard {
+    child: Option<Child>,
+    pgid: i32,
+}
+
+impl ChildGuard {
+    /// Spawns `cmd` in a new process group with piped stdout/stderr.
+    pub fn spawn(cmd: &mut Command) -> Self {
+        use std::os::unix::process::CommandExt;
+        let child = cmd
+            .process_group(0)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawning {cmd:?}: {e}"));
+        let pgid = child.id() as i32;
+        Self {
+            child: Some(child),
+            pgid,
+        }
+    }
+
+    /// The child's pid (also its process group id).
+    pub fn pid(&self) -> i32 {
+        self.pgid
+    }
+
+    /// Sends a signal to the child process only.
+    pub fn signal(&self, sig: i32) {
+        unsafe {
+            libc::kill(self.pgid, sig);
+        }
+    }
+
+    /// Waits until the child exits or the deadline passes; panics (killing the group) on timeout.
+    pub fn wait_with_deadline(mut self, deadline: Duration) -> Finished {
+        let mut child = self.child.take().expect("child present");
+        let mut out = child.stdout.take().expect("stdout piped");
+        let mut err = child.stderr.take().expect("stderr piped");
+        let t_out = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = out.read_to_string(&mut s);
+            s
+        });
+        let t_err = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = err.read_to_string(&mut s);
+            s
+        });
+        let start = Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                break status;
+            }
+            if start.elapsed() > deadline {
+                kill_group(self.pgid);
+                let _ = child.wait();
+                panic!("child did not finish within {deadline:?}");
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        Finished {
+            status,
+            stdout: t_out.join().unwrap_or_default(),
+            stderr: t_err.join().unwrap_or_default(),
+            elapsed: start.elapsed(),
+        }
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            kill_group(self.pgid);
+            let _ = c.wait();
+        }
+    }
+}
+
+fn kill_group(pgid: i32) {
+    unsafe {
+        libc::kill(-pgid, libc::SIGKILL);
+    }
+}
+
+/// A finished child.
+#[derive(Debug)]
+pub struct Finished {
+    /// Exit status.
+    pub status: ExitStatus,
+    /// Everything it printed on stdout.
+    pub stdout: String,
+    /// Everything it printed on stderr.
+    pub stderr: String,
+    /// Time from the wait's start to exit.
+    pub elapsed: Duration,
+}
+
+impl Finished {
+    /// Panics with the child's output unless it exited 0.
+    pub fn assert_success(&self) -> &Self {
+        assert!(
+            self.status.success(),
+            "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+            self.status,
+            self.stdout,
+            self.stderr
+        );
+        self
+    }
+
+    /// The exit code (None if killed by a signal).
+    pub fn code(&self) -> Option<i32> {
+        self.status.code()
+    }
+}
+
+/// Runs `shoal ARGS` to completion within `deadline`.
+pub fn shoal(args: &[&str], deadline: Duration) -> Finished {
+    let mut cmd = Command::new(bin("shoal"));
+    cmd.args(args)
+        .current_dir(repo_root())
+        .env("RUST_LOG", "warn");
+    ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
+}
+
+/// The parsed `summary.json` of a results directory.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+/// Reads a CSV into (header, rows of f64 fields).
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|f| f.parse::<f64>().expect("number"))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}

@@ -1,0 +1,78 @@
+//! The `shoal` command line (clap derive).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// Shoal: formations of AUVs (Yang & Zhang, geometric formation control) simulated as a real
+/// distributed system: one OS process per vehicle, one coordinator, iceoryx2 shared memory.
+#[derive(Debug, Parser)]
+#[command(
+    name = "shoal",
+    version,
+    after_help = "Examples:\n  shoal run scenarios/triangle.toml --out out/triangle\n  shoal run scenarios/hexagon.toml --out out/hex --mode in-process --force\n  shoal check scenarios/hexagon.toml\n  shoal plot out/triangle"
+)]
+pub struct Cli {
+    /// Log format on stderr (filter with RUST_LOG, e.g. RUST_LOG=shoal=debug).
+    #[arg(long, value_enum, default_value_t = LogFormat::Text, global = true)]
+    pub log_format: LogFormat,
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// How the closed loop is executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Everything in this process, tick by tick (the reference).
+    InProcess,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario and write trajectory.csv, formation.csv, summary.json and plots to --out.
+    #[command(
+        after_help = "Example:\n  shoal run scenarios/triangle.toml --out out/triangle --force"
+    )]
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Results directory; refused if not empty unless --force. Default: out/<scenario name>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Execution mode.
+        #[arg(long, value_enum, default_value_t = Mode::InProcess)]
+        mode: Mode,
+        /// Overwrite a non-empty results directory.
+        #[arg(long)]
+        force: bool,
+        /// No progress bar and no summary table.
+        #[arg(long, short)]
+        quiet: bool,
+        /// Skip drawing plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Validate a scenario and print the formation it asks for (slots, pairwise distances).
+    #[command(after_help = "Example:\n  shoal check scenarios/hexagon.toml")]
+    Check {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+    },
+    /// Redraw the plots of a results directory from its CSV files.
+    #[command(after_help = "Example:\n  shoal plot out/triangle")]
+    Plot {
+        /// A results directory written by `shoal run`.
+        dir: PathBuf,
+    },
+}

@@ -1,0 +1,276 @@
+//! `shoal run`: load and validate the scenario, prepare the results directory, execute the
+//! chosen mode, then summarise (from the written CSVs) and plot.
+
+use crate::cli::Mode;
+use crate::output::{AtomicFile, OutputDir};
+use crate::summary::{self, FormationSummary, VehicleSummary};
+use crate::BadInput;
+use anyhow::{Context, Result};
+use serde::Serialize;
+use shoal_shared::formation::FormationStep;
+use shoal_shared::scenario::Scenario;
+use shoal_shared::sim::{self, RowSink};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// What `shoal run` was asked to do.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Results directory (default out/<name>).
+    pub out: Option<PathBuf>,
+    /// Execution mode.
+    pub mode: Mode,
+    /// Overwrite a non-empty results directory.
+    pub force: bool,
+    /// No progress bar, no summary table.
+    pub quiet: bool,
+    /// Draw plots after the run.
+    pub plots: bool,
+}
+
+/// The desired formation, for `summary.json` (and the shape plot).
+#[derive(Debug, Serialize)]
+pub struct FormationSpec {
+    /// Transform name.
+    pub jacobi: String,
+    /// Phi, N rows of N (the last the centroid).
+    pub phi: Vec<Vec<f64>>,
+    /// rho_d, m.
+    pub rho_d_m: Vec<[f64; 2]>,
+    /// Slots relative to the center, m.
+    pub slots_m: Vec<[f64; 2]>,
+}
+
+/// Fleet actuator limits.
+#[derive(Debug, Serialize)]
+pub struct Limits {
+    /// |tau_x| limit, N.
+    pub max_surge_force_n: Option<f64>,
+    /// |tau_psi| limit, N m.
+    pub max_yaw_moment_nm: Option<f64>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Serialize)]
+pub struct RunSummary {
+    /// "ok" or "failed".
+    pub status: &'static str,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_file: String,
+    /// N.
+    pub n_vehicles: usize,
+    /// Mode.
+    pub mode: Mode,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Steps.
+    pub steps: u64,
+    /// Formation figures (flattened: final_shape_error_m, ...).
+    #[serde(flatten)]
+    pub formation_result: FormationSummary,
+    /// Desired formation.
+    pub formation: FormationSpec,
+    /// Actuator limits.
+    pub limits: Limits,
+    /// Per vehicle.
+    pub vehicles: Vec<VehicleSummary>,
+    /// Fault and reconfiguration events.
+    pub events: Vec<serde_json::Value>,
+    /// Wall time of the simulation itself, s.
+    pub wall_time_s: f64,
+    /// Steps per wall second.
+    pub ticks_per_s: f64,
+}
+
+/// Runs a scenario end to end.
+pub fn run(opts: &RunOptions) -> Result<()> {
+    let sc = Scenario::load(&opts.scenario)?;
+    let out_path = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
+    let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
+    let progress = Progress::new(&sc, opts.quiet);
+    let started = Instant::now();
+    let outcome = match opts.mode {
+        Mode::InProcess => run_in_process(&sc, &out, &progress),
+    };
+    let wall = started.elapsed();
+    progress.finish();
+    let summary = write_summary(&sc, &out, opts.mode, wall, outcome.as_ref().err())?;
+    outcome?;
+    if opts.plots {
+        crate::plot::render_run(out.path())
+            .context("drawing plots (redraw with `shoal plot DIR`)")?;
+    }
+    if !opts.quiet {
+        print!("{}", summary_table(&summary, &out));
+    }
+    Ok(())
+}
+
+struct FileSink {
+    trajectory: AtomicFile,
+    formation: AtomicFile,
+}
+
+impl RowSink for FileSink {
+    fn trajectory(&mut self, text: &str) -> std::io::Result<()> {
+        self.trajectory
+            .write_all(text.as_bytes())
+            .map_err(std::io::Error::other)
+    }
+    fn formation(&mut self, text: &str) -> std::io::Result<()> {
+        self.formation
+            .write_all(text.as_bytes())
+            .map_err(std::io::Error::other)
+    }
+}
+
+fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &Progress) -> Result<()> {
+    let mut sink = FileSink {
+        trajectory: out.create("trajectory.csv")?,
+        formation: out.create("formation.csv")?,
+    };
+    let result = sim::run_in_process(sc, &mut sink, &mut |k, step| progress.step(k, step));
+    // Rows up to a failure are kept (summary.json then says "failed"): they are what the user
+    // needs to see why it failed.
+    sink.trajectory.commit()?;
+    sink.formation.commit()?;
+    result.context("in-process run")
+}
+
+fn write_summary(
+    sc: &Scenario,
+    out: &OutputDir,
+    mode: Mode,
+    wall: Duration,
+    error: Option<&anyhow::Error>,
+) -> Result<RunSummary> {
+    let trajectory = sc.formation.trajectory.clone();
+    let center_at = move |t: f64| {
+        let p = trajectory.at(t).position_m;
+        [p.x, p.y]
+    };
+    let vehicles = summary::vehicles_from_csv(&out.join("trajectory.csv"), sc, &center_at)?;
+    let formation_result = summary::formation_from_csv(&out.join("formation.csv"), sc.n())?;
+    let wall_time_s = wall.as_secs_f64();
+    let summary = RunSummary {
+        status: if error.is_some() { "failed" } else { "ok" },
+        error: error.map(|e| format!("{e:#}")),
+        scenario: sc.name.clone(),
+        scenario_file: sc.source.display().to_string(),
+        n_vehicles: sc.n(),
+        mode,
+        duration_s: sc.duration_s,
+        dt_s: sc.dt_s,
+        steps: sc.steps,
+        ticks_per_s: formation_result.rows as f64 / wall_time_s.max(1e-9),
+        formation_result,
+        formation: FormationSpec {
+            jacobi: format!("{:?}", sc.config.formation.jacobi).to_lowercase(),
+            phi: sc.formation.jacobi.rows(),
+            rho_d_m: sc.formation.rho_d_m.iter().map(|r| [r.x, r.y]).collect(),
+            slots_m: sc.slots_m.iter().map(|d| [d.x, d.y]).collect(),
+        },
+        limits: Limits {
+            max_surge_force_n: sc.config.vehicle_model.max_surge_force_n,
+            max_yaw_moment_nm: sc.config.vehicle_model.max_yaw_moment_nm,
+        },
+        vehicles,
+        events: Vec::new(),
+        wall_time_s,
+    };
+    let mut json = serde_json::to_string_pretty(&summary).context("serialising summary.json")?;
+    json.push('\n');
+    out.write("summary.json", json.as_bytes())?;
+    Ok(summary)
+}
+
+/// The compact table printed after a run.
+pub fn summary_table(s: &RunSummary, out: &OutputDir) -> String {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    let f = &s.formation_result;
+    let _ = writeln!(
+        t,
+        "scenario {} ({} vehicles, {:?}, {} s simulated in {:.3} s wall, {:.0} ticks/s)",
+        s.scenario, s.n_vehicles, s.mode, s.duration_s, s.wall_time_s, s.ticks_per_s
+    );
+    let _ = writeln!(
+        t,
+        "  {:>3}  {:>14}  {:>12}  {:>14}  {:>10}",
+        "id", "slot error (m)", "peak |tau_x|", "peak |tau_psi|", "saturated"
+    );
+    for v in &s.vehicles {
+        let _ = writeln!(
+            t,
+            "  {:>3}  {:>14.3e}  {:>10.2} N  {:>10.3} N m  {:>10}",
+            v.id,
+            v.final_slot_error_m,
+            v.peak_abs_tau_x_n,
+            v.peak_abs_tau_psi_nm,
+            v.saturation_count_tau_x + v.saturation_count_tau_psi
+        );
+    }
+    let settle = f
+        .shape_error_1pct_time_s
+        .map_or_else(|| "never".to_owned(), |t| format!("{t:.2} s"));
+    let _ = writeln!(t, "  formation: final shape error {:.3e} m, final center error {:.3e} m, shape error < 1 % after {settle}",
+        f.final_shape_error_m, f.final_center_error_m);
+    let _ = writeln!(t, "  results in {}", out.path().display());
+    t
+}
+
+/// Progress on stderr (indicatif), only when stderr is a terminal and not --quiet.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    every: u64,
+    dt_s: f64,
+}
+
+impl Progress {
+    fn new(sc: &Scenario, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::new(sc.steps + 1);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} t = {msg} {per_sec} ETA {eta}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar
+        });
+        Self {
+            bar,
+            every: (sc.steps / 200).max(1),
+            dt_s: sc.dt_s,
+        }
+    }
+
+    fn step(&self, k: u64, step: &FormationStep) {
+        if let Some(bar) = &self.bar {
+            if k.is_multiple_of(self.every) {
+                bar.set_position(k);
+                bar.set_message(format!(
+                    "{:.1} s, shape error {:.2e} m",
+                    k as f64 * self.dt_s,
+                    step.shape_error_m
+                ));
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}

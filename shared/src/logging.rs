@@ -1,0 +1,23 @@
+//! Logging set-up shared by the three binaries: `tracing` to stderr, filtered by `RUST_LOG`
+//! (default `info`), as text or JSON lines. iceoryx2 logs into `tracing` too (its "tracing"
+//! feature); its own pre-filter is `IOX2_LOG_LEVEL` (default here: warn).
+
+use tracing_subscriber::EnvFilter;
+
+/// Installs the global subscriber once; later calls are ignored.
+pub fn init(process: &str, json: bool) {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    let installed = if json {
+        builder.json().with_current_span(true).try_init()
+    } else {
+        builder.compact().try_init()
+    };
+    if installed.is_ok() {
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+        tracing::debug!(process, "logging started");
+    }
+}
