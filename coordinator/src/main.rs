@@ -1,1 +1,27 @@
-fn main() {}
+//! `shoal-coordinator`: parse arguments, start logging, run the coordinator, map the result to
+//! an exit code (0 done or stopped, 2 bad arguments or scenario, 1 anything else).
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = shoal_coordinator::Args::parse();
+    shoal_shared::logging::init("coordinator", args.log_json);
+    let span = tracing::info_span!("coordinator", incarnation = args.incarnation);
+    let _enter = span.enter();
+    match shoal_coordinator::run(&args) {
+        Ok(stats) => {
+            shoal_shared::child::announce_stats(&serde_json::to_string(&stats).unwrap_or_default());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{:#}", e);
+            eprintln!("error: coordinator: {e:#}");
+            let bad = e.chain().any(|c| {
+                c.is::<shoal_coordinator::BadArgs>()
+                    || c.is::<shoal_shared::scenario::ScenarioError>()
+            });
+            ExitCode::from(if bad { 2 } else { 1 })
+        }
+    }
+}

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 #[command(
     name = "shoal",
     version,
-    after_help = "Examples:\n  shoal run scenarios/triangle.toml --out out/triangle\n  shoal run scenarios/hexagon.toml --out out/hex --mode in-process --force\n  shoal check scenarios/hexagon.toml\n  shoal plot out/triangle"
+    after_help = "Examples:\n  shoal run scenarios/triangle.toml --out out/triangle\n  shoal run scenarios/hexagon.toml --out out/hex-rt --mode realtime --time-scale 20\n  shoal run scenarios/hexagon.toml --out out/hex --mode in-process --force\n  shoal check scenarios/hexagon.toml\n  shoal plot out/triangle"
 )]
 pub struct Cli {
     /// Log format on stderr (filter with RUST_LOG, e.g. RUST_LOG=shoal=debug).
@@ -33,6 +33,12 @@ pub enum LogFormat {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
+    /// One process per vehicle plus a coordinator over iceoryx2, tick by tick; deterministic,
+    /// byte-identical to in-process.
+    Lockstep,
+    /// One process per vehicle plus a coordinator, each on its own wall-clock timer
+    /// (`--time-scale K` runs K times faster than real time).
+    Realtime,
     /// Everything in this process, tick by tick (the reference).
     InProcess,
 }
@@ -51,8 +57,14 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Execution mode.
-        #[arg(long, value_enum, default_value_t = Mode::InProcess)]
+        #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
         mode: Mode,
+        /// Realtime mode: simulated seconds per wall second (1 = real time).
+        #[arg(long, default_value_t = 1.0)]
+        time_scale: f64,
+        /// Directory of the shoal-vehicle and shoal-coordinator binaries (default: next to shoal).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
         /// Overwrite a non-empty results directory.
         #[arg(long)]
         force: bool,
@@ -69,6 +81,8 @@ pub enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Remove iceoryx2 leftovers (/dev/shm segments, /tmp/shoal roots) of runs that died.
+    Clean,
     /// Redraw the plots of a results directory from its CSV files.
     #[command(after_help = "Example:\n  shoal plot out/triangle")]
     Plot {

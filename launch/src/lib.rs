@@ -4,10 +4,13 @@
 
 pub mod check;
 pub mod cli;
+pub mod merge;
+pub mod namespace;
 pub mod output;
 pub mod plot;
 pub mod run;
 pub mod summary;
+pub mod supervise;
 
 /// An error caused by the user's input (bad scenario, bad arguments, non-empty --out):
 /// `shoal` exits with code 2 for these, 1 for everything else.
@@ -15,8 +18,16 @@ pub mod summary;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
-/// Exit code for an error: 2 for bad input anywhere in its chain, 1 otherwise.
+/// The run was interrupted by SIGINT/SIGTERM (exit code 130).
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted")]
+pub struct Interrupted;
+
+/// Exit code for an error: 2 for bad input anywhere in its chain, 130 if interrupted, 1 otherwise.
 pub fn exit_code_for(e: &anyhow::Error) -> u8 {
+    if e.chain().any(|c| c.is::<Interrupted>()) {
+        return 130;
+    }
     let bad = e
         .chain()
         .any(|c| c.is::<BadInput>() || c.is::<shoal_shared::scenario::ScenarioError>());
@@ -34,6 +45,8 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             scenario,
             out,
             mode,
+            time_scale,
+            bin_dir,
             force,
             quiet,
             no_plots,
@@ -41,11 +54,23 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             scenario,
             out,
             mode,
+            time_scale,
+            bin_dir,
             force,
             quiet,
             plots: !no_plots,
         }),
         cli::Command::Check { scenario } => check::check(&scenario),
+        cli::Command::Clean => {
+            let stale = namespace::find_stale();
+            let n = namespace::clean_stale();
+            println!(
+                "removed {n} leftover(s) of dead runs ({} root dir(s), {} /dev/shm file(s) found)",
+                stale.roots.len(),
+                stale.shm.len()
+            );
+            Ok(())
+        }
         cli::Command::Plot { dir } => {
             let written = plot::render_run(&dir)?;
             for p in written {

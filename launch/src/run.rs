@@ -23,6 +23,10 @@ pub struct RunOptions {
     pub out: Option<PathBuf>,
     /// Execution mode.
     pub mode: Mode,
+    /// Realtime: simulated seconds per wall second.
+    pub time_scale: f64,
+    /// Where the child binaries are (default: next to shoal).
+    pub bin_dir: Option<PathBuf>,
     /// Overwrite a non-empty results directory.
     pub force: bool,
     /// No progress bar, no summary table.
@@ -85,6 +89,10 @@ pub struct RunSummary {
     pub vehicles: Vec<VehicleSummary>,
     /// Fault and reconfiguration events.
     pub events: Vec<serde_json::Value>,
+    /// Realtime: simulated seconds per wall second.
+    pub time_scale: Option<f64>,
+    /// Each process's final counters (multi-process modes).
+    pub processes: Vec<serde_json::Value>,
     /// Wall time of the simulation itself, s.
     pub wall_time_s: f64,
     /// Steps per wall second.
@@ -94,6 +102,13 @@ pub struct RunSummary {
 /// Runs a scenario end to end.
 pub fn run(opts: &RunOptions) -> Result<()> {
     let sc = Scenario::load(&opts.scenario)?;
+    if !(opts.time_scale.is_finite() && opts.time_scale > 0.0) {
+        return Err(BadInput(format!(
+            "--time-scale {}: must be a number > 0",
+            opts.time_scale
+        ))
+        .into());
+    }
     let out_path = opts
         .out
         .clone()
@@ -101,12 +116,25 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
     let progress = Progress::new(&sc, opts.quiet);
     let started = Instant::now();
-    let outcome = match opts.mode {
-        Mode::InProcess => run_in_process(&sc, &out, &progress),
+    let (outcome, processes) = match opts.mode {
+        Mode::InProcess => (run_in_process(&sc, &out, &progress), Vec::new()),
+        Mode::Lockstep | Mode::Realtime => {
+            let end = run_multi(&sc, &out, opts, &progress)?;
+            (end.outcome, end.processes)
+        }
     };
     let wall = started.elapsed();
     progress.finish();
-    let summary = write_summary(&sc, &out, opts.mode, wall, outcome.as_ref().err())?;
+    let time_scale = (opts.mode == Mode::Realtime).then_some(opts.time_scale);
+    let summary = write_summary(
+        &sc,
+        &out,
+        opts.mode,
+        wall,
+        outcome.as_ref().err(),
+        time_scale,
+        processes,
+    )?;
     outcome?;
     if opts.plots {
         crate::plot::render_run(out.path())
@@ -149,12 +177,122 @@ fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &Progress) -> Result
     result.context("in-process run")
 }
 
+struct MultiEnd {
+    outcome: Result<()>,
+    processes: Vec<serde_json::Value>,
+}
+
+/// Lockstep or realtime: N vehicle processes and a coordinator. Errors before the start (a
+/// child that cannot start or connect) leave no CSV; after the start, whatever the processes
+/// wrote is merged into the results, even when the run failed or was interrupted.
+fn run_multi(
+    sc: &Scenario,
+    out: &OutputDir,
+    opts: &RunOptions,
+    progress: &Progress,
+) -> Result<MultiEnd> {
+    use crate::supervise::{self, ChildSpec, Fleet, Outcome, Role};
+    supervise::install_signal_handlers();
+    let timing = if opts.mode == Mode::Realtime {
+        "realtime"
+    } else {
+        "lockstep"
+    };
+    let parts = out.join(".parts");
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&parts).context("creating the parts directory")?;
+    std::fs::create_dir_all(&logs).context("creating the logs directory")?;
+    // The children read the run's own copy, so editing the source mid-run changes nothing.
+    let source =
+        std::fs::read(&sc.source).with_context(|| format!("reading {}", sc.source.display()))?;
+    out.write("scenario.toml", &source)?;
+    let scenario_copy = out.join("scenario.toml").display().to_string();
+    let coordinator_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-coordinator")?;
+    let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;
+    let mut fleet = Fleet::new()?;
+    let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
+    let common = |rows: &std::path::Path| {
+        vec![
+            "--scenario".to_owned(),
+            scenario_copy.clone(),
+            "--prefix".into(),
+            prefix.clone(),
+            "--root".into(),
+            root.clone(),
+            "--rows".into(),
+            rows.display().to_string(),
+            "--timing".into(),
+            timing.into(),
+            "--time-scale".into(),
+            opts.time_scale.to_string(),
+        ]
+    };
+    let formation_part = parts.join("formation.csv");
+    let mut specs = vec![ChildSpec {
+        role: Role::Coordinator,
+        program: coordinator_bin,
+        args: common(&formation_part),
+        log: logs.join("coordinator.log"),
+    }];
+    let vehicle_parts: Vec<PathBuf> = sc
+        .vehicles
+        .iter()
+        .map(|v| parts.join(format!("vehicle-{}.csv", v.vehicle_id)))
+        .collect();
+    for (v, part) in sc.vehicles.iter().zip(&vehicle_parts) {
+        let mut args = common(part);
+        args.extend(["--id".to_owned(), v.vehicle_id.to_string()]);
+        specs.push(ChildSpec {
+            role: Role::Vehicle(v.vehicle_id),
+            program: vehicle_bin.clone(),
+            args,
+            log: logs.join(format!("vehicle-{}.log", v.vehicle_id)),
+        });
+    }
+    for spec in specs {
+        fleet.spawn(spec)?;
+    }
+    let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
+    fleet.wait_ready(connect_deadline)?;
+    let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000;
+    fleet.broadcast(&format!("start {t0_ns}"));
+    let outcome = fleet.supervise(|| progress.from_rows_file(&formation_part));
+    let processes = fleet
+        .procs
+        .iter()
+        .map(|p| serde_json::json!({ "process": p.spec.role.to_string(), "pid": p.pid, "stats": p.stats }))
+        .collect();
+    drop(fleet);
+    crate::merge::merge_trajectory(
+        out,
+        "trajectory.csv",
+        shoal_shared::record::TRAJECTORY_HEADER,
+        &vehicle_parts,
+    )?;
+    crate::merge::merge_formation(
+        out,
+        "formation.csv",
+        &shoal_shared::record::formation_header(sc.n()),
+        &[&formation_part],
+    )?;
+    std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    let outcome = match outcome {
+        Outcome::Completed => Ok(()),
+        Outcome::Failed(msg) => Err(anyhow::anyhow!(msg)),
+        Outcome::Interrupted => Err(crate::Interrupted.into()),
+    };
+    Ok(MultiEnd { outcome, processes })
+}
+
+#[allow(clippy::too_many_arguments)]
 fn write_summary(
     sc: &Scenario,
     out: &OutputDir,
     mode: Mode,
     wall: Duration,
     error: Option<&anyhow::Error>,
+    time_scale: Option<f64>,
+    processes: Vec<serde_json::Value>,
 ) -> Result<RunSummary> {
     let trajectory = sc.formation.trajectory.clone();
     let center_at = move |t: f64| {
@@ -165,7 +303,11 @@ fn write_summary(
     let formation_result = summary::formation_from_csv(&out.join("formation.csv"), sc.n())?;
     let wall_time_s = wall.as_secs_f64();
     let summary = RunSummary {
-        status: if error.is_some() { "failed" } else { "ok" },
+        status: match error {
+            None => "ok",
+            Some(e) if e.is::<crate::Interrupted>() => "interrupted",
+            Some(_) => "failed",
+        },
         error: error.map(|e| format!("{e:#}")),
         scenario: sc.name.clone(),
         scenario_file: sc.source.display().to_string(),
@@ -188,6 +330,8 @@ fn write_summary(
         },
         vehicles,
         events: Vec::new(),
+        time_scale,
+        processes,
         wall_time_s,
     };
     let mut json = serde_json::to_string_pretty(&summary).context("serialising summary.json")?;
@@ -268,9 +412,35 @@ impl Progress {
         }
     }
 
+    /// Progress from the last complete row of a formation.csv being written by another process.
+    fn from_rows_file(&self, path: &std::path::Path) {
+        let Some(bar) = &self.bar else { return };
+        let Some((t_s, shape)) = last_formation_row(path) else {
+            return;
+        };
+        bar.set_position((t_s / self.dt_s).round() as u64);
+        bar.set_message(format!("{t_s:.1} s, shape error {shape:.2e} m"));
+    }
+
     fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
         }
     }
+}
+
+/// (t, shape_error) of the last complete row of a formation CSV, reading only its tail.
+fn last_formation_row(path: &std::path::Path) -> Option<(f64, f64)> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
+    let mut tail = String::new();
+    f.read_to_string(&mut tail).ok()?;
+    let complete = &tail[..tail.rfind('\n')?];
+    let line = complete.rsplit('\n').next()?;
+    let fields: Vec<&str> = line.split(',').collect();
+    let t = fields.first()?.parse().ok()?;
+    let shape = fields.get(fields.len().checked_sub(2)?)?.parse().ok()?;
+    Some((t, shape))
 }

@@ -7,12 +7,14 @@
 //! service names, shared by the vehicle, coordinator and launcher binaries.
 #![warn(missing_docs)]
 
+pub mod child;
 pub mod formation;
 pub mod integrator;
 pub mod jacobi;
 pub mod logging;
 pub mod model;
 pub mod orientation;
+pub mod protocol;
 pub mod record;
 pub mod scenario;
 pub mod sim;

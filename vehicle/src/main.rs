@@ -1,1 +1,26 @@
-fn main() {}
+//! `shoal-vehicle`: parse arguments, start logging, run one vehicle, map the result to an exit
+//! code (0 done or stopped, 2 bad arguments or scenario, 1 anything else).
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = shoal_vehicle::Args::parse();
+    shoal_shared::logging::init("vehicle", args.log_json);
+    let span = tracing::info_span!("vehicle", vehicle_id = args.id);
+    let _enter = span.enter();
+    match shoal_vehicle::run(&args) {
+        Ok(stats) => {
+            shoal_shared::child::announce_stats(&serde_json::to_string(&stats).unwrap_or_default());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{:#}", e);
+            eprintln!("error: vehicle {}: {:#}", args.id, e);
+            let bad = e.chain().any(|c| {
+                c.is::<shoal_vehicle::BadArgs>() || c.is::<shoal_shared::scenario::ScenarioError>()
+            });
+            ExitCode::from(if bad { 2 } else { 1 })
+        }
+    }
+}

@@ -1,0 +1,152 @@
+//! Process plumbing shared by the vehicle and coordinator shells (no math here): the
+//! launcher's control channel and the clock.
+//!
+//! The launcher talks to each child over its stdin, one line at a time: `start <t0_ns>` (the
+//! CLOCK_MONOTONIC instant at which simulated time 0 begins, shared by every process on the
+//! machine) and `stop`. End of file on stdin means the launcher is gone, which is treated as
+//! `stop`, so a killed launcher never leaves orphans. SIGTERM and SIGINT also request a stop.
+//! The child answers on stdout: `ready` once its ports are open, `stats {json}` at the end.
+
+use std::io::{BufRead, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::Duration;
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// The launcher's control channel as seen by a child process.
+pub struct Control {
+    start: Receiver<u64>,
+}
+
+/// Why waiting for `start` ended without one.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// A stop arrived (or the launcher went away) first.
+    #[error("stopped before the run started")]
+    Stopped,
+    /// No start within the deadline.
+    #[error("no start from the launcher within {0:?}")]
+    Timeout(Duration),
+}
+
+impl Control {
+    /// Installs the SIGTERM/SIGINT handlers and starts reading stdin.
+    pub fn from_stdin() -> Self {
+        unsafe {
+            libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+            libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        }
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let stdin = std::io::stdin();
+            for line in stdin.lock().lines() {
+                let Ok(line) = line else { break };
+                let mut words = line.split_whitespace();
+                match (
+                    words.next(),
+                    words.next().and_then(|w| w.parse::<u64>().ok()),
+                ) {
+                    (Some("start"), Some(t0)) => {
+                        let _ = tx.send(t0);
+                    }
+                    (Some("stop"), _) => break,
+                    _ => tracing::warn!(line, "unknown control line"),
+                }
+            }
+            STOP.store(true, Ordering::SeqCst);
+        });
+        Self { start: rx }
+    }
+
+    /// True once a stop was requested (stop line, EOF on stdin, SIGTERM or SIGINT).
+    pub fn stop_requested(&self) -> bool {
+        STOP.load(Ordering::SeqCst)
+    }
+
+    /// Blocks until `start <t0_ns>` arrives.
+    pub fn wait_start(&self, timeout: Duration) -> Result<u64, StartError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if self.stop_requested() {
+                return Err(StartError::Stopped);
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(StartError::Timeout(timeout));
+            }
+            match self.start.recv_timeout(left.min(Duration::from_millis(50))) {
+                Ok(t0) => return Ok(t0),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Err(StartError::Stopped),
+            }
+        }
+    }
+}
+
+/// Tells the launcher this process is connected.
+pub fn announce_ready() {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "ready");
+    let _ = out.flush();
+}
+
+/// Reports final counters to the launcher as one JSON line.
+pub fn announce_stats(json: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "stats {json}");
+    let _ = out.flush();
+}
+
+/// CLOCK_MONOTONIC now, ns (the same clock in every process of the machine).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute, so periodic loops do not drift).
+pub fn sleep_until_ns(t_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
+    unsafe {
+        while libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        ) == libc::EINTR
+        {}
+    }
+}
+
+/// Appends rows to a file with one `write` per call, so every row a process has produced is in
+/// the file even if the process is killed the next instant (nothing waits in a user buffer).
+pub struct RowFile {
+    file: std::fs::File,
+}
+
+impl RowFile {
+    /// Creates (truncates) `path` and writes `header`.
+    pub fn create(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
+        let mut file = std::fs::File::create(path)?;
+        file.write_all(header.as_bytes())?;
+        Ok(Self { file })
+    }
+
+    /// Appends `text` (whole rows).
+    pub fn append(&mut self, text: &str) -> std::io::Result<()> {
+        self.file.write_all(text.as_bytes())
+    }
+}
