@@ -238,8 +238,13 @@ impl Coordinator<'_> {
         let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut latest: Vec<Option<VehicleStateMsg>> = vec![None; n];
+        // The coordinator ticks half a period after the vehicles: the states of tick k are
+        // then in, and command k reaches every vehicle before its tick k + 1, so each vehicle
+        // step sees exactly one fresh command (a fixed one-step delay, no staircase for the
+        // heading observer to differentiate).
+        child::prepare_periodic();
         for k in 0..=self.sc.steps {
-            let due = t0_ns + (k as f64 * period_ns) as u64;
+            let due = t0_ns + ((k as f64 + 0.5) * period_ns) as u64;
             let now = child::monotonic_ns();
             if now < due {
                 child::sleep_until_ns(due);

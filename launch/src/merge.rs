@@ -14,9 +14,18 @@ fn complete_rows(text: &str) -> impl Iterator<Item = &str> {
     text[..end].lines().skip(1)
 }
 
-#[derive(PartialEq, PartialOrd)]
 struct Key(f64, u32, usize);
+impl PartialEq for Key {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o).is_eq()
+    }
+}
 impl Eq for Key {}
+impl PartialOrd for Key {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
 impl Ord for Key {
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
         self.0

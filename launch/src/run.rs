@@ -93,6 +93,8 @@ pub struct RunSummary {
     pub time_scale: Option<f64>,
     /// Each process's final counters (multi-process modes).
     pub processes: Vec<serde_json::Value>,
+    /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<pid>x<n>_`).
+    pub launcher_pid: u32,
     /// Wall time of the simulation itself, s.
     pub wall_time_s: f64,
     /// Steps per wall second.
@@ -256,7 +258,7 @@ fn run_multi(
     fleet.wait_ready(connect_deadline)?;
     let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000;
     fleet.broadcast(&format!("start {t0_ns}"));
-    let outcome = fleet.supervise(|| progress.from_rows_file(&formation_part));
+    let outcome = fleet.supervise(|| progress.follow_rows_file(&formation_part));
     let processes = fleet
         .procs
         .iter()
@@ -332,6 +334,7 @@ fn write_summary(
         events: Vec::new(),
         time_scale,
         processes,
+        launcher_pid: std::process::id(),
         wall_time_s,
     };
     let mut json = serde_json::to_string_pretty(&summary).context("serialising summary.json")?;
@@ -345,10 +348,14 @@ pub fn summary_table(s: &RunSummary, out: &OutputDir) -> String {
     use std::fmt::Write as _;
     let mut t = String::new();
     let f = &s.formation_result;
+    let mode = serde_json::to_value(s.mode)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default();
     let _ = writeln!(
         t,
-        "scenario {} ({} vehicles, {:?}, {} s simulated in {:.3} s wall, {:.0} ticks/s)",
-        s.scenario, s.n_vehicles, s.mode, s.duration_s, s.wall_time_s, s.ticks_per_s
+        "scenario {} ({} vehicles, {mode}, {} s simulated in {:.3} s wall, {:.0} ticks/s)",
+        s.scenario, s.n_vehicles, s.duration_s, s.wall_time_s, s.ticks_per_s
     );
     let _ = writeln!(
         t,
@@ -413,7 +420,7 @@ impl Progress {
     }
 
     /// Progress from the last complete row of a formation.csv being written by another process.
-    fn from_rows_file(&self, path: &std::path::Path) {
+    fn follow_rows_file(&self, path: &std::path::Path) {
         let Some(bar) = &self.bar else { return };
         let Some((t_s, shape)) = last_formation_row(path) else {
             return;

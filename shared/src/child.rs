@@ -114,6 +114,32 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Prepares a periodic (realtime-mode) process: 1 us timer slack instead of 50 us, and, when
+/// `SHOAL_RT_PRIORITY` is set to 1..=99 and the process may, SCHED_FIFO at that priority.
+/// Returns the priority obtained (0: normal scheduling).
+pub fn prepare_periodic() -> i32 {
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
+    }
+    let wanted: i32 = std::env::var("SHOAL_RT_PRIORITY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    if !(1..=99).contains(&wanted) {
+        return 0;
+    }
+    let param = libc::sched_param {
+        sched_priority: wanted,
+    };
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        wanted
+    } else {
+        tracing::warn!(wanted, "SCHED_FIFO not permitted; normal scheduling");
+        0
+    }
+}
+
 /// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute, so periodic loops do not drift).
 pub fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {

@@ -50,13 +50,26 @@ impl VehicleCore {
         self.state = model::step(&self.params, &self.state, inputs, dt_s);
     }
 
-    /// A safe-mode input: zero surge force, hold the current heading (yaw rate damped to zero).
-    pub fn safe_mode_inputs(&self) -> Inputs {
+    /// Safe mode (no command to follow): zero surge force and hold the heading (the yaw rate is
+    /// damped to zero by the rate term of eq. (50)). The observer is reset, so the next real
+    /// command starts it afresh instead of producing a jump in psi_d and a spike in its
+    /// derivatives.
+    pub fn hold(&mut self) -> OrientationOutput {
+        self.orientation = OrientationState::default();
         let k = self.config.heading;
         let p = &self.params;
-        Inputs {
-            surge_force_n: 0.0,
-            yaw_moment_nm: p.i_z_kg_m2 * (-k.k2_per_s * self.state.r_radps),
+        let yaw = p.i_z_kg_m2 * (-k.k2_per_s * self.state.r_radps);
+        let yaw_moment_nm = p.max_yaw_moment_nm.map_or(yaw, |l| yaw.clamp(-l, l));
+        OrientationOutput {
+            inputs: Inputs {
+                surge_force_n: 0.0,
+                yaw_moment_nm,
+            },
+            psi_d_rad: self.state.psi_rad,
+            psi_d_dot_radps: 0.0,
+            psi_d_ddot_radps2: 0.0,
+            surge_saturated: false,
+            yaw_saturated: yaw_moment_nm != yaw,
         }
     }
 }

@@ -157,11 +157,15 @@ impl Loop<'_> {
         &mut self,
         core: &mut VehicleCore,
         k: u64,
-        command: Vector2<f64>,
+        command: Option<Vector2<f64>>,
         stats: &mut Stats,
     ) -> Result<()> {
         let t_s = self.sc.time_s(k);
-        let out = core.control(command);
+        let out = match command {
+            Some(u) => core.control(u),
+            None => core.hold(),
+        };
+        let command = command.unwrap_or_else(Vector2::zeros);
         self.line.clear();
         record::push_trajectory_row(
             &mut self.line,
@@ -220,7 +224,7 @@ impl Loop<'_> {
                 self.ports
                     .wait_command(left.min(Duration::from_millis(50)))?;
             };
-            self.control_log_advance(core, k, command, stats)?;
+            self.control_log_advance(core, k, Some(command), stats)?;
         }
         let mut done = VehicleStateMsg::new(
             id,
@@ -240,6 +244,7 @@ impl Loop<'_> {
         let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut latest: Option<(u64, f64, Vector2<f64>)> = None;
+        child::prepare_periodic();
         for k in 0..=self.sc.steps {
             let due = t0_ns + (k as f64 * period_ns) as u64;
             let now = child::monotonic_ns();
@@ -273,12 +278,12 @@ impl Loop<'_> {
                     if t_s - t_cmd > stale_after_s {
                         stats.stale_commands += 1;
                     }
-                    u
+                    Some(u)
                 }
                 None => {
-                    // No command yet: zero acceleration, i.e. no surge and hold the heading.
+                    // No command yet: safe inputs (no surge, hold the heading).
                     stats.steps_without_command += 1;
-                    Vector2::zeros()
+                    None
                 }
             };
             self.control_log_advance(core, k, command, stats)?;

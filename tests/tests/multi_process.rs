@@ -1,0 +1,277 @@
+//! Issue "every vehicle its own process": lockstep and realtime runs of the real binaries,
+//! concurrency, interruption, and children that cannot start.
+
+use shoal_tests::*;
+use std::process::Command;
+use std::time::Duration;
+
+const DEADLINE: Duration = Duration::from_secs(180);
+
+fn run(name: &str, out: &std::path::Path, extra: &[&str]) -> Finished {
+    let mut args = vec![
+        "run",
+        scenario(name).to_str().unwrap().to_owned().leak() as &str,
+        "--out",
+        out.to_str().unwrap().to_owned().leak(),
+        "--quiet",
+        "--no-plots",
+        "--force",
+    ];
+    args.extend_from_slice(extra);
+    shoal(&args, DEADLINE)
+}
+
+fn launcher_pid(out: &std::path::Path) -> i32 {
+    // Every child's log is created by the launcher; the run's prefix names the launcher pid,
+    // which summary.json records per process ("pid" of the children) - so read it from there.
+    let s = summary(out);
+    s["launcher_pid"]
+        .as_i64()
+        .expect("launcher_pid in summary.json") as i32
+}
+
+fn assert_identical(a: &std::path::Path, b: &std::path::Path) {
+    for f in ["trajectory.csv", "formation.csv"] {
+        let fa = std::fs::read(a.join(f)).unwrap();
+        let fb = std::fs::read(b.join(f)).unwrap();
+        assert!(
+            fa == fb,
+            "{f}: {} and {} differ ({} vs {} bytes)",
+            a.display(),
+            b.display(),
+            fa.len(),
+            fb.len()
+        );
+    }
+}
+
+fn lockstep_matches_in_process(name: &str) {
+    let _heavy = heavy();
+    let dir = TempDir::new("ls");
+    let (ls, ip) = (dir.join("lockstep"), dir.join("in_process"));
+    run(name, &ls, &["--mode", "lockstep"]).assert_success();
+    run(name, &ip, &["--mode", "in-process"]).assert_success();
+    assert_identical(&ls, &ip);
+    let s = summary(&ls);
+    assert_eq!(s["mode"], "lockstep");
+    assert_eq!(
+        s["processes"].as_array().unwrap().len(),
+        s["n_vehicles"].as_u64().unwrap() as usize + 1
+    );
+    let pid = launcher_pid(&ls);
+    assert!(
+        ipc_leftovers_of(pid).is_empty(),
+        "{:?}",
+        ipc_leftovers_of(pid)
+    );
+    assert!(processes_mentioning(ls.to_str().unwrap()).is_empty());
+    assert!(!ls.join(".parts").exists());
+}
+
+#[test]
+fn lockstep_triangle_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("triangle.toml");
+}
+
+#[test]
+fn lockstep_hexagon_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("hexagon.toml");
+}
+
+#[test]
+fn realtime_hexagon_at_time_scale_20_converges() {
+    let _heavy = heavy();
+    let dir = TempDir::new("rt");
+    let out = dir.join("out");
+    let f = run(
+        "hexagon.toml",
+        &out,
+        &["--mode", "realtime", "--time-scale", "20"],
+    );
+    f.assert_success();
+    // 200 s simulated at 20x: about 10 s of wall time.
+    assert!(
+        f.elapsed > Duration::from_secs(9),
+        "realtime ran too fast: {:?}",
+        f.elapsed
+    );
+    let (header, rows) = read_csv(&out.join("formation.csv"));
+    let shape = header.iter().position(|h| h == "shape_error").unwrap();
+    let t_end = rows.last().unwrap()[0];
+    assert!(t_end > 199.0, "formation rows end at {t_end}");
+    // Timing noise on a shared 2-core VM moves single samples; the last 10 s must be converged.
+    let tail: Vec<f64> = rows
+        .iter()
+        .filter(|r| r[0] > t_end - 10.0)
+        .map(|r| r[shape])
+        .collect();
+    let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+    assert!(mean < 0.05, "mean shape error over the last 10 s: {mean} m");
+    let s = summary(&out);
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["time_scale"], 20.0);
+    for v in s["vehicles"].as_array().unwrap() {
+        assert_eq!(v["rows"], 20001, "{v}");
+    }
+    // Late and stale data is counted, per process.
+    for p in s["processes"].as_array().unwrap() {
+        assert!(p["stats"]["missed_deadlines"].is_u64(), "{p}");
+    }
+    assert!(ipc_leftovers_of(launcher_pid(&out)).is_empty());
+}
+
+#[test]
+fn two_runs_at_the_same_time_do_not_interfere() {
+    let _heavy = heavy();
+    let dir = TempDir::new("two");
+    let (a, b, reference) = (dir.join("a"), dir.join("b"), dir.join("ref"));
+    let spawn = |out: &std::path::Path| {
+        let mut cmd = Command::new(bin("shoal"));
+        cmd.args([
+            "run",
+            scenario("triangle.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+            "--no-plots",
+        ])
+        .current_dir(repo_root());
+        ChildGuard::spawn(&mut cmd)
+    };
+    let (ga, gb) = (spawn(&a), spawn(&b));
+    ga.wait_with_deadline(DEADLINE).assert_success();
+    gb.wait_with_deadline(DEADLINE).assert_success();
+    run("triangle.toml", &reference, &["--mode", "in-process"]).assert_success();
+    assert_identical(&a, &reference);
+    assert_identical(&b, &reference);
+}
+
+#[test]
+fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
+    let _heavy = heavy();
+    let dir = TempDir::new("int");
+    let out = dir.join("out");
+    let mut cmd = Command::new(bin("shoal"));
+    // Realtime at 1x: the run would take 300 s.
+    cmd.args([
+        "run",
+        scenario("triangle.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--no-plots",
+        "--mode",
+        "realtime",
+    ])
+    .current_dir(repo_root());
+    let guard = ChildGuard::spawn(&mut cmd);
+    let pid = guard.pid();
+    let part = out.join(".parts/formation.csv");
+    wait_until(
+        "the coordinator to write rows",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&part).is_ok_and(|t| t.lines().count() > 5),
+    );
+    let children: Vec<i32> = processes_mentioning(out.to_str().unwrap())
+        .into_iter()
+        .filter(|p| *p != pid)
+        .collect();
+    assert_eq!(children.len(), 4, "coordinator + 3 vehicles: {children:?}");
+    guard.signal(libc::SIGINT);
+    let f = guard.wait_with_deadline(Duration::from_secs(10));
+    assert!(
+        f.elapsed < Duration::from_secs(2),
+        "took {:?} to stop",
+        f.elapsed
+    );
+    assert_eq!(f.code(), Some(130), "{}", f.stderr);
+    assert!(f.stderr.contains("interrupted"), "{}", f.stderr);
+    let left = processes_mentioning(out.to_str().unwrap());
+    assert!(left.is_empty(), "processes left: {left:?}");
+    assert!(
+        ipc_leftovers_of(pid).is_empty(),
+        "{:?}",
+        ipc_leftovers_of(pid)
+    );
+    // What was produced up to the interruption is kept, and said to be interrupted.
+    let s = summary(&out);
+    assert_eq!(s["status"], "interrupted");
+    let (_, rows) = read_csv(&out.join("trajectory.csv"));
+    assert!(!rows.is_empty());
+}
+
+#[test]
+fn a_missing_child_binary_is_a_clear_error_not_a_hang() {
+    let dir = TempDir::new("nobin");
+    let out = dir.join("out");
+    let f = run("triangle.toml", &out, &["--bin-dir", "/no/such/dir"]);
+    assert_eq!(f.code(), Some(1), "{}", f.stderr);
+    assert!(
+        f.stderr.contains("/no/such/dir/shoal-coordinator") && f.stderr.contains("not found"),
+        "{}",
+        f.stderr
+    );
+    assert!(f.elapsed < Duration::from_secs(10));
+}
+
+#[test]
+fn a_vehicle_that_dies_before_connecting_is_named() {
+    let dir = TempDir::new("die");
+    let bins = dir.join("bin");
+    std::fs::create_dir_all(&bins).unwrap();
+    std::os::unix::fs::symlink(bin("shoal-coordinator"), bins.join("shoal-coordinator")).unwrap();
+    let fake = bins.join("shoal-vehicle");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\necho 'error: cannot open the sonar' >&2\nexit 3\n",
+    )
+    .unwrap();
+    std::os::unix::fs::PermissionsExt::set_mode(
+        &mut std::fs::metadata(&fake).unwrap().permissions(),
+        0o755,
+    );
+    std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let out = dir.join("out");
+    let f = run(
+        "triangle.toml",
+        &out,
+        &["--bin-dir", bins.to_str().unwrap()],
+    );
+    assert_eq!(f.code(), Some(1), "{}", f.stderr);
+    assert!(
+        f.stderr.contains("vehicle")
+            && f.stderr.contains("exit code 3")
+            && f.stderr.contains("cannot open the sonar"),
+        "{}",
+        f.stderr
+    );
+    assert!(f.elapsed < Duration::from_secs(15), "{:?}", f.elapsed);
+    assert!(processes_mentioning(out.to_str().unwrap()).is_empty());
+    assert!(
+        !out.join("trajectory.csv").exists(),
+        "a run that never started must not look like a result"
+    );
+}
+
+#[test]
+fn a_vehicle_started_with_a_bad_id_exits_2_naming_it() {
+    let f = ChildGuard::spawn(Command::new(bin("shoal-vehicle")).args([
+        "--scenario",
+        scenario("triangle.toml").to_str().unwrap(),
+        "--id",
+        "9",
+        "--prefix",
+        "shltestx0_",
+        "--root",
+        "/tmp/shoal/unused/",
+        "--rows",
+        "/dev/null",
+    ]))
+    .wait_with_deadline(Duration::from_secs(20));
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
+    assert!(
+        f.stderr.contains("--id 9") && f.stderr.contains("1..=3"),
+        "{}",
+        f.stderr
+    );
+}
