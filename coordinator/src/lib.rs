@@ -75,6 +75,46 @@ pub struct Stats {
     pub discarded_samples: u64,
     /// True if the run was stopped before its end.
     pub stopped_early: bool,
+    /// Wall time from the first to the last tick, s.
+    pub loop_wall_s: f64,
+    /// Lockstep: wall time per tick (command k-1 sent to command k sent); realtime: lateness
+    /// of each tick's wake-up after its due time. Microseconds.
+    pub tick_us: Percentiles,
+}
+
+/// Latency percentiles, microseconds.
+#[derive(Debug, Default, Clone, serde::Serialize)]
+pub struct Percentiles {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// From a histogram of nanoseconds.
+    pub fn from_ns(h: &hdrhistogram::Histogram<u64>) -> Self {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
+        Self {
+            count: h.len(),
+            p50: us(0.5),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1e3,
+        }
+    }
+}
+
+fn histogram() -> Result<hdrhistogram::Histogram<u64>> {
+    // 1 ns .. 100 s at 3 significant digits.
+    hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+        .context("creating a latency histogram")
 }
 
 /// Bad arguments (exit code 2).
@@ -182,6 +222,9 @@ impl Coordinator<'_> {
         let n = self.sc.n();
         let timeout = Duration::from_secs_f64(self.args.state_timeout_s);
         let mut held: Vec<Option<VehicleStateMsg>> = vec![None; n];
+        let mut hist = histogram()?;
+        let started = Instant::now();
+        let mut last_send = started;
         for k in 0..=self.sc.steps {
             held.iter_mut().for_each(|h| *h = None);
             let complete = self.collect(
@@ -213,7 +256,14 @@ impl Coordinator<'_> {
             let states: Vec<VehicleStateMsg> = held.iter().flatten().copied().collect();
             self.step(k, &states, true)?;
             stats.ticks += 1;
+            let now = Instant::now();
+            if k > 0 {
+                let _ = hist.record((now - last_send).as_nanos().max(1) as u64);
+            }
+            last_send = now;
         }
+        stats.loop_wall_s = started.elapsed().as_secs_f64();
+        stats.tick_us = Percentiles::from_ns(&hist);
         // Stay until every vehicle has taken its last command (a vanished publisher could take
         // an unread sample with it).
         let mut done = vec![false; n];
@@ -238,6 +288,8 @@ impl Coordinator<'_> {
         let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut latest: Vec<Option<VehicleStateMsg>> = vec![None; n];
+        let mut hist = histogram()?;
+        let started = Instant::now();
         // The coordinator ticks half a period after the vehicles: the states of tick k are
         // then in, and command k reaches every vehicle before its tick k + 1, so each vehicle
         // step sees exactly one fresh command (a fixed one-step delay, no staircase for the
@@ -245,15 +297,14 @@ impl Coordinator<'_> {
         child::prepare_periodic();
         for k in 0..=self.sc.steps {
             let due = t0_ns + ((k as f64 + 0.5) * period_ns) as u64;
-            let now = child::monotonic_ns();
-            if now < due {
+            if child::monotonic_ns() < due {
                 child::sleep_until_ns(due);
-            } else {
-                let late_us = (now - due) as f64 / 1e3;
-                stats.max_lateness_us = stats.max_lateness_us.max(late_us);
-                if late_us * 1e3 > period_ns {
-                    stats.missed_deadlines += 1;
-                }
+            }
+            let late_ns = child::monotonic_ns().saturating_sub(due);
+            let _ = hist.record(late_ns.max(1));
+            stats.max_lateness_us = stats.max_lateness_us.max(late_ns as f64 / 1e3);
+            if late_ns as f64 > period_ns {
+                stats.missed_deadlines += 1;
             }
             if self.control.stop_requested() {
                 stats.stopped_early = true;
@@ -282,6 +333,8 @@ impl Coordinator<'_> {
             self.step(k, &states, false)?;
             stats.ticks += 1;
         }
+        stats.loop_wall_s = started.elapsed().as_secs_f64();
+        stats.tick_us = Percentiles::from_ns(&hist);
         Ok(())
     }
 }

@@ -62,6 +62,9 @@ pub enum Command {
         /// Realtime mode: simulated seconds per wall second (1 = real time).
         #[arg(long, default_value_t = 1.0)]
         time_scale: f64,
+        /// CPU placement of the processes.
+        #[arg(long, value_enum, default_value_t = crate::supervise::Pin::None)]
+        pin: crate::supervise::Pin,
         /// Directory of the shoal-vehicle and shoal-coordinator binaries (default: next to shoal).
         #[arg(long)]
         bin_dir: Option<PathBuf>,

@@ -25,6 +25,8 @@ pub struct RunOptions {
     pub mode: Mode,
     /// Realtime: simulated seconds per wall second.
     pub time_scale: f64,
+    /// CPU placement of the processes.
+    pub pin: crate::supervise::Pin,
     /// Where the child binaries are (default: next to shoal).
     pub bin_dir: Option<PathBuf>,
     /// Overwrite a non-empty results directory.
@@ -93,6 +95,10 @@ pub struct RunSummary {
     pub time_scale: Option<f64>,
     /// Each process's final counters (multi-process modes).
     pub processes: Vec<serde_json::Value>,
+    /// User + system CPU time of all child processes, s (multi-process modes).
+    pub children_cpu_s: Option<f64>,
+    /// CPU placement.
+    pub pin: crate::supervise::Pin,
     /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<pid>x<n>_`).
     pub launcher_pid: u32,
     /// Wall time of the simulation itself, s.
@@ -118,26 +124,18 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
     let progress = Progress::new(&sc, opts.quiet);
     let started = Instant::now();
-    let (outcome, processes) = match opts.mode {
-        Mode::InProcess => (run_in_process(&sc, &out, &progress), Vec::new()),
-        Mode::Lockstep | Mode::Realtime => {
-            let end = run_multi(&sc, &out, opts, &progress)?;
-            (end.outcome, end.processes)
-        }
+    let end = match opts.mode {
+        Mode::InProcess => MultiEnd {
+            outcome: run_in_process(&sc, &out, &progress),
+            processes: Vec::new(),
+            children_cpu_s: None,
+        },
+        Mode::Lockstep | Mode::Realtime => run_multi(&sc, &out, opts, &progress)?,
     };
     let wall = started.elapsed();
     progress.finish();
-    let time_scale = (opts.mode == Mode::Realtime).then_some(opts.time_scale);
-    let summary = write_summary(
-        &sc,
-        &out,
-        opts.mode,
-        wall,
-        outcome.as_ref().err(),
-        time_scale,
-        processes,
-    )?;
-    outcome?;
+    let summary = write_summary(&sc, &out, opts, wall, &end)?;
+    end.outcome?;
     if opts.plots {
         crate::plot::render_run(out.path())
             .context("drawing plots (redraw with `shoal plot DIR`)")?;
@@ -179,9 +177,11 @@ fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &Progress) -> Result
     result.context("in-process run")
 }
 
+/// How the execution part of a run ended, and what the processes reported.
 struct MultiEnd {
     outcome: Result<()>,
     processes: Vec<serde_json::Value>,
+    children_cpu_s: Option<f64>,
 }
 
 /// Lockstep or realtime: N vehicle processes and a coordinator. Errors before the start (a
@@ -211,6 +211,7 @@ fn run_multi(
     let scenario_copy = out.join("scenario.toml").display().to_string();
     let coordinator_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-coordinator")?;
     let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;
+    let cpu_before = supervise::children_cpu_s();
     let mut fleet = Fleet::new()?;
     let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
     let common = |rows: &std::path::Path| {
@@ -235,6 +236,7 @@ fn run_multi(
         program: coordinator_bin,
         args: common(&formation_part),
         log: logs.join("coordinator.log"),
+        cpu: opts.pin.cpu_for(0),
     }];
     let vehicle_parts: Vec<PathBuf> = sc
         .vehicles
@@ -249,6 +251,7 @@ fn run_multi(
             program: vehicle_bin.clone(),
             args,
             log: logs.join(format!("vehicle-{}.log", v.vehicle_id)),
+            cpu: opts.pin.cpu_for(v.vehicle_id as usize),
         });
     }
     for spec in specs {
@@ -265,6 +268,7 @@ fn run_multi(
         .map(|p| serde_json::json!({ "process": p.spec.role.to_string(), "pid": p.pid, "stats": p.stats }))
         .collect();
     drop(fleet);
+    let children_cpu_s = Some(supervise::children_cpu_s() - cpu_before);
     crate::merge::merge_trajectory(
         out,
         "trajectory.csv",
@@ -283,19 +287,21 @@ fn run_multi(
         Outcome::Failed(msg) => Err(anyhow::anyhow!(msg)),
         Outcome::Interrupted => Err(crate::Interrupted.into()),
     };
-    Ok(MultiEnd { outcome, processes })
+    Ok(MultiEnd {
+        outcome,
+        processes,
+        children_cpu_s,
+    })
 }
 
-#[allow(clippy::too_many_arguments)]
 fn write_summary(
     sc: &Scenario,
     out: &OutputDir,
-    mode: Mode,
+    opts: &RunOptions,
     wall: Duration,
-    error: Option<&anyhow::Error>,
-    time_scale: Option<f64>,
-    processes: Vec<serde_json::Value>,
+    end: &MultiEnd,
 ) -> Result<RunSummary> {
+    let (mode, error) = (opts.mode, end.outcome.as_ref().err());
     let trajectory = sc.formation.trajectory.clone();
     let center_at = move |t: f64| {
         let p = trajectory.at(t).position_m;
@@ -332,8 +338,10 @@ fn write_summary(
         },
         vehicles,
         events: Vec::new(),
-        time_scale,
-        processes,
+        time_scale: (mode == Mode::Realtime).then_some(opts.time_scale),
+        processes: end.processes.clone(),
+        children_cpu_s: end.children_cpu_s,
+        pin: opts.pin,
         launcher_pid: std::process::id(),
         wall_time_s,
     };

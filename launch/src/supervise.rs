@@ -71,10 +71,14 @@ pub struct ChildSpec {
     pub args: Vec<String>,
     /// Where its stderr goes.
     pub log: PathBuf,
+    /// CPU to pin it to (None: the scheduler decides).
+    pub cpu: Option<usize>,
 }
 
 enum Event {
     Line(usize, String),
+    /// The child's stdout closed (every line it printed has been delivered).
+    Eof(usize),
     Exited(usize, std::io::Result<ExitStatus>),
 }
 
@@ -91,6 +95,8 @@ pub struct Proc {
     pub exit: Option<ExitStatus>,
     /// The JSON of its `stats` line.
     pub stats: Option<serde_json::Value>,
+    /// Its stdout has closed.
+    stdout_closed: bool,
 }
 
 /// A set of running children and the run's namespace. Dropping it kills and reaps whatever is
@@ -129,10 +135,16 @@ impl Fleet {
             .stdout(Stdio::piped())
             .stderr(Stdio::from(log))
             .process_group(0);
+        let cpu = spec.cpu;
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 // Die with the launcher even if it is SIGKILLed.
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                if let Some(cpu) = cpu {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
                 Ok(())
             });
         }
@@ -151,6 +163,7 @@ impl Fleet {
                     break;
                 }
             }
+            let _ = tx.send(Event::Eof(idx));
         });
         let tx = self.tx.clone();
         std::thread::spawn(move || {
@@ -164,6 +177,7 @@ impl Fleet {
             ready: false,
             exit: None,
             stats: None,
+            stdout_closed: false,
         });
         Ok(idx)
     }
@@ -180,6 +194,7 @@ impl Fleet {
                     tracing::debug!(child = %p.spec.role, line, "child said");
                 }
             }
+            Event::Eof(i) => self.procs[i].stdout_closed = true,
             Event::Exited(i, status) => {
                 let p = &mut self.procs[i];
                 p.exit =
@@ -255,9 +270,11 @@ impl Fleet {
         }
     }
 
-    /// True once every child has been reaped.
+    /// True once every child has been reaped and all it printed has been read.
     pub fn all_exited(&self) -> bool {
-        self.procs.iter().all(|p| p.exit.is_some())
+        self.procs
+            .iter()
+            .all(|p| p.exit.is_some() && p.stdout_closed)
     }
 
     /// Supervises until every child exits. `on_tick` runs between events (progress). A child
@@ -413,4 +430,39 @@ pub fn binary(dir: Option<&Path>, name: &str) -> Result<PathBuf> {
         );
     }
     Ok(p)
+}
+
+/// CPU placement of a run's processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pin {
+    /// Leave placement to the scheduler.
+    None,
+    /// Every child on the last CPU: wake-ups stay on one core (cheap on these VMs), the other
+    /// core is left to the launcher and the rest of the machine.
+    OneCpu,
+    /// The coordinator on CPU 0, vehicles round-robin over all CPUs.
+    Spread,
+}
+
+impl Pin {
+    /// The CPU for child number `index` (0 = coordinator).
+    pub fn cpu_for(self, index: usize) -> Option<usize> {
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        match self {
+            Pin::None => None,
+            Pin::OneCpu => Some(cpus - 1),
+            Pin::Spread => Some(index % cpus),
+        }
+    }
+}
+
+/// User + system CPU seconds of all reaped children of this process so far.
+pub fn children_cpu_s() -> f64 {
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe {
+        libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru);
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
 }
