@@ -6,7 +6,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
 use nalgebra::Vector2;
-use shoal_shared::child::{self, Control, RowFile};
+use shoal_shared::child::{self, histogram, Control, Percentiles, RowFile};
 use shoal_shared::protocol::{CoordinatorPorts, IpcNamespace, VehicleStateMsg, STATE_FLAG_DONE};
 use shoal_shared::record;
 use shoal_shared::scenario::Scenario;
@@ -80,41 +80,6 @@ pub struct Stats {
     /// Lockstep: wall time per tick (command k-1 sent to command k sent); realtime: lateness
     /// of each tick's wake-up after its due time. Microseconds.
     pub tick_us: Percentiles,
-}
-
-/// Latency percentiles, microseconds.
-#[derive(Debug, Default, Clone, serde::Serialize)]
-pub struct Percentiles {
-    /// Samples.
-    pub count: u64,
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// 99.9th percentile.
-    pub p999: f64,
-    /// Largest.
-    pub max: f64,
-}
-
-impl Percentiles {
-    /// From a histogram of nanoseconds.
-    pub fn from_ns(h: &hdrhistogram::Histogram<u64>) -> Self {
-        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
-        Self {
-            count: h.len(),
-            p50: us(0.5),
-            p99: us(0.99),
-            p999: us(0.999),
-            max: h.max() as f64 / 1e3,
-        }
-    }
-}
-
-fn histogram() -> Result<hdrhistogram::Histogram<u64>> {
-    // 1 ns .. 100 s at 3 significant digits.
-    hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
-        .context("creating a latency histogram")
 }
 
 /// Bad arguments (exit code 2).
@@ -222,7 +187,7 @@ impl Coordinator<'_> {
         let n = self.sc.n();
         let timeout = Duration::from_secs_f64(self.args.state_timeout_s);
         let mut held: Vec<Option<VehicleStateMsg>> = vec![None; n];
-        let mut hist = histogram()?;
+        let mut hist = histogram().context("creating a latency histogram")?;
         let started = Instant::now();
         let mut last_send = started;
         for k in 0..=self.sc.steps {
@@ -288,7 +253,7 @@ impl Coordinator<'_> {
         let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut latest: Vec<Option<VehicleStateMsg>> = vec![None; n];
-        let mut hist = histogram()?;
+        let mut hist = histogram().context("creating a latency histogram")?;
         let started = Instant::now();
         // The coordinator ticks half a period after the vehicles: the states of tick k are
         // then in, and command k reaches every vehicle before its tick k + 1, so each vehicle

@@ -84,6 +84,13 @@ pub enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Benchmark the exchange: lockstep ticks/s and latency for iceoryx2, Unix sockets, a futex
+    /// floor and in-process; realtime jitter. Writes bench.json and bench.md.
+    #[command(after_help = "Example:\n  shoal bench --out out/bench")]
+    Bench(crate::bench::BenchArgs),
+    /// (internal) a process of a benchmark baseline.
+    #[command(hide = true)]
+    BenchChild(crate::bench::ChildArgs),
     /// Remove iceoryx2 leftovers (/dev/shm segments, /tmp/shoal roots) of runs that died.
     Clean,
     /// Redraw the plots of a results directory from its CSV files.

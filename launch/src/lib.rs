@@ -2,6 +2,7 @@
 //! process, or as N vehicle processes plus a coordinator), supervises the processes, and writes
 //! the results directory: CSVs, `summary.json`, plots.
 
+pub mod bench;
 pub mod check;
 pub mod cli;
 pub mod merge;
@@ -63,6 +64,8 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             plots: !no_plots,
         }),
         cli::Command::Check { scenario } => check::check(&scenario),
+        cli::Command::Bench(args) => bench::bench_main(&args),
+        cli::Command::BenchChild(args) => bench::child_main(&args),
         cli::Command::Clean => {
             let stale = namespace::find_stale();
             let n = namespace::clean_stale();

@@ -176,3 +176,47 @@ impl RowFile {
         self.file.write_all(text.as_bytes())
     }
 }
+
+/// Latency percentiles in microseconds, with a coarse CDF for plots.
+#[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Percentiles {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+    /// (latency us, fraction of samples <= it) at fixed quantiles, for CDF plots.
+    pub cdf: Vec<(f64, f64)>,
+}
+
+impl Percentiles {
+    /// From a histogram of nanoseconds.
+    pub fn from_ns(h: &hdrhistogram::Histogram<u64>) -> Self {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
+        let cdf = [
+            0.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 0.995, 0.999,
+            0.9999, 1.0,
+        ]
+        .iter()
+        .map(|&q| (us(q), q))
+        .collect();
+        Self {
+            count: h.len(),
+            p50: us(0.5),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1e3,
+            cdf,
+        }
+    }
+}
+
+/// A latency histogram of nanoseconds, 1 ns .. 100 s at 3 significant digits.
+pub fn histogram() -> Result<hdrhistogram::Histogram<u64>, hdrhistogram::CreationError> {
+    hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+}

@@ -78,6 +78,8 @@ pub struct Stats {
     pub steps_without_command: u64,
     /// True if the run was stopped before its end.
     pub stopped_early: bool,
+    /// Realtime: lateness of each step's wake-up after its due time, us.
+    pub lateness_us: child::Percentiles,
 }
 
 /// Bad arguments (exit code 2).
@@ -244,18 +246,18 @@ impl Loop<'_> {
         let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut latest: Option<(u64, f64, Vector2<f64>)> = None;
+        let mut hist = child::histogram().context("creating a latency histogram")?;
         child::prepare_periodic();
         for k in 0..=self.sc.steps {
             let due = t0_ns + (k as f64 * period_ns) as u64;
-            let now = child::monotonic_ns();
-            if now < due {
+            if child::monotonic_ns() < due {
                 child::sleep_until_ns(due);
-            } else {
-                let late_us = (now - due) as f64 / 1e3;
-                stats.max_lateness_us = stats.max_lateness_us.max(late_us);
-                if late_us * 1e3 > period_ns {
-                    stats.missed_deadlines += 1;
-                }
+            }
+            let late_ns = child::monotonic_ns().saturating_sub(due);
+            let _ = hist.record(late_ns.max(1));
+            stats.max_lateness_us = stats.max_lateness_us.max(late_ns as f64 / 1e3);
+            if late_ns as f64 > period_ns {
+                stats.missed_deadlines += 1;
             }
             if self.control.stop_requested() {
                 stats.stopped_early = true;
@@ -288,6 +290,7 @@ impl Loop<'_> {
             };
             self.control_log_advance(core, k, command, stats)?;
         }
+        stats.lateness_us = child::Percentiles::from_ns(&hist);
         Ok(())
     }
 }
