@@ -2,12 +2,22 @@
 //! (Jacobi transform, shape control (43), center tracking (44), `U = Phi^-1 F`) with the same
 //! `shared` function as the in-process mode, publishes one fleet command per tick, and writes
 //! `formation.csv` rows.
+//!
+//! Faults: a vehicle whose process exits is noticed through a pidfd (the pid travels in its
+//! state messages) within a millisecond; one that stops publishing (hung, SIGSTOP) is noticed
+//! by a deadline on its messages. Lost vehicles are excluded and the survivors keep their slots
+//! ([`shoal_shared::formation::FormationController::for_survivors`]); a vehicle that publishes
+//! fresh states again (restarted, or continued after SIGSTOP) rejoins. A restarted coordinator
+//! picks up the fleet where it is (lockstep: a SYNC rendezvous at a tick ahead of every vehicle).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 use nalgebra::Vector2;
-use shoal_shared::child::{self, histogram, Control, Percentiles, RowFile};
-use shoal_shared::protocol::{CoordinatorPorts, IpcNamespace, VehicleStateMsg, STATE_FLAG_DONE};
+use shoal_shared::child::{self, histogram, Control, Percentiles, Pidfd, RowFile};
+use shoal_shared::formation::FormationController;
+use shoal_shared::protocol::{
+    CoordinatorPorts, IpcNamespace, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
+};
 use shoal_shared::record;
 use shoal_shared::scenario::Scenario;
 use std::path::PathBuf;
@@ -16,7 +26,7 @@ use std::time::{Duration, Instant};
 /// Timing mode (see `shoal run --help`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Timing {
-    /// Tick by tick; waits for every vehicle's state of tick k before commanding tick k.
+    /// Tick by tick; waits for every active vehicle's state of tick k before commanding tick k.
     Lockstep,
     /// On this process's own wall-clock timer, from the latest states.
     Realtime,
@@ -50,9 +60,15 @@ pub struct Args {
     /// Restart count (0 for the first start).
     #[arg(long, default_value_t = 0)]
     pub incarnation: u32,
-    /// Lockstep: give up if a vehicle's state does not arrive for this long, s.
-    #[arg(long, default_value_t = 30.0)]
-    pub state_timeout_s: f64,
+    /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
+    /// at the time scale (at least 20 ms, the scheduling noise of a shared VM); lockstep 250
+    /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
+    #[arg(long)]
+    pub hang_deadline_ms: Option<f64>,
+    /// Simulated times (s, comma-separated) at which to print `at T` for the launcher's fault
+    /// injection; in lockstep the coordinator then waits for `go`.
+    #[arg(long, value_delimiter = ',')]
+    pub report_at: Vec<f64>,
     /// Log format on stderr.
     #[arg(long)]
     pub log_json: bool,
@@ -69,10 +85,12 @@ pub struct Stats {
     pub max_lateness_us: f64,
     /// Realtime: vehicle states older than 3 control periods when used.
     pub stale_states: u64,
-    /// Realtime: ticks skipped because some vehicle had not reported yet.
-    pub ticks_waiting_for_vehicles: u64,
-    /// Samples discarded as out of order (older than one already held).
+    /// Samples discarded (not of the tick being collected, or out of order).
     pub discarded_samples: u64,
+    /// Vehicles lost (exits and deadlines).
+    pub vehicles_lost: u64,
+    /// Vehicles that rejoined.
+    pub vehicles_rejoined: u64,
     /// True if the run was stopped before its end.
     pub stopped_early: bool,
     /// Wall time from the first to the last tick, s.
@@ -87,6 +105,169 @@ pub struct Stats {
 #[error("{0}")]
 pub struct BadArgs(pub String);
 
+/// What the coordinator knows of one vehicle.
+struct Member {
+    active: bool,
+    pidfd: Option<Pidfd>,
+    incarnation: Option<u32>,
+    last_seq: Option<u64>,
+    /// Wall instant of the last fresh message (or of the start).
+    last_heard: Instant,
+    latest: Option<VehicleStateMsg>,
+}
+
+/// The fleet as the coordinator sees it, and the controller for its active part.
+struct Membership {
+    members: Vec<Member>,
+    controller: FormationController,
+    hang: Duration,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Lost {
+    Exited,
+    Deadline,
+}
+
+impl Membership {
+    fn new(sc: &Scenario, hang: Duration, active: bool) -> Self {
+        let now = Instant::now();
+        let members = (0..sc.n())
+            .map(|_| Member {
+                active,
+                pidfd: None,
+                incarnation: None,
+                last_seq: None,
+                last_heard: now,
+                latest: None,
+            })
+            .collect();
+        Self {
+            members,
+            controller: sc.formation.clone(),
+            hang,
+        }
+    }
+
+    fn active_ids(&self) -> Vec<usize> {
+        (0..self.members.len())
+            .filter(|&i| self.members[i].active)
+            .collect()
+    }
+
+    /// Takes in one message; true if it is fresh (newer than what we had from that vehicle).
+    fn observe(&mut self, m: &VehicleStateMsg) -> bool {
+        let member = &mut self.members[m.vehicle_id as usize - 1];
+        let new_incarnation = member.incarnation != Some(m.incarnation);
+        let fresh = new_incarnation || member.last_seq.is_none_or(|s| m.seq > s);
+        if new_incarnation || member.pidfd.as_ref().is_none_or(|p| p.pid != m.pid) {
+            member.pidfd = Pidfd::open(m.pid).ok();
+        }
+        if fresh {
+            member.incarnation = Some(m.incarnation);
+            member.last_seq = Some(m.seq);
+            member.last_heard = Instant::now();
+            member.latest = Some(*m);
+        }
+        fresh
+    }
+
+    /// Active vehicles whose process exited, or that are silent past the deadline, counted
+    /// from the later of their last fresh message and `waiting_since` (the start of the wait
+    /// for the current tick: time spent waiting for someone else is not their silence).
+    fn find_lost(
+        &self,
+        skip: &dyn Fn(usize) -> bool,
+        waiting_since: Option<Instant>,
+    ) -> Vec<(usize, Lost)> {
+        let watched: Vec<(usize, &Pidfd)> = self
+            .members
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.active)
+            .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
+            .collect();
+        let mut lost: Vec<(usize, Lost)> = child::wait_exits(&watched, None)
+            .into_iter()
+            .map(|i| (i, Lost::Exited))
+            .collect();
+        for (i, m) in self.members.iter().enumerate() {
+            let since = waiting_since.map_or(m.last_heard, |w| w.max(m.last_heard));
+            if m.active
+                && !skip(i)
+                && since.elapsed() > self.hang
+                && !lost.iter().any(|(j, _)| *j == i)
+            {
+                lost.push((i, Lost::Deadline));
+            }
+        }
+        lost
+    }
+
+    fn lose(&mut self, i: usize, why: Lost, t_s: f64, stats: &mut Stats) {
+        let m = &mut self.members[i];
+        m.active = false;
+        m.pidfd = None;
+        stats.vehicles_lost += 1;
+        let cause = match why {
+            Lost::Exited => "exited",
+            Lost::Deadline => "deadline",
+        };
+        tracing::warn!(vehicle_id = i + 1, cause, t_s, "vehicle lost");
+        event(
+            serde_json::json!({ "kind": "fault_detected", "vehicle_id": i + 1, "cause": cause, "t_s": t_s }),
+        );
+    }
+
+    /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
+    /// sent just before a death must not bring the dead vehicle back).
+    fn can_rejoin(&self, i: usize) -> bool {
+        self.members[i].latest.is_some_and(|m| {
+            Pidfd::open(m.pid).is_ok_and(|p| child::wait_exits(&[((), &p)], None).is_empty())
+        })
+    }
+
+    fn rejoin(&mut self, i: usize, t_s: f64, stats: &mut Stats) {
+        let m = &mut self.members[i];
+        m.active = true;
+        stats.vehicles_rejoined += 1;
+        tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");
+        event(
+            serde_json::json!({ "kind": "rejoined", "vehicle_id": i + 1, "t_s": t_s, "incarnation": m.incarnation }),
+        );
+    }
+
+    /// Re-derives the controller for the active vehicles (keep-slots).
+    fn reconfigure(&mut self, sc: &Scenario, t_s: f64) -> Result<()> {
+        let active = self.active_ids();
+        self.controller = if active.len() == sc.n() {
+            // Everyone flies: exactly the scenario's own transform and shape.
+            sc.formation.clone()
+        } else if active.is_empty() {
+            sc.formation.clone()
+        } else {
+            sc.formation
+                .for_survivors(&sc.slots_m, &active)
+                .context("re-deriving the formation for the survivors")?
+        };
+        let ids: Vec<usize> = active.iter().map(|i| i + 1).collect();
+        tracing::info!(?ids, t_s, "formation reconfigured");
+        event(
+            serde_json::json!({ "kind": "reconfigured", "n_active": ids.len(), "active": ids, "t_s": t_s }),
+        );
+        Ok(())
+    }
+}
+
+/// Reports an event to the launcher, stamped with CLOCK_MONOTONIC (shared by all processes).
+fn event(mut v: serde_json::Value) {
+    if let Some(o) = v.as_object_mut() {
+        o.insert("wall_ns".into(), child::monotonic_ns().into());
+        o.insert("source".into(), "coordinator".into());
+    }
+    child::announce_event(&v.to_string());
+}
+
 /// Runs the coordinator to the end of the scenario (or a stop).
 pub fn run(args: &Args) -> Result<Stats> {
     let sc = Scenario::load(&args.scenario)?;
@@ -100,7 +281,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     };
     let ports =
         CoordinatorPorts::open(&ns, sc.n()).context("opening the coordinator's iceoryx2 ports")?;
-    let mut rows = RowFile::create(&args.rows, &record::formation_header(sc.n()))
+    let mut rows = RowFile::append_to(&args.rows, &record::formation_header(sc.n()))
         .with_context(|| format!("creating {}", args.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
@@ -113,6 +294,14 @@ pub fn run(args: &Args) -> Result<Stats> {
         }
         Err(e) => return Err(e.into()),
     };
+    let period_s = sc.dt_s / args.time_scale;
+    let hang = Duration::from_secs_f64(match (args.hang_deadline_ms, args.timing) {
+        (Some(ms), _) => ms / 1e3,
+        (None, Timing::Lockstep) => 0.25,
+        (None, Timing::Realtime) => (3.0 * period_s).max(0.020),
+    });
+    let mut report_at: Vec<f64> = args.report_at.clone();
+    report_at.sort_by(f64::total_cmp);
     let mut stats = Stats::default();
     let mut c = Coordinator {
         sc: &sc,
@@ -121,6 +310,9 @@ pub fn run(args: &Args) -> Result<Stats> {
         control: &control,
         rows: &mut rows,
         line: String::new(),
+        fleet: Membership::new(&sc, hang, args.incarnation == 0),
+        report_at,
+        period_s,
     };
     match args.timing {
         Timing::Lockstep => c.lockstep(&mut stats)?,
@@ -136,134 +328,241 @@ struct Coordinator<'a> {
     control: &'a Control,
     rows: &'a mut RowFile,
     line: String,
+    fleet: Membership,
+    report_at: Vec<f64>,
+    /// Wall seconds per simulation step.
+    period_s: f64,
 }
 
 impl Coordinator<'_> {
-    /// The coordinator step at tick k from the given states; logs the row and sends commands.
-    fn step(&mut self, k: u64, states: &[VehicleStateMsg], wake: bool) -> Result<()> {
+    /// The coordinator step at tick k from the active vehicles' states; logs the row and sends
+    /// the commands.
+    fn step(&mut self, k: u64, wake: bool) -> Result<()> {
         let t_s = self.sc.time_s(k);
-        let positions: Vec<Vector2<f64>> = states.iter().map(|m| m.state().position_m()).collect();
-        let velocities: Vec<Vector2<f64>> = states
-            .iter()
-            .map(|m| m.state().world_velocity_mps())
-            .collect();
-        let step = self.sc.formation.step(t_s, &positions, &velocities);
-        self.line.clear();
-        record::push_formation_row(&mut self.line, t_s, &step);
-        self.rows
-            .append(&self.line)
-            .context("writing formation rows")?;
+        let active = self.fleet.active_ids();
+        let mut commands: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
+        if !active.is_empty() {
+            let states: Vec<_> = active
+                .iter()
+                .filter_map(|&i| self.fleet.members[i].latest.map(|m| m.state()))
+                .collect();
+            let positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
+            let velocities: Vec<Vector2<f64>> =
+                states.iter().map(|s| s.world_velocity_mps()).collect();
+            let step = self.fleet.controller.step(t_s, &positions, &velocities);
+            self.line.clear();
+            record::push_formation_row(&mut self.line, t_s, &step, self.sc.n());
+            self.rows
+                .append(&self.line)
+                .context("writing formation rows")?;
+            for (&i, u) in active.iter().zip(&step.commands_mps2) {
+                commands[i] = Some(*u);
+            }
+        }
         self.ports
-            .send_commands(k, t_s, self.args.incarnation, &step.commands_mps2, wake)?;
+            .send_commands(k, t_s, self.args.incarnation, &commands, 0, wake)?;
         Ok(())
     }
 
-    /// Blocks until `done(held)` or the deadline, draining states into `held` via `accept`.
-    fn collect<S>(
-        &self,
-        timeout: Duration,
-        held: &mut S,
-        mut accept: impl FnMut(&mut S, &VehicleStateMsg),
-        done: impl Fn(&S) -> bool,
-    ) -> Result<bool> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            self.ports.drain_states(|m| accept(held, m))?;
-            if done(held) {
-                return Ok(true);
+    /// Prints `at T` for every report point reached by tick k; in lockstep waits for `go`.
+    fn report(&mut self, k: u64, pause: bool) {
+        let t_s = self.sc.time_s(k);
+        while self.report_at.first().is_some_and(|&t| t <= t_s + 1e-9) {
+            let t = self.report_at.remove(0);
+            child::announce_at(t);
+            if pause
+                && !self.control.wait_go(Duration::from_secs(5))
+                && !self.control.stop_requested()
+            {
+                tracing::warn!(t, "no go from the launcher; continuing");
             }
-            if self.control.stop_requested() {
-                return Ok(false);
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(false);
-            }
-            self.ports.wait_state(left.min(Duration::from_millis(50)))?;
         }
+    }
+
+    fn sync(&self, k: u64) -> Result<()> {
+        let none = vec![None; self.sc.n()];
+        self.ports.send_commands(
+            k,
+            self.sc.time_s(k),
+            self.args.incarnation,
+            &none,
+            COMMAND_FLAG_SYNC,
+            true,
+        )?;
+        Ok(())
     }
 
     fn lockstep(&mut self, stats: &mut Stats) -> Result<()> {
         let n = self.sc.n();
-        let timeout = Duration::from_secs_f64(self.args.state_timeout_s);
-        let mut held: Vec<Option<VehicleStateMsg>> = vec![None; n];
         let mut hist = histogram().context("creating a latency histogram")?;
         let started = Instant::now();
         let mut last_send = started;
-        for k in 0..=self.sc.steps {
-            held.iter_mut().for_each(|h| *h = None);
-            let complete = self.collect(
-                timeout,
-                &mut (&mut held, &mut stats.discarded_samples),
-                |(held, discarded), m| {
-                    if m.seq == k {
-                        held[m.vehicle_id as usize - 1] = Some(*m);
-                    } else {
-                        **discarded += 1;
+        let mut k: u64 = 0;
+        if self.args.incarnation > 0 {
+            k = self.rendezvous(stats)?;
+        }
+        let mut reported_to = None;
+        while k <= self.sc.steps {
+            let t_s = self.sc.time_s(k);
+            if reported_to != Some(k) {
+                self.report(k, true);
+                reported_to = Some(k);
+            }
+            // Collect the states of tick k from every active vehicle.
+            let mut held = vec![false; n];
+            let collect_started = Instant::now();
+            let mut last_sync = Instant::now();
+            let mut jump_to = None;
+            let mut changed = false;
+            loop {
+                let fleet = &mut self.fleet;
+                let mut discarded = 0;
+                self.ports.drain_states(|m| {
+                    let i = m.vehicle_id as usize - 1;
+                    if m.flags & STATE_FLAG_DONE != 0 {
+                        return;
                     }
-                },
-                |(held, _)| held.iter().all(Option::is_some),
-            )?;
-            if !complete {
+                    fleet.observe(m);
+                    if m.seq == k {
+                        held[i] = true;
+                    } else if m.seq > k && fleet.members[i].active {
+                        // This vehicle went on without us (we were stopped or restarted): follow.
+                        jump_to = Some(jump_to.map_or(m.seq, |j: u64| j.max(m.seq)));
+                    } else {
+                        discarded += 1;
+                    }
+                })?;
+                stats.discarded_samples += discarded;
+                if jump_to.is_some() {
+                    break;
+                }
+                let lost = self.fleet.find_lost(&|i| held[i], Some(collect_started));
+                for (i, why) in lost {
+                    self.fleet.lose(i, why, t_s, stats);
+                    changed = true;
+                }
+                let active = self.fleet.active_ids();
+                if !active.is_empty() && active.iter().all(|&i| held[i]) {
+                    break;
+                }
+                if active.is_empty() && held.iter().any(|h| *h) {
+                    break;
+                }
                 if self.control.stop_requested() {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                let missing: Vec<String> = (1..=n)
-                    .filter(|i| held[i - 1].is_none())
-                    .map(|i| i.to_string())
-                    .collect();
-                bail!(
-                    "tick {k}: no state from vehicle(s) {} within {timeout:?}",
-                    missing.join(", ")
-                );
+                if active.is_empty() && last_sync.elapsed() > Duration::from_millis(100) {
+                    // Nobody left: invite whoever comes back to this tick.
+                    self.sync(k)?;
+                    last_sync = Instant::now();
+                }
+                self.ports.wait_state(Duration::from_millis(1))?;
             }
-            let states: Vec<VehicleStateMsg> = held.iter().flatten().copied().collect();
-            self.step(k, &states, true)?;
+            if let Some(j) = jump_to {
+                k = j;
+                self.sync(k)?;
+                continue;
+            }
+            // Rejoin: an excluded vehicle that sent a fresh state of this very tick.
+            for i in 0..n {
+                if held[i] && !self.fleet.members[i].active && self.fleet.can_rejoin(i) {
+                    self.fleet.rejoin(i, t_s, stats);
+                    changed = true;
+                }
+            }
+            if changed {
+                self.fleet.reconfigure(self.sc, t_s)?;
+            }
+            self.step(k, true)?;
             stats.ticks += 1;
             let now = Instant::now();
-            if k > 0 {
+            if stats.ticks > 1 {
                 let _ = hist.record((now - last_send).as_nanos().max(1) as u64);
             }
             last_send = now;
+            k += 1;
         }
         stats.loop_wall_s = started.elapsed().as_secs_f64();
         stats.tick_us = Percentiles::from_ns(&hist);
-        // Stay until every vehicle has taken its last command (a vanished publisher could take
-        // an unread sample with it).
+        // Stay until every active vehicle has taken its last command (a vanished publisher
+        // could take an unread sample with it).
         let mut done = vec![false; n];
-        let all_done = self.collect(
-            Duration::from_secs(10),
-            &mut done,
-            |done, m| {
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < deadline && !self.control.stop_requested() {
+            self.ports.drain_states(|m| {
                 if m.flags & STATE_FLAG_DONE != 0 {
                     done[m.vehicle_id as usize - 1] = true;
                 }
-            },
-            |done| done.iter().all(|d| *d),
-        )?;
-        if !all_done && !self.control.stop_requested() {
-            tracing::warn!("not every vehicle confirmed its last tick");
+            })?;
+            if self.fleet.active_ids().iter().all(|&i| done[i]) {
+                break;
+            }
+            self.ports.wait_state(Duration::from_millis(5))?;
         }
         Ok(())
     }
 
+    /// A restarted lockstep coordinator: listen to the fleet briefly, then invite everyone to
+    /// a tick ahead of the most advanced vehicle.
+    fn rendezvous(&mut self, stats: &mut Stats) -> Result<u64> {
+        let listen = Duration::from_secs_f64((5.0 * self.period_s).clamp(0.05, 1.0));
+        let until = Instant::now() + listen;
+        let mut max_seq = 0;
+        while Instant::now() < until && !self.control.stop_requested() {
+            let fleet = &mut self.fleet;
+            self.ports.drain_states(|m| {
+                if m.flags & STATE_FLAG_DONE == 0 && fleet.observe(m) {
+                    max_seq = max_seq.max(m.seq);
+                }
+            })?;
+            self.ports.wait_state(Duration::from_millis(2))?;
+        }
+        let t_s = self.sc.time_s(max_seq);
+        for i in 0..self.sc.n() {
+            if self.fleet.can_rejoin(i) {
+                self.fleet.rejoin(i, t_s, stats);
+            }
+        }
+        self.fleet.reconfigure(self.sc, t_s)?;
+        let k = max_seq + 5;
+        self.sync(k)?;
+        Ok(k)
+    }
+
     fn realtime(&mut self, stats: &mut Stats, t0_ns: u64) -> Result<()> {
-        let n = self.sc.n();
-        let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
+        let period_ns = self.period_s * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
-        let mut latest: Vec<Option<VehicleStateMsg>> = vec![None; n];
         let mut hist = histogram().context("creating a latency histogram")?;
         let started = Instant::now();
-        // The coordinator ticks half a period after the vehicles: the states of tick k are
-        // then in, and command k reaches every vehicle before its tick k + 1, so each vehicle
-        // step sees exactly one fresh command (a fixed one-step delay, no staircase for the
-        // heading observer to differentiate).
-        child::prepare_periodic();
-        for k in 0..=self.sc.steps {
+        // A restarted coordinator joins the schedule where the clock is.
+        let first =
+            ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64;
+        let first = if self.args.incarnation == 0 { 0 } else { first };
+        for k in first..=self.sc.steps {
+            // Half a period after the vehicles: the states of tick k are in, and command k
+            // reaches every vehicle before its tick k + 1 (one fresh command per step).
             let due = t0_ns + ((k as f64 + 0.5) * period_ns) as u64;
-            if child::monotonic_ns() < due {
-                child::sleep_until_ns(due);
+            let t_s = self.sc.time_s(k);
+            let mut changed = false;
+            // Sleep until due, waking at once if a vehicle process dies.
+            loop {
+                let watched: Vec<(usize, &Pidfd)> = self
+                    .fleet
+                    .members
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, m)| m.active)
+                    .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
+                    .collect();
+                let exited = child::wait_exits(&watched, Some(due));
+                if exited.is_empty() {
+                    break;
+                }
+                for i in exited {
+                    self.fleet.lose(i, Lost::Exited, t_s, stats);
+                    changed = true;
+                }
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
@@ -275,28 +574,50 @@ impl Coordinator<'_> {
                 stats.stopped_early = true;
                 return Ok(());
             }
+            let fleet = &mut self.fleet;
             let mut discarded = 0;
+            let mut fresh_from = vec![false; self.sc.n()];
             self.ports.drain_states(|m| {
-                let slot = &mut latest[m.vehicle_id as usize - 1];
-                if slot.is_none_or(|h| m.seq > h.seq || m.incarnation != h.incarnation) {
-                    *slot = Some(*m);
+                if m.flags & STATE_FLAG_DONE != 0 {
+                    return;
+                }
+                if fleet.observe(m) {
+                    fresh_from[m.vehicle_id as usize - 1] = true;
                 } else {
                     discarded += 1;
                 }
             })?;
             stats.discarded_samples += discarded;
-            if latest.iter().any(Option::is_none) {
-                stats.ticks_waiting_for_vehicles += 1;
-                continue;
+            for (i, why) in self.fleet.find_lost(&|_| false, None) {
+                self.fleet.lose(i, why, t_s, stats);
+                changed = true;
             }
-            let t_s = self.sc.time_s(k);
-            let states: Vec<VehicleStateMsg> = latest.iter().flatten().copied().collect();
-            stats.stale_states += states
+            for (i, fresh) in fresh_from.iter().enumerate() {
+                if *fresh && !self.fleet.members[i].active && self.fleet.can_rejoin(i) {
+                    self.fleet.rejoin(i, t_s, stats);
+                    changed = true;
+                }
+            }
+            if changed {
+                self.fleet.reconfigure(self.sc, t_s)?;
+            }
+            let active = self.fleet.active_ids();
+            stats.stale_states += active
                 .iter()
-                .filter(|m| t_s - m.t_s > stale_after_s)
+                .filter(|&&i| {
+                    self.fleet.members[i]
+                        .latest
+                        .is_some_and(|m| t_s - m.t_s > stale_after_s)
+                })
                 .count() as u64;
-            self.step(k, &states, false)?;
-            stats.ticks += 1;
+            if active
+                .iter()
+                .all(|&i| self.fleet.members[i].latest.is_some())
+            {
+                self.step(k, false)?;
+                stats.ticks += 1;
+            }
+            self.report(k, false);
         }
         stats.loop_wall_s = started.elapsed().as_secs_f64();
         stats.tick_us = Percentiles::from_ns(&hist);

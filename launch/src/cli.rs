@@ -9,7 +9,7 @@ use std::path::PathBuf;
 #[command(
     name = "shoal",
     version,
-    after_help = "Examples:\n  shoal run scenarios/triangle.toml --out out/triangle\n  shoal run scenarios/hexagon.toml --out out/hex-rt --mode realtime --time-scale 20\n  shoal run scenarios/hexagon.toml --out out/hex --mode in-process --force\n  shoal check scenarios/hexagon.toml\n  shoal plot out/triangle"
+    after_help = "Examples:\n  shoal run scenarios/triangle.toml --out out/triangle\n  shoal run scenarios/hexagon.toml --out out/hex-rt --mode realtime --time-scale 20\n  shoal run scenarios/hexagon.toml --out out/hex-fault --fault kill:3@60 --fault restart:3@90\n  shoal run scenarios/hexagon.toml --out out/hex --mode in-process --force\n  shoal check scenarios/hexagon.toml\n  shoal plot out/triangle"
 )]
 pub struct Cli {
     /// Log format on stderr (filter with RUST_LOG, e.g. RUST_LOG=shoal=debug).
@@ -62,6 +62,31 @@ pub enum Command {
         /// Realtime mode: simulated seconds per wall second (1 = real time).
         #[arg(long, default_value_t = 1.0)]
         time_scale: f64,
+        /// Inject a fault (repeatable), in simulation time: kill:ID@T (SIGKILL), stop:ID@T1-T2
+        /// (SIGSTOP, then SIGCONT), restart:ID@T; ID is a vehicle id or `coordinator`.
+        /// Adds to the scenario's `faults` list.
+        #[arg(long = "fault", value_name = "SPEC")]
+        faults: Vec<String>,
+        /// Restart policy for vehicle processes.
+        #[arg(long, value_enum, default_value_t = crate::supervise::RestartPolicy::Never)]
+        restart_vehicles: crate::supervise::RestartPolicy,
+        /// Restart policy for the coordinator process.
+        #[arg(long, value_enum, default_value_t = crate::supervise::RestartPolicy::Never)]
+        restart_coordinator: crate::supervise::RestartPolicy,
+        /// With on-failure: restarts allowed per process.
+        #[arg(long, default_value_t = 3)]
+        max_restarts: u32,
+        /// With on-failure: first backoff before a restart, ms (doubled each time).
+        #[arg(long, default_value_t = 100)]
+        restart_backoff_ms: u64,
+        /// The coordinator declares a silent vehicle lost after this long (wall ms). Default:
+        /// realtime 3 control periods at the time scale (>= 20 ms); lockstep 250.
+        #[arg(long)]
+        hang_deadline_ms: Option<f64>,
+        /// A vehicle enters safe mode when the coordinator is silent this long (wall ms).
+        /// Default: realtime 3 control periods (>= 20 ms); lockstep 750.
+        #[arg(long)]
+        coordinator_deadline_ms: Option<f64>,
         /// CPU placement of the processes.
         #[arg(long, value_enum, default_value_t = crate::supervise::Pin::None)]
         pin: crate::supervise::Pin,

@@ -41,28 +41,50 @@ pub fn exit_code_for(e: &anyhow::Error) -> u8 {
 
 /// Runs a parsed command line.
 pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
+    let json_logs = cli.log_format == cli::LogFormat::Json;
     match cli.command {
         cli::Command::Run {
             scenario,
             out,
             mode,
             time_scale,
+            faults,
+            restart_vehicles,
+            restart_coordinator,
+            max_restarts,
+            restart_backoff_ms,
+            hang_deadline_ms,
+            coordinator_deadline_ms,
             pin,
             bin_dir,
             force,
             quiet,
             no_plots,
-        } => run::run(&run::RunOptions {
-            scenario,
-            out,
-            mode,
-            time_scale,
-            pin,
-            bin_dir,
-            force,
-            quiet,
-            plots: !no_plots,
-        }),
+        } => {
+            let restart = |policy| supervise::Restart {
+                policy,
+                max: max_restarts,
+                backoff: std::time::Duration::from_millis(restart_backoff_ms),
+            };
+            run::run(&run::RunOptions {
+                scenario,
+                out,
+                mode,
+                time_scale,
+                pin,
+                bin_dir,
+                faults: Vec::new(),
+                fault_specs: faults,
+                restart_vehicles: restart(restart_vehicles),
+                restart_coordinator: restart(restart_coordinator),
+                hang_deadline_ms,
+                coordinator_deadline_ms,
+                log_json: json_logs,
+                force,
+                quiet,
+                plots: !no_plots,
+            })
+        }
         cli::Command::Check { scenario } => check::check(&scenario),
         cli::Command::Bench(args) => bench::bench_main(&args),
         cli::Command::BenchChild(args) => bench::child_main(&args),

@@ -29,6 +29,20 @@ pub struct RunOptions {
     pub pin: crate::supervise::Pin,
     /// Where the child binaries are (default: next to shoal).
     pub bin_dir: Option<PathBuf>,
+    /// Faults to inject (scenario and command line), in time order.
+    pub faults: Vec<shoal_shared::faults::Fault>,
+    /// Fault specifications from the command line (parsed against the scenario in `run`).
+    pub fault_specs: Vec<String>,
+    /// Vehicles' restart settings.
+    pub restart_vehicles: crate::supervise::Restart,
+    /// The coordinator's restart settings.
+    pub restart_coordinator: crate::supervise::Restart,
+    /// Coordinator: a vehicle silent this long (ms) is lost.
+    pub hang_deadline_ms: Option<f64>,
+    /// Vehicles: a coordinator silent this long (ms) is lost.
+    pub coordinator_deadline_ms: Option<f64>,
+    /// Children log JSON.
+    pub log_json: bool,
     /// Overwrite a non-empty results directory.
     pub force: bool,
     /// No progress bar, no summary table.
@@ -117,6 +131,22 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         ))
         .into());
     }
+    let mut opts = opts.clone();
+    opts.faults = sc.faults.clone();
+    for spec in &opts.fault_specs {
+        opts.faults.extend(
+            shoal_shared::faults::parse(spec, sc.n(), sc.duration_s)
+                .map_err(|e| BadInput(format!("--fault: {e}")))?,
+        );
+    }
+    opts.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    if !opts.faults.is_empty() && opts.mode == Mode::InProcess {
+        return Err(BadInput(
+            "faults need separate processes: use --mode lockstep or --mode realtime".into(),
+        )
+        .into());
+    }
+    let opts = &opts;
     let out_path = opts
         .out
         .clone()
@@ -129,6 +159,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             outcome: run_in_process(&sc, &out, &progress),
             processes: Vec::new(),
             children_cpu_s: None,
+            events: Vec::new(),
         },
         Mode::Lockstep | Mode::Realtime => run_multi(&sc, &out, opts, &progress)?,
     };
@@ -182,6 +213,7 @@ struct MultiEnd {
     outcome: Result<()>,
     processes: Vec<serde_json::Value>,
     children_cpu_s: Option<f64>,
+    events: Vec<serde_json::Value>,
 }
 
 /// Lockstep or realtime: N vehicle processes and a coordinator. Errors before the start (a
@@ -193,7 +225,7 @@ fn run_multi(
     opts: &RunOptions,
     progress: &Progress,
 ) -> Result<MultiEnd> {
-    use crate::supervise::{self, ChildSpec, Fleet, Outcome, Role};
+    use crate::supervise::{self, ChildSpec, EventLog, Fleet, Outcome, Plan, Role};
     supervise::install_signal_handlers();
     let timing = if opts.mode == Mode::Realtime {
         "realtime"
@@ -214,8 +246,21 @@ fn run_multi(
     let cpu_before = supervise::children_cpu_s();
     let mut fleet = Fleet::new()?;
     let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
-    let common = |rows: &std::path::Path| {
-        vec![
+    let vehicle_part = |id: u32| parts.join(format!("vehicle-{id}.csv"));
+    let formation_part = |inc: u32| parts.join(format!("formation-{inc}.csv"));
+    let log_name = |base: String, inc: u32| {
+        if inc == 0 {
+            logs.join(format!("{base}.log"))
+        } else {
+            logs.join(format!("{base}-{inc}.log"))
+        }
+    };
+    let make_spec = |role: Role, incarnation: u32, report_at: &[f64]| -> ChildSpec {
+        let rows = match role {
+            Role::Coordinator => formation_part(incarnation),
+            Role::Vehicle(id) => vehicle_part(id),
+        };
+        let mut args = vec![
             "--scenario".to_owned(),
             scenario_copy.clone(),
             "--prefix".into(),
@@ -228,47 +273,97 @@ fn run_multi(
             timing.into(),
             "--time-scale".into(),
             opts.time_scale.to_string(),
-        ]
-    };
-    let formation_part = parts.join("formation.csv");
-    let mut specs = vec![ChildSpec {
-        role: Role::Coordinator,
-        program: coordinator_bin,
-        args: common(&formation_part),
-        log: logs.join("coordinator.log"),
-        cpu: opts.pin.cpu_for(0),
-    }];
-    let vehicle_parts: Vec<PathBuf> = sc
-        .vehicles
-        .iter()
-        .map(|v| parts.join(format!("vehicle-{}.csv", v.vehicle_id)))
-        .collect();
-    for (v, part) in sc.vehicles.iter().zip(&vehicle_parts) {
-        let mut args = common(part);
-        args.extend(["--id".to_owned(), v.vehicle_id.to_string()]);
-        specs.push(ChildSpec {
-            role: Role::Vehicle(v.vehicle_id),
-            program: vehicle_bin.clone(),
+            "--incarnation".into(),
+            incarnation.to_string(),
+        ];
+        if opts.log_json {
+            args.push("--log-json".into());
+        }
+        let (program, log, cpu) = match role {
+            Role::Coordinator => {
+                if let Some(ms) = opts.hang_deadline_ms {
+                    args.extend(["--hang-deadline-ms".into(), ms.to_string()]);
+                }
+                if !report_at.is_empty() {
+                    let times: Vec<String> = report_at.iter().map(f64::to_string).collect();
+                    args.extend(["--report-at".into(), times.join(",")]);
+                }
+                (
+                    coordinator_bin.clone(),
+                    log_name("coordinator".into(), incarnation),
+                    opts.pin.cpu_for(0),
+                )
+            }
+            Role::Vehicle(id) => {
+                args.extend(["--id".into(), id.to_string()]);
+                if let Some(ms) = opts.coordinator_deadline_ms {
+                    args.extend(["--coordinator-deadline-ms".into(), ms.to_string()]);
+                }
+                (
+                    vehicle_bin.clone(),
+                    log_name(format!("vehicle-{id}"), incarnation),
+                    opts.pin.cpu_for(id as usize),
+                )
+            }
+        };
+        ChildSpec {
+            role,
+            program,
             args,
-            log: logs.join(format!("vehicle-{}.log", v.vehicle_id)),
-            cpu: opts.pin.cpu_for(v.vehicle_id as usize),
-        });
-    }
-    for spec in specs {
-        fleet.spawn(spec)?;
+            log,
+            cpu,
+        }
+    };
+    let fault_times: Vec<f64> = opts.faults.iter().map(|f| f.t_s).collect();
+    fleet.spawn(make_spec(Role::Coordinator, 0, &fault_times))?;
+    for v in &sc.vehicles {
+        fleet.spawn(make_spec(Role::Vehicle(v.vehicle_id), 0, &[]))?;
     }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
     fleet.wait_ready(connect_deadline)?;
     let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000;
     fleet.broadcast(&format!("start {t0_ns}"));
-    let outcome = fleet.supervise(|| progress.follow_rows_file(&formation_part));
+    let mut log = EventLog::new(t0_ns);
+    let mut plan = Plan::new(
+        opts.faults.clone(),
+        opts.restart_vehicles,
+        opts.restart_coordinator,
+        Box::new(make_spec),
+    );
+    let follow = formation_part(0);
+    let outcome = fleet.supervise(&mut plan, &mut log, || progress.follow_rows_file(&follow));
     let processes = fleet
         .procs
         .iter()
         .map(|p| serde_json::json!({ "process": p.spec.role.to_string(), "pid": p.pid, "stats": p.stats }))
         .collect();
+    // The coordinator's last incarnation decides whether the run completed.
+    let coordinator_failed = fleet
+        .procs
+        .iter()
+        .rev()
+        .find(|p| p.spec.role == Role::Coordinator)
+        .filter(|p| !p.exit.is_some_and(|s| s.success()))
+        .map(|p| {
+            format!(
+                "the coordinator did not finish ({}): {}",
+                crate::supervise::describe_status(p.exit),
+                supervise::last_line(&p.spec.log)
+            )
+        });
+    drop(plan);
     drop(fleet);
     let children_cpu_s = Some(supervise::children_cpu_s() - cpu_before);
+    let vehicle_parts: Vec<PathBuf> = sc
+        .vehicles
+        .iter()
+        .map(|v| vehicle_part(v.vehicle_id))
+        .collect();
+    let mut formation_parts: Vec<PathBuf> = (0..)
+        .map(formation_part)
+        .take_while(|p| p.exists())
+        .collect();
+    formation_parts.truncate(1000);
     crate::merge::merge_trajectory(
         out,
         "trajectory.csv",
@@ -279,18 +374,25 @@ fn run_multi(
         out,
         "formation.csv",
         &shoal_shared::record::formation_header(sc.n()),
-        &[&formation_part],
+        &formation_parts,
     )?;
+    let mut jsonl = String::new();
+    for e in &log.entries {
+        jsonl.push_str(&e.to_string());
+        jsonl.push('\n');
+    }
+    out.write("events.jsonl", jsonl.as_bytes())?;
     std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
-    let outcome = match outcome {
-        Outcome::Completed => Ok(()),
-        Outcome::Failed(msg) => Err(anyhow::anyhow!(msg)),
-        Outcome::Interrupted => Err(crate::Interrupted.into()),
+    let outcome = match (outcome, coordinator_failed) {
+        (Outcome::Interrupted, _) => Err(crate::Interrupted.into()),
+        (Outcome::Failed(msg), _) | (Outcome::Completed, Some(msg)) => Err(anyhow::anyhow!(msg)),
+        (Outcome::Completed, None) => Ok(()),
     };
     Ok(MultiEnd {
         outcome,
         processes,
         children_cpu_s,
+        events: log.entries,
     })
 }
 
@@ -337,7 +439,7 @@ fn write_summary(
             max_yaw_moment_nm: sc.config.vehicle_model.max_yaw_moment_nm,
         },
         vehicles,
-        events: Vec::new(),
+        events: end.events.clone(),
         time_scale: (mode == Mode::Realtime).then_some(opts.time_scale),
         processes: end.processes.clone(),
         children_cpu_s: end.children_cpu_s,

@@ -118,8 +118,9 @@ pub fn vehicles_from_csv(
 /// Reads `formation.csv`.
 pub fn formation_from_csv(path: &Path, n: usize) -> Result<FormationSummary> {
     let header = shoal_shared::record::formation_header(n);
-    let cols = header.trim_end().split(',').count();
-    let (shape_col, center_col) = (cols - 2, cols - 1);
+    let names: Vec<&str> = header.trim_end().split(',').collect();
+    let col = |name: &str| names.iter().position(|c| *c == name).unwrap_or(0);
+    let (shape_col, center_col) = (col("shape_error"), col("center_error"));
     let mut rows: Vec<(f64, f64, f64)> = Vec::new();
     for_each_row(path, &header, |line_no, f| {
         rows.push((

@@ -79,7 +79,7 @@ enum Event {
     Line(usize, String),
     /// The child's stdout closed (every line it printed has been delivered).
     Eof(usize),
-    Exited(usize, std::io::Result<ExitStatus>),
+    Exited(usize, std::io::Result<ExitStatus>, u64),
 }
 
 /// One supervised child.
@@ -97,6 +97,12 @@ pub struct Proc {
     pub stats: Option<serde_json::Value>,
     /// Its stdout has closed.
     stdout_closed: bool,
+    /// It was sent `start`.
+    started: bool,
+    /// CLOCK_MONOTONIC when it was reaped, ns.
+    exit_ns: u64,
+    /// Lines it printed that the supervisor acts on (`at T`, `event {json}`).
+    inbox: Vec<String>,
 }
 
 /// A set of running children and the run's namespace. Dropping it kills and reaps whatever is
@@ -109,6 +115,8 @@ pub struct Fleet {
     tx: Sender<Event>,
     /// The run's iceoryx2 namespace.
     pub ns: IpcNamespace,
+    /// The `start` line, for children started later (restarts).
+    t0_line: Option<String>,
 }
 
 impl Fleet {
@@ -122,6 +130,7 @@ impl Fleet {
             events,
             tx,
             ns,
+            t0_line: None,
         })
     }
 
@@ -168,7 +177,11 @@ impl Fleet {
         let tx = self.tx.clone();
         std::thread::spawn(move || {
             let status = child.wait();
-            let _ = tx.send(Event::Exited(idx, status));
+            let _ = tx.send(Event::Exited(
+                idx,
+                status,
+                shoal_shared::child::monotonic_ns(),
+            ));
         });
         self.procs.push(Proc {
             spec,
@@ -178,6 +191,9 @@ impl Fleet {
             exit: None,
             stats: None,
             stdout_closed: false,
+            started: false,
+            exit_ns: 0,
+            inbox: Vec::new(),
         });
         Ok(idx)
     }
@@ -190,13 +206,16 @@ impl Fleet {
                     p.ready = true;
                 } else if let Some(json) = line.strip_prefix("stats ") {
                     p.stats = serde_json::from_str(json).ok();
+                } else if line.starts_with("at ") || line.starts_with("event ") {
+                    p.inbox.push(line);
                 } else {
                     tracing::debug!(child = %p.spec.role, line, "child said");
                 }
             }
             Event::Eof(i) => self.procs[i].stdout_closed = true,
-            Event::Exited(i, status) => {
+            Event::Exited(i, status, ns) => {
                 let p = &mut self.procs[i];
+                p.exit_ns = ns;
                 p.exit =
                     Some(status.unwrap_or_else(|_| {
                         std::os::unix::process::ExitStatusExt::from_raw(255 << 8)
@@ -251,6 +270,12 @@ impl Fleet {
 
     /// Sends a control line to every running child.
     pub fn broadcast(&mut self, line: &str) {
+        if let Some(t0) = line.strip_prefix("start ") {
+            for p in self.procs.iter_mut() {
+                p.started = true;
+            }
+            self.t0_line = Some(format!("start {t0}"));
+        }
         for p in self.procs.iter_mut().filter(|p| p.exit.is_none()) {
             if let Some(stdin) = p.stdin.as_mut() {
                 if writeln!(stdin, "{line}")
@@ -277,33 +302,95 @@ impl Fleet {
             .all(|p| p.exit.is_some() && p.stdout_closed)
     }
 
-    /// Supervises until every child exits. `on_tick` runs between events (progress). A child
-    /// failing, or a signal to `shoal`, stops the others; a second signal kills at once.
-    pub fn supervise(&mut self, mut on_tick: impl FnMut()) -> Outcome {
+    /// Supervises until every child exits and no restart is pending. Faults are injected when
+    /// the coordinator reports their simulated time; children that die are restarted as the
+    /// policy says; every fault, detection, reconfiguration, rejoin, restart and safe-mode
+    /// change is recorded in `log`. A signal to `shoal` stops everything (one cooperative path:
+    /// `stop`, then SIGTERM, then SIGKILL); a second signal kills at once.
+    pub fn supervise(
+        &mut self,
+        plan: &mut Plan,
+        log: &mut EventLog,
+        mut on_tick: impl FnMut(),
+    ) -> Outcome {
         let mut outcome = Outcome::Completed;
         let mut stopping: Option<(Instant, u8)> = None;
         let mut last_tick = Instant::now();
-        while !self.all_exited() {
-            self.pump(Duration::from_millis(50));
+        let mut seen_exit = vec![false; self.procs.len()];
+        loop {
+            let restarts_pending = stopping.is_none() && !plan.pending.is_empty();
+            if self.all_exited() && !restarts_pending {
+                break;
+            }
+            self.pump(Duration::from_millis(20));
+            while let Ok(ev) = self.events.try_recv() {
+                self.handle(ev);
+            }
             if last_tick.elapsed() > Duration::from_millis(200) {
                 on_tick();
                 last_tick = Instant::now();
             }
-            if outcome == Outcome::Completed {
-                if let Some(p) = self
-                    .procs
-                    .iter()
-                    .find(|p| p.exit.is_some_and(|s| !s.success()))
-                {
-                    outcome = Outcome::Failed(format!(
-                        "{} failed ({}): {}",
-                        p.spec.role,
-                        describe(p.exit),
-                        last_line(&p.spec.log)
-                    ));
-                } else if signals_received() > 0 {
-                    outcome = Outcome::Interrupted;
+            // Late starters (restarted children) get the run's start line once connected.
+            if let Some(start) = self.t0_line.clone() {
+                let late: Vec<usize> = (0..self.procs.len())
+                    .filter(|&i| self.procs[i].ready && !self.procs[i].started)
+                    .collect();
+                for i in late {
+                    self.procs[i].started = true;
+                    self.send(i, &start);
                 }
+            }
+            // What the children said.
+            for i in 0..self.procs.len() {
+                let lines = std::mem::take(&mut self.procs[i].inbox);
+                for line in lines {
+                    if let Some(t) = line
+                        .strip_prefix("at ")
+                        .and_then(|t| t.trim().parse::<f64>().ok())
+                    {
+                        log.t_sim_s = log.t_sim_s.max(t);
+                        if stopping.is_none() {
+                            self.inject_due(t, plan, log);
+                        }
+                        self.send(i, "go");
+                    } else if let Some(json) = line.strip_prefix("event ") {
+                        if let Ok(v) = serde_json::from_str::<serde_json::Value>(json) {
+                            log.record_child(v, &self.procs[i].spec.role);
+                        }
+                    }
+                }
+            }
+            // Exits: recorded, and restarted as the policy says.
+            seen_exit.resize(self.procs.len(), false);
+            for i in 0..self.procs.len() {
+                if seen_exit[i] || self.procs[i].exit.is_none() {
+                    continue;
+                }
+                seen_exit[i] = true;
+                let p = &self.procs[i];
+                let failed = !p.exit.is_some_and(|s| s.success());
+                if !failed {
+                    continue;
+                }
+                log.record_at(
+                    "process_exited",
+                    Some(&p.spec.role),
+                    serde_json::json!({ "status": describe(p.exit), "pid": p.pid }),
+                    p.exit_ns,
+                );
+                if failed && stopping.is_none() {
+                    plan.on_failure(p.spec.role, log);
+                }
+            }
+            // Restarts that are due.
+            if stopping.is_none() {
+                let due: Vec<Role> = plan.take_due();
+                for role in due {
+                    self.restart(role, plan, log);
+                }
+            }
+            if outcome == Outcome::Completed && signals_received() > 0 {
+                outcome = Outcome::Interrupted;
             }
             let sigs = signals_received();
             if sigs >= 2 {
@@ -312,6 +399,8 @@ impl Fleet {
             }
             if outcome != Outcome::Completed && stopping.is_none() {
                 tracing::info!("stopping every process ({})", outcome.describe());
+                // A stopped (SIGSTOP) child cannot read its `stop` line.
+                self.kill_all(libc::SIGCONT);
                 self.broadcast("stop");
                 stopping = Some((Instant::now(), 0));
             }
@@ -326,6 +415,61 @@ impl Fleet {
             }
         }
         outcome
+    }
+
+    /// The running process of a role, if any.
+    pub fn current(&self, role: Role) -> Option<usize> {
+        (0..self.procs.len())
+            .rev()
+            .find(|&i| self.procs[i].spec.role == role && self.procs[i].exit.is_none())
+    }
+
+    fn inject_due(&mut self, t: f64, plan: &mut Plan, log: &mut EventLog) {
+        use shoal_shared::faults::{Action, Target};
+        while plan.faults.first().is_some_and(|f| f.t_s <= t + 1e-9) {
+            let f = plan.faults.remove(0);
+            let role = match f.target {
+                Target::Coordinator => Role::Coordinator,
+                Target::Vehicle(id) => Role::Vehicle(id),
+            };
+            let (what, sig) = match f.action {
+                Action::Kill => ("kill", Some(libc::SIGKILL)),
+                Action::Stop => ("stop", Some(libc::SIGSTOP)),
+                Action::Continue => ("continue", Some(libc::SIGCONT)),
+                Action::Restart => ("restart", None),
+            };
+            log.t_sim_s = log.t_sim_s.max(f.t_s);
+            match (sig, self.current(role)) {
+                (Some(sig), Some(i)) => {
+                    log.record("fault_injected", Some(&role), serde_json::json!({ "action": what, "t_s": f.t_s, "pid": self.procs[i].pid }));
+                    self.kill(i, sig);
+                }
+                (None, None) => {
+                    log.record("fault_injected", Some(&role), serde_json::json!({ "action": what, "t_s": f.t_s }));
+                    self.restart(role, plan, log);
+                }
+                (None, Some(_)) => log.record("fault_skipped", Some(&role), serde_json::json!({ "action": what, "t_s": f.t_s, "detail": "already running" })),
+                (Some(_), None) => log.record("fault_skipped", Some(&role), serde_json::json!({ "action": what, "t_s": f.t_s, "detail": "not running" })),
+            }
+        }
+    }
+
+    fn restart(&mut self, role: Role, plan: &mut Plan, log: &mut EventLog) {
+        let incarnation = plan.next_incarnation(role);
+        let remaining: Vec<f64> = plan.faults.iter().map(|f| f.t_s).collect();
+        let spec = (plan.make_spec)(role, incarnation, &remaining);
+        match self.spawn(spec) {
+            Ok(i) => log.record(
+                "restarted",
+                Some(&role),
+                serde_json::json!({ "incarnation": incarnation, "pid": self.procs[i].pid }),
+            ),
+            Err(e) => log.record(
+                "restart_failed",
+                Some(&role),
+                serde_json::json!({ "detail": format!("{e:#}") }),
+            ),
+        }
     }
 
     /// Sends `sig` to every child not yet reaped.
@@ -385,6 +529,11 @@ impl Outcome {
             Outcome::Interrupted => "interrupted".into(),
         }
     }
+}
+
+/// A child's exit status in words.
+pub fn describe_status(s: Option<ExitStatus>) -> String {
+    describe(s)
 }
 
 fn describe(s: Option<ExitStatus>) -> String {
@@ -465,4 +614,223 @@ pub fn children_cpu_s() -> f64 {
     }
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
     tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+/// When to restart a role's process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Never.
+    Never,
+    /// When it exits unsuccessfully (crash, signal), up to `--max-restarts` times with
+    /// exponential backoff.
+    OnFailure,
+}
+
+/// Restart settings of one role.
+#[derive(Debug, Clone, Copy)]
+pub struct Restart {
+    /// The policy.
+    pub policy: RestartPolicy,
+    /// At most this many restarts per process (vehicle id, or the coordinator).
+    pub max: u32,
+    /// First backoff; doubled at each restart of the same process.
+    pub backoff: Duration,
+}
+
+/// Faults still to inject, restart policies, and how to build a child of a role.
+pub struct Plan<'a> {
+    /// Faults, in time order.
+    pub faults: Vec<shoal_shared::faults::Fault>,
+    /// Vehicles' restart settings.
+    pub vehicles: Restart,
+    /// The coordinator's restart settings.
+    pub coordinator: Restart,
+    /// Builds the spec of a role's process: (role, incarnation, remaining fault times).
+    pub make_spec: Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>,
+    incarnations: std::collections::HashMap<String, u32>,
+    restarts: std::collections::HashMap<String, u32>,
+    pending: Vec<(Instant, Role)>,
+}
+
+impl<'a> Plan<'a> {
+    /// A plan.
+    pub fn new(
+        faults: Vec<shoal_shared::faults::Fault>,
+        vehicles: Restart,
+        coordinator: Restart,
+        make_spec: Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>,
+    ) -> Self {
+        Self {
+            faults,
+            vehicles,
+            coordinator,
+            make_spec,
+            incarnations: Default::default(),
+            restarts: Default::default(),
+            pending: Vec::new(),
+        }
+    }
+
+    fn next_incarnation(&mut self, role: Role) -> u32 {
+        let n = self.incarnations.entry(role.to_string()).or_insert(0);
+        *n += 1;
+        *n
+    }
+
+    fn on_failure(&mut self, role: Role, log: &mut EventLog) {
+        let r = if role == Role::Coordinator {
+            self.coordinator
+        } else {
+            self.vehicles
+        };
+        if r.policy == RestartPolicy::Never || self.pending.iter().any(|(_, p)| *p == role) {
+            return;
+        }
+        let done = self.restarts.entry(role.to_string()).or_insert(0);
+        if *done >= r.max {
+            log.record(
+                "restart_limit",
+                Some(&role),
+                serde_json::json!({ "restarts": *done }),
+            );
+            return;
+        }
+        let backoff = r.backoff * 2u32.saturating_pow(*done);
+        *done += 1;
+        self.pending.push((Instant::now() + backoff, role));
+    }
+
+    fn take_due(&mut self) -> Vec<Role> {
+        let now = Instant::now();
+        let (due, later): (Vec<_>, Vec<_>) = self.pending.drain(..).partition(|(t, _)| *t <= now);
+        self.pending = later;
+        due.into_iter().map(|(_, r)| r).collect()
+    }
+}
+
+/// The run's event log (`events.jsonl`): every entry has `kind`, `t_sim_s`, `wall_s` (since the
+/// start of the run), and where it applies `process`/`vehicle_id`; detections carry
+/// `detection_latency_ms` from the matching injection (or the exit the launcher saw, for a
+/// process killed from outside).
+pub struct EventLog {
+    /// Entries in order.
+    pub entries: Vec<serde_json::Value>,
+    /// CLOCK_MONOTONIC of the run's start, ns.
+    pub t0_ns: u64,
+    /// Latest simulated time known to the launcher, s.
+    pub t_sim_s: f64,
+    /// Per process: wall_ns of the last fault injected or exit seen (for latencies).
+    last_fault_ns: std::collections::HashMap<String, u64>,
+}
+
+impl EventLog {
+    /// An empty log for a run started at `t0_ns`.
+    pub fn new(t0_ns: u64) -> Self {
+        Self {
+            entries: Vec::new(),
+            t0_ns,
+            t_sim_s: 0.0,
+            last_fault_ns: Default::default(),
+        }
+    }
+
+    fn push(&mut self, mut v: serde_json::Value, wall_ns: u64) {
+        if let Some(o) = v.as_object_mut() {
+            o.insert(
+                "wall_s".into(),
+                ((wall_ns.saturating_sub(self.t0_ns)) as f64 / 1e9).into(),
+            );
+            if !o.contains_key("t_sim_s") {
+                let t = o
+                    .get("t_s")
+                    .and_then(serde_json::Value::as_f64)
+                    .unwrap_or(self.t_sim_s);
+                o.insert("t_sim_s".into(), t.into());
+            }
+        }
+        tracing::debug!(event = %v, "event");
+        self.entries.push(v);
+    }
+
+    /// Records a launcher-side event happening now.
+    pub fn record(&mut self, kind: &str, role: Option<&Role>, detail: serde_json::Value) {
+        self.record_at(kind, role, detail, shoal_shared::child::monotonic_ns());
+    }
+
+    /// Records a launcher-side event that happened at CLOCK_MONOTONIC `now` ns.
+    pub fn record_at(
+        &mut self,
+        kind: &str,
+        role: Option<&Role>,
+        detail: serde_json::Value,
+        now: u64,
+    ) {
+        let mut v = serde_json::json!({ "kind": kind, "source": "launcher" });
+        if let (Some(o), Some(d)) = (v.as_object_mut(), detail.as_object()) {
+            o.extend(d.clone());
+        }
+        if let Some(r) = role {
+            if let Some(o) = v.as_object_mut() {
+                o.insert("process".into(), r.to_string().into());
+                if let Role::Vehicle(id) = r {
+                    o.insert("vehicle_id".into(), (*id).into());
+                }
+            }
+            let first_fault = match kind {
+                "fault_injected" => true,
+                // A death from outside (kill -9 by a user): the exit is the fault.
+                "process_exited" => !self.last_fault_ns.contains_key(&r.to_string()),
+                _ => false,
+            };
+            if first_fault {
+                self.last_fault_ns.insert(r.to_string(), now);
+            }
+        }
+        self.push(v, now);
+    }
+
+    /// Records an event a child reported (it carries its own `wall_ns`).
+    pub fn record_child(&mut self, mut v: serde_json::Value, from: &Role) {
+        let wall_ns = v
+            .get("wall_ns")
+            .and_then(serde_json::Value::as_u64)
+            .unwrap_or_else(shoal_shared::child::monotonic_ns);
+        let kind = v
+            .get("kind")
+            .and_then(serde_json::Value::as_str)
+            .unwrap_or("")
+            .to_owned();
+        let subject = match (
+            kind.as_str(),
+            v.get("vehicle_id").and_then(serde_json::Value::as_u64),
+        ) {
+            ("safe_mode", _) => Some(Role::Coordinator.to_string()),
+            (_, Some(id)) => Some(Role::Vehicle(id as u32).to_string()),
+            _ => None,
+        };
+        let on = v
+            .get("on")
+            .and_then(serde_json::Value::as_bool)
+            .unwrap_or(true);
+        if let (Some(o), Some(subject)) = (v.as_object_mut(), subject) {
+            o.insert("reported_by".into(), from.to_string().into());
+            let detection = kind == "fault_detected" || (kind == "safe_mode" && on);
+            if detection {
+                if let Some(&t) = self.last_fault_ns.get(&subject) {
+                    if wall_ns >= t {
+                        o.insert(
+                            "detection_latency_ms".into(),
+                            ((wall_ns - t) as f64 / 1e6).into(),
+                        );
+                    }
+                }
+            }
+            if kind == "fault_detected" || kind == "rejoined" {
+                // The next fault of this process is measured from its own injection/exit.
+                self.last_fault_ns.remove(&subject);
+            }
+        }
+        self.push(v, wall_ns);
+    }
 }

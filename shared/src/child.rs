@@ -21,6 +21,7 @@ extern "C" fn on_signal(_: libc::c_int) {
 /// The launcher's control channel as seen by a child process.
 pub struct Control {
     start: Receiver<u64>,
+    go: Receiver<()>,
 }
 
 /// Why waiting for `start` ended without one.
@@ -42,6 +43,7 @@ impl Control {
             libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         }
         let (tx, rx) = std::sync::mpsc::channel();
+        let (go_tx, go_rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let stdin = std::io::stdin();
             for line in stdin.lock().lines() {
@@ -55,12 +57,38 @@ impl Control {
                         let _ = tx.send(t0);
                     }
                     (Some("stop"), _) => break,
+                    (Some("go"), _) => {
+                        let _ = go_tx.send(());
+                    }
                     _ => tracing::warn!(line, "unknown control line"),
                 }
             }
             STOP.store(true, Ordering::SeqCst);
         });
-        Self { start: rx }
+        Self {
+            start: rx,
+            go: go_rx,
+        }
+    }
+
+    /// Blocks until the launcher answers `go` (after acting on an `at` report), a stop, or
+    /// the timeout. True if `go` came.
+    pub fn wait_go(&self, timeout: Duration) -> bool {
+        let deadline = std::time::Instant::now() + timeout;
+        while !self.stop_requested() {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return false;
+            }
+            if self
+                .go
+                .recv_timeout(left.min(Duration::from_millis(20)))
+                .is_ok()
+            {
+                return true;
+            }
+        }
+        false
     }
 
     /// True once a stop was requested (stop line, EOF on stdin, SIGTERM or SIGINT).
@@ -171,6 +199,30 @@ impl RowFile {
         Ok(Self { file })
     }
 
+    /// Opens `path` for appending (a restarted process continues its own file); writes
+    /// `header` if the file is new or empty.
+    pub fn append_to(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
+        // A row cut by the previous incarnation's death is dropped, so appended rows start on
+        // a line of their own.
+        if let Ok(text) = std::fs::read(path) {
+            let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+            if keep < text.len() {
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(path)?
+                    .set_len(keep as u64)?;
+            }
+        }
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
+        if file.metadata()?.len() == 0 {
+            file.write_all(header.as_bytes())?;
+        }
+        Ok(Self { file })
+    }
+
     /// Appends `text` (whole rows).
     pub fn append(&mut self, text: &str) -> std::io::Result<()> {
         self.file.write_all(text.as_bytes())
@@ -219,4 +271,112 @@ impl Percentiles {
 /// A latency histogram of nanoseconds, 1 ns .. 100 s at 3 significant digits.
 pub fn histogram() -> Result<hdrhistogram::Histogram<u64>, hdrhistogram::CreationError> {
     hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+}
+
+/// Tells the launcher something happened (one JSON object per line, `event {json}`).
+pub fn announce_event(json: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "event {json}");
+    let _ = out.flush();
+}
+
+/// Tells the launcher that simulated time reached a requested report point.
+pub fn announce_at(t_s: f64) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "at {t_s}");
+    let _ = out.flush();
+}
+
+/// A process watched through a pidfd: it becomes readable the instant the process exits (any
+/// process, not only a child), which is how a `kill -9` is noticed within a millisecond.
+#[derive(Debug)]
+pub struct Pidfd {
+    fd: std::os::fd::OwnedFd,
+    /// The watched pid.
+    pub pid: u32,
+}
+
+impl Pidfd {
+    /// Opens a pidfd for `pid` (fails if it no longer exists).
+    pub fn open(pid: u32) -> std::io::Result<Self> {
+        let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let fd =
+            unsafe { <std::os::fd::OwnedFd as std::os::fd::FromRawFd>::from_raw_fd(fd as i32) };
+        Ok(Self { fd, pid })
+    }
+}
+
+/// Waits until one of `watched` exits or the CLOCK_MONOTONIC instant `until_ns` (None: return
+/// at once). Returns the keys of those that exited.
+pub fn wait_exits<K: Copy>(watched: &[(K, &Pidfd)], until_ns: Option<u64>) -> Vec<K> {
+    use std::os::fd::AsRawFd;
+    let mut fds: Vec<libc::pollfd> = watched
+        .iter()
+        .map(|(_, p)| libc::pollfd {
+            fd: p.fd.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        })
+        .collect();
+    loop {
+        let left = until_ns.map_or(0, |t| t.saturating_sub(monotonic_ns()));
+        let ts = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        let rc = unsafe {
+            libc::ppoll(
+                fds.as_mut_ptr(),
+                fds.len() as libc::nfds_t,
+                &ts,
+                std::ptr::null(),
+            )
+        };
+        if rc < 0 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+            if until_ns.is_some_and(|t| monotonic_ns() < t) {
+                continue;
+            }
+            return Vec::new();
+        }
+        if rc <= 0 {
+            return Vec::new();
+        }
+        return fds
+            .iter()
+            .zip(watched)
+            .filter(|(f, _)| f.revents != 0)
+            .map(|(_, (k, _))| *k)
+            .collect();
+    }
+}
+
+/// The last complete row of a trajectory part file: (t, state). A restarted vehicle resumes
+/// from it: its body stayed where it was while its process was down.
+pub fn last_trajectory_row(path: &std::path::Path) -> Option<(f64, crate::model::VehicleState)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let complete = &text[..text.rfind('\n')?];
+    let line = complete.rsplit('\n').next()?;
+    let f: Vec<f64> = line
+        .split(',')
+        .take(8)
+        .map(|x| x.parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()?;
+    if f.len() < 8 {
+        return None;
+    }
+    Some((
+        f[0],
+        crate::model::VehicleState {
+            x_m: f[2],
+            y_m: f[3],
+            psi_rad: f[4],
+            u_mps: f[5],
+            v_mps: f[6],
+            r_radps: f[7],
+        },
+    ))
 }

@@ -48,6 +48,52 @@ pub struct FormationController {
     pub drag_rate_per_s: f64,
     /// The desired center path q_cd(t).
     pub trajectory: Trajectory,
+    /// Added to q_cd(t): non-zero when only some vehicles fly (see [`FormationController::for_survivors`]).
+    pub center_offset_m: Vector2<f64>,
+}
+
+impl FormationController {
+    /// The controller for a subset of the fleet under the `keep-slots` policy.
+    ///
+    /// Each vehicle i has a slot d_i, its desired position relative to the full formation's
+    /// center (`slots_m`, from `Phi^-1 [rho_d; 0]`). When only the vehicles S = `survivors`
+    /// (indices into `slots_m`, ascending) fly, they keep their slots: vehicle i must reach
+    /// q_cd(t) + d_i. For m = |S| >= 2 that is a formation of its own:
+    /// - transform: the Helmert rows for m (orthonormal, valid for any m, ERRATA item 17)
+    ///   completed by the centroid row;
+    /// - desired shape: rho_d^S = Phi_S [d_i for i in S] (only differences of slots enter, so
+    ///   the survivors' pairwise distances converge to their slots' pairwise distances);
+    /// - desired center: q_cd^S(t) = q_cd(t) + c_S with c_S = mean of d_i over S, the
+    ///   centroid of the surviving slots, so that q_c^S + Phi_S^-1 [rho_d^S; 0] = q_cd + d_i
+    ///   for every survivor.
+    ///
+    /// For m = 1 the transform is trivial and the survivor tracks q_cd(t) + d_i alone. The
+    /// gains and the drag feed-forward are unchanged: the decoupled loops of eq. (33) do not
+    /// depend on N. With S = everyone, rho_d^S and c_S reproduce the original formation up to
+    /// the change of transform.
+    pub fn for_survivors(
+        &self,
+        slots_m: &[Vector2<f64>],
+        survivors: &[usize],
+    ) -> Result<Self, crate::jacobi::JacobiError> {
+        let m = survivors.len();
+        let kept: Vec<Vector2<f64>> = survivors.iter().map(|&i| slots_m[i]).collect();
+        let jacobi = match m {
+            0 => return Err(crate::jacobi::JacobiError::TooFewVehicles { n: 0 }),
+            1 => JacobiTransform::single(),
+            _ => JacobiTransform::helmert(m)?,
+        };
+        let center_offset_m = kept.iter().sum::<Vector2<f64>>() / m as f64;
+        let rho_d_m = jacobi.shape_from_slots(&kept);
+        Ok(Self {
+            jacobi,
+            rho_d_m,
+            gains: self.gains,
+            drag_rate_per_s: self.drag_rate_per_s,
+            trajectory: self.trajectory.clone(),
+            center_offset_m,
+        })
+    }
 }
 
 /// What one coordinator step produces.
@@ -80,6 +126,7 @@ impl FormationController {
     ///     gains: FormationGains::default(),
     ///     drag_rate_per_s: -100.0 / 187.5,
     ///     trajectory: Trajectory::Line { start_m: [0.0, 0.0], velocity_mps: [1.0, 0.0] },
+    ///     center_offset_m: Vector2::zeros(),
     /// };
     /// // Vehicles exactly in their slots, moving with the path: only the drag feed-forward
     /// // -a X_u q_cd_dot of eq. (44) remains, the same for every vehicle.
@@ -117,7 +164,8 @@ impl FormationController {
             })
             .collect();
         // Eq. (44): f_c = q_cd_ddot - a X_u q_cd_dot - k1 (q_c - q_cd) - k2 (q_c_dot - q_cd_dot).
-        let reference = self.trajectory.at(t_s);
+        let mut reference = self.trajectory.at(t_s);
+        reference.position_m += self.center_offset_m;
         let f_center = reference.acceleration_mps2
             - self.drag_rate_per_s * reference.velocity_mps
             - g.center_k1_per_s2 * (center - reference.position_m)
@@ -158,6 +206,7 @@ mod tests {
                 phase_rad: 0.0,
                 offset_m: [0.0, 0.0],
             },
+            center_offset_m: Vector2::zeros(),
         };
         let mut p: Vec<Vector2<f64>> = (0..5)
             .map(|i| Vector2::new(i as f64 * 7.0, (i * i) as f64))
@@ -185,5 +234,92 @@ mod tests {
             "center error {}",
             out.center_error_m
         );
+    }
+}
+
+#[cfg(test)]
+mod survivor_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn hexagon() -> (FormationController, Vec<Vector2<f64>>) {
+        let jacobi = JacobiTransform::paper6().unwrap();
+        let rho_d_m: Vec<_> = [
+            (0.0, 30.0),
+            (20.0, 20.0),
+            (-20.0, 20.0),
+            (0.0, 0.0),
+            (0.0, 0.0),
+        ]
+        .iter()
+        .map(|&(x, y)| Vector2::new(x, y))
+        .collect();
+        let slots = jacobi.slots_from_shape(&rho_d_m);
+        let c = FormationController {
+            jacobi,
+            rho_d_m,
+            gains: FormationGains::default(),
+            drag_rate_per_s: -100.0 / 187.5,
+            trajectory: Trajectory::Sinusoid {
+                speed_mps: 1.0,
+                amplitude_m: 30.0,
+                angular_frequency_radps: 0.1,
+                phase_rad: 0.0,
+                offset_m: [0.0, 0.0],
+            },
+            center_offset_m: Vector2::zeros(),
+        };
+        (c, slots)
+    }
+
+    /// Ideal particles (eq. 30) under the survivors' controller.
+    fn fly(c: &FormationController, mut p: Vec<Vector2<f64>>, t_end: f64) -> Vec<Vector2<f64>> {
+        let mut v = vec![Vector2::zeros(); p.len()];
+        let dt = 0.01;
+        for k in 0..(t_end / dt) as usize {
+            let out = c.step(k as f64 * dt, &p, &v);
+            for i in 0..p.len() {
+                let a = c.drag_rate_per_s * v[i] + out.commands_mps2[i];
+                p[i] += dt * v[i];
+                v[i] += dt * a;
+            }
+        }
+        p
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(12))]
+        #[test]
+        fn survivors_converge_to_their_slots_on_the_path(mask in 1u32..63) {
+            let (c, slots) = hexagon();
+            let survivors: Vec<usize> = (0..6).filter(|i| mask & (1 << i) != 0).collect();
+            let sc = c.for_survivors(&slots, &survivors).unwrap();
+            let start: Vec<_> = survivors.iter().map(|&i| slots[i] + Vector2::new(3.0 * i as f64 - 7.0, 5.0)).collect();
+            let t_end = 120.0;
+            let p = fly(&sc, start, t_end);
+            let q = c.trajectory.at(t_end - 0.01).position_m;
+            for (k, &i) in survivors.iter().enumerate() {
+                // Each survivor ends near q_cd + d_i (the path moves, so allow the lag).
+                prop_assert!((p[k] - (q + slots[i])).norm() < 0.1, "vehicle {} off its slot by {}", i + 1, (p[k] - (q + slots[i])).norm());
+            }
+            for a in 0..p.len() {
+                for b in a + 1..p.len() {
+                    let want = (slots[survivors[a]] - slots[survivors[b]]).norm();
+                    prop_assert!(((p[a] - p[b]).norm() - want).abs() < 1e-3);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn all_survivors_reproduce_the_original_slots() {
+        let (c, slots) = hexagon();
+        let all = c.for_survivors(&slots, &[0, 1, 2, 3, 4, 5]).unwrap();
+        let back = all.jacobi.slots_from_shape(&all.rho_d_m);
+        for (a, b) in back.iter().zip(&slots) {
+            assert!((a + all.center_offset_m - b).norm() < 1e-9);
+        }
+        assert!(all.center_offset_m.norm() < 1e-9);
+        assert!(c.for_survivors(&slots, &[]).is_err());
     }
 }

@@ -117,6 +117,14 @@ impl JacobiTransform {
         Self::from_shape_rows(&rows)
     }
 
+    /// The trivial transform of a single vehicle: no shape, the center is the vehicle.
+    pub fn single() -> Self {
+        Self {
+            phi: DMatrix::from_element(1, 1, 1.0),
+            phi_inv: DMatrix::from_element(1, 1, 1.0),
+        }
+    }
+
     /// A transform from N-1 shape rows of N entries; the centroid row is appended.
     pub fn from_shape_rows(rows: &[Vec<f64>]) -> Result<Self, JacobiError> {
         let n = rows.len() + 1;

@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod child;
+pub mod faults;
 pub mod formation;
 pub mod integrator;
 pub mod jacobi;

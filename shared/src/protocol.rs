@@ -12,7 +12,7 @@
 //! In realtime mode nobody waits for the other side: each process uses the latest sample and
 //! judges its age by the simulation time it carries.
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -36,6 +36,12 @@ pub const STATE_FLAG_SAFE_MODE: u32 = 1;
 /// `flags` bit of [`VehicleStateMsg`]: the vehicle logged its last row and is leaving.
 pub const STATE_FLAG_DONE: u32 = 2;
 
+/// `flags` bit of [`FleetCommandMsg`]: no commands, a rendezvous. Lockstep vehicles behind
+/// `seq` step on (holding safe inputs, at wall-clock pace) until they reach it, then wait for
+/// the command of tick `seq`. Sent by a coordinator that (re)joins a fleet whose vehicles kept
+/// integrating in safe mode.
+pub const COMMAND_FLAG_SYNC: u32 = 1;
+
 /// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -51,6 +57,10 @@ pub struct VehicleStateMsg {
     pub incarnation: u32,
     /// `STATE_FLAG_*` bits.
     pub flags: u32,
+    /// Sender's process id (the coordinator watches it with a pidfd to detect a death).
+    pub pid: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
     /// Simulation time of the state, s.
     pub t_s: f64,
     /// World x, m.
@@ -76,6 +86,11 @@ pub struct CommandEntry {
     pub u1_mps2: f64,
     /// u_i2, m/s^2.
     pub u2_mps2: f64,
+    /// 1 if the vehicle is part of the formation, 0 if it is excluded (lost, not yet
+    /// rejoined): an excluded vehicle holds safe inputs.
+    pub active: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
 }
 
 /// Every vehicle's command for one tick in one sample (coordinator -> vehicles): one send and
@@ -94,8 +109,12 @@ pub struct FleetCommandMsg {
     pub t_s: f64,
     /// Coordinator incarnation (0, then +1 per restart).
     pub incarnation: u32,
-    /// Reserved, 0.
+    /// Coordinator's process id (vehicles watch it with a pidfd).
+    pub pid: u32,
+    /// `COMMAND_FLAG_*` bits.
     pub flags: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
     /// Entry i is vehicle i + 1's command.
     pub commands: [CommandEntry; MAX_VEHICLES],
 }
@@ -115,6 +134,8 @@ impl VehicleStateMsg {
             seq,
             incarnation,
             flags: 0,
+            pid: std::process::id(),
+            reserved: 0,
             t_s,
             x_m: s.x_m,
             y_m: s.y_m,
@@ -390,10 +411,7 @@ impl VehiclePorts {
 
     /// Blocks until a command notification arrives or `timeout` passes.
     pub fn wait_command(&self, timeout: Duration) -> Result<(), ProtocolError> {
-        self.command_ready
-            .timed_wait(|_| {}, timeout)
-            .map_err(ipc("waiting for command_ready"))?;
-        Ok(())
+        wait_interruptible(&self.command_ready, timeout, "waiting for command_ready")
     }
 }
 
@@ -451,19 +469,19 @@ impl CoordinatorPorts {
 
     /// Blocks until a state notification arrives or `timeout` passes.
     pub fn wait_state(&self, timeout: Duration) -> Result<(), ProtocolError> {
-        self.state_ready
-            .timed_wait(|_| {}, timeout)
-            .map_err(ipc("waiting for state_ready"))?;
-        Ok(())
+        wait_interruptible(&self.state_ready, timeout, "waiting for state_ready")
     }
 
-    /// Publishes one fleet command built in place; with `wake`, notifies the vehicles.
+    /// Publishes one fleet command; with `wake`, notifies the vehicles. `commands[i]` is
+    /// vehicle i + 1's command, `None` if it is excluded from the formation. `flags` are
+    /// `COMMAND_FLAG_*` bits.
     pub fn send_commands(
         &self,
         seq: u64,
         t_s: f64,
         incarnation: u32,
-        commands: &[nalgebra::Vector2<f64>],
+        commands: &[Option<nalgebra::Vector2<f64>>],
+        flags: u32,
         wake: bool,
     ) -> Result<(), ProtocolError> {
         let mut msg = FleetCommandMsg {
@@ -472,14 +490,20 @@ impl CoordinatorPorts {
             seq,
             t_s,
             incarnation,
-            flags: 0,
+            pid: std::process::id(),
+            flags,
+            reserved: 0,
             commands: [CommandEntry::default(); MAX_VEHICLES],
         };
         for (e, u) in msg.commands.iter_mut().zip(commands) {
-            *e = CommandEntry {
-                u1_mps2: u.x,
-                u2_mps2: u.y,
-            };
+            if let Some(u) = u {
+                *e = CommandEntry {
+                    u1_mps2: u.x,
+                    u2_mps2: u.y,
+                    active: 1,
+                    reserved: 0,
+                };
+            }
         }
         self.command
             .send_copy(msg)
@@ -490,5 +514,18 @@ impl CoordinatorPorts {
                 .map_err(ipc("notifying command_ready"))?;
         }
         Ok(())
+    }
+}
+
+/// `timed_wait` that treats a signal (EINTR: SIGCONT after SIGSTOP, SIGCHLD...) as an early
+/// wake-up: callers re-check their condition and wait again.
+fn wait_interruptible(
+    l: &Listener<ipc::Service>,
+    timeout: Duration,
+    what: &str,
+) -> Result<(), ProtocolError> {
+    match l.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(ipc(what)(e)),
     }
 }

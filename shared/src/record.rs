@@ -18,7 +18,7 @@ pub fn formation_header(n: usize) -> String {
     for k in 1..n {
         let _ = write!(h, ",rho{k}_err_x,rho{k}_err_y");
     }
-    h.push_str(",shape_error,center_error\n");
+    h.push_str(",shape_error,center_error,n_active\n");
     h
 }
 
@@ -63,8 +63,9 @@ pub fn push_trajectory_row(
     );
 }
 
-/// Appends one `formation.csv` row.
-pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep) {
+/// Appends one `formation.csv` row for a fleet of `n`: when fewer vehicles fly, the shape
+/// columns hold the survivors' Jacobi vectors first and NaN for the rest.
+pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usize) {
     num(out, t_s);
     for v in [
         f.center_m.x,
@@ -74,13 +75,18 @@ pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep) {
     ] {
         sep_num(out, v);
     }
-    for e in &f.rho_error_m {
+    for k in 0..n.saturating_sub(1) {
+        let e = f
+            .rho_error_m
+            .get(k)
+            .copied()
+            .unwrap_or(Vector2::new(f64::NAN, f64::NAN));
         sep_num(out, e.x);
         sep_num(out, e.y);
     }
     sep_num(out, f.shape_error_m);
     sep_num(out, f.center_error_m);
-    out.push('\n');
+    let _ = writeln!(out, ",{}", f.commands_mps2.len());
 }
 
 #[cfg(test)]
@@ -101,7 +107,7 @@ mod tests {
     fn formation_header_has_one_pair_per_shape_vector() {
         assert_eq!(
             formation_header(3),
-            "t,qc_x,qc_y,qcd_x,qcd_y,rho1_err_x,rho1_err_y,rho2_err_x,rho2_err_y,shape_error,center_error\n"
+            "t,qc_x,qc_y,qcd_x,qcd_y,rho1_err_x,rho1_err_y,rho2_err_x,rho2_err_y,shape_error,center_error,n_active\n"
         );
     }
 }

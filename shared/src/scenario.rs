@@ -208,6 +208,10 @@ pub struct ScenarioConfig {
     pub control: ControlConfig,
     /// The vehicles, N >= 2 of them.
     pub vehicles: Vec<VehicleConfig>,
+    /// Faults to inject, e.g. `["kill:3@60", "restart:3@90"]` (see `shoal run --help`).
+    /// Default: none.
+    #[serde(default)]
+    pub faults: Vec<String>,
 }
 
 fn default_dt_s() -> f64 {
@@ -248,6 +252,8 @@ pub struct Scenario {
     pub slots_m: Vec<Vector2<f64>>,
     /// The vehicles' orientation loop configuration.
     pub orientation: OrientationConfig,
+    /// Faults of the scenario's `faults` list, in time order.
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 impl Scenario {
@@ -527,6 +533,7 @@ impl Scenario {
             },
             drag_rate_per_s,
             trajectory,
+            center_offset_m: Vector2::zeros(),
         };
         let orientation = OrientationConfig {
             heading: HeadingGains {
@@ -536,6 +543,14 @@ impl Scenario {
             observer: ObserverGains::from_poles(c.observer_poles_per_s, dt_s),
             command_deadband_mps2: c.command_deadband_mps2,
         };
+        let mut faults = Vec::new();
+        for (i, spec) in config.faults.iter().enumerate() {
+            faults.extend(
+                crate::faults::parse(spec, n, duration_s)
+                    .map_err(|e| invalid(&format!("faults[{i}]"), e.to_string()))?,
+            );
+        }
+        faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
         let name = config.name.clone().unwrap_or_else(|| {
             path.file_stem().map_or_else(
                 || "scenario".to_owned(),
@@ -553,6 +568,7 @@ impl Scenario {
             formation,
             slots_m,
             orientation,
+            faults,
         })
     }
 

@@ -59,7 +59,7 @@ pub fn run_in_process(
             velocities.push(v.state.world_velocity_mps());
         }
         let step = sc.formation.step(t_s, &positions, &velocities);
-        record::push_formation_row(&mut form, t_s, &step);
+        record::push_formation_row(&mut form, t_s, &step, sc.n());
         for (v, &command) in vehicles.iter_mut().zip(&step.commands_mps2) {
             let out = v.control(command);
             record::push_trajectory_row(&mut traj, t_s, v.vehicle_id, &v.state, &out, command);

@@ -5,8 +5,11 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
 use nalgebra::Vector2;
-use shoal_shared::child::{self, Control, RowFile};
-use shoal_shared::protocol::{IpcNamespace, VehiclePorts, VehicleStateMsg, STATE_FLAG_DONE};
+use shoal_shared::child::{self, Control, Pidfd, RowFile};
+use shoal_shared::protocol::{
+    IpcNamespace, VehiclePorts, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
+    STATE_FLAG_SAFE_MODE,
+};
 use shoal_shared::record;
 use shoal_shared::scenario::Scenario;
 use shoal_shared::vehicle::VehicleCore;
@@ -53,9 +56,13 @@ pub struct Args {
     /// Restart count of this vehicle id (0 for the first start).
     #[arg(long, default_value_t = 0)]
     pub incarnation: u32,
-    /// Lockstep: give up if no command arrives for this long, s.
-    #[arg(long, default_value_t = 30.0)]
-    pub command_timeout_s: f64,
+    /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
+    /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
+    /// Default: realtime 3 control periods at the time scale (at least 20 ms); lockstep 750
+    /// (longer than the coordinator's 250 ms wait for a hung vehicle). A coordinator whose process
+    /// exits is noticed at once through a pidfd.
+    #[arg(long)]
+    pub coordinator_deadline_ms: Option<f64>,
     /// Log format on stderr.
     #[arg(long)]
     pub log_json: bool,
@@ -78,6 +85,10 @@ pub struct Stats {
     pub steps_without_command: u64,
     /// True if the run was stopped before its end.
     pub stopped_early: bool,
+    /// Steps spent in safe mode (coordinator lost) or excluded from the formation.
+    pub safe_steps: u64,
+    /// Lockstep ticks skipped to catch up with the coordinator (after a stop or restart).
+    pub skipped_ticks: u64,
     /// Realtime: lateness of each step's wake-up after its due time, us.
     pub lateness_us: child::Percentiles,
 }
@@ -110,8 +121,23 @@ pub fn run(args: &Args) -> Result<Stats> {
     };
     let ports =
         VehiclePorts::open(&ns, n, args.id).context("opening the vehicle's iceoryx2 ports")?;
-    let mut rows = RowFile::create(&args.rows, record::TRAJECTORY_HEADER)
-        .with_context(|| format!("creating {}", args.rows.display()))?;
+    let mut core = VehicleCore::new(spec, sc.orientation);
+    // A restarted vehicle continues its own file and resumes from its last logged state: its
+    // body stayed where it was while its process was down.
+    let resumed = if args.incarnation > 0 {
+        child::last_trajectory_row(&args.rows)
+    } else {
+        None
+    };
+    if let Some((_, state)) = resumed {
+        core.state = state;
+    }
+    let mut rows = if args.incarnation > 0 {
+        RowFile::append_to(&args.rows, record::TRAJECTORY_HEADER)
+    } else {
+        RowFile::create(&args.rows, record::TRAJECTORY_HEADER)
+    }
+    .with_context(|| format!("opening {}", args.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
@@ -124,24 +150,43 @@ pub fn run(args: &Args) -> Result<Stats> {
         }
         Err(e) => return Err(e.into()),
     };
-    let mut core = VehicleCore::new(spec, sc.orientation);
+    let period_s = sc.dt_s / args.time_scale;
+    let deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.timing) {
+        (Some(ms), _) => ms / 1e3,
+        (None, Timing::Lockstep) => 0.75,
+        (None, Timing::Realtime) => (3.0 * period_s).max(0.020),
+    });
     let mut stats = Stats {
         vehicle_id: args.id,
         ..Default::default()
     };
-    let mut loop_ = Loop {
+    let mut l = Loop {
         sc: &sc,
         args,
         ports: &ports,
         control: &control,
         rows: &mut rows,
         line: String::new(),
+        coordinator: None,
+        safe: false,
+        deadline,
+        period: Duration::from_secs_f64(period_s),
+        resumed_at: resumed.map(|(t, _)| t),
     };
     match args.timing {
-        Timing::Lockstep => loop_.lockstep(&mut core, &mut stats)?,
-        Timing::Realtime => loop_.realtime(&mut core, &mut stats, t0_ns)?,
+        Timing::Lockstep => l.lockstep(&mut core, &mut stats)?,
+        Timing::Realtime => l.realtime(&mut core, &mut stats, t0_ns)?,
     }
     Ok(stats)
+}
+
+/// What a vehicle does with the command it holds for a step.
+#[derive(Debug, Clone, Copy)]
+enum Order {
+    /// Follow u_i.
+    Follow(Vector2<f64>),
+    /// Safe inputs (no coordinator, or excluded from the formation).
+    Hold,
 }
 
 struct Loop<'a> {
@@ -151,23 +196,72 @@ struct Loop<'a> {
     control: &'a Control,
     rows: &'a mut RowFile,
     line: String,
+    /// The coordinator process we follow, watched through a pidfd.
+    coordinator: Option<Pidfd>,
+    safe: bool,
+    deadline: Duration,
+    period: Duration,
+    resumed_at: Option<f64>,
 }
 
 impl Loop<'_> {
+    fn state_msg(&self, core: &VehicleCore, k: u64) -> VehicleStateMsg {
+        let mut m = VehicleStateMsg::new(
+            core.vehicle_id,
+            k,
+            self.sc.time_s(k),
+            self.args.incarnation,
+            &core.state,
+        );
+        if self.safe {
+            m.flags |= STATE_FLAG_SAFE_MODE;
+        }
+        m
+    }
+
+    fn watch_coordinator(&mut self, pid: u32) {
+        if self.coordinator.as_ref().is_none_or(|p| p.pid != pid) {
+            self.coordinator = Pidfd::open(pid).ok();
+        }
+    }
+
+    fn coordinator_exited(&self) -> bool {
+        self.coordinator
+            .as_ref()
+            .is_some_and(|p| !child::wait_exits(&[((), p)], None).is_empty())
+    }
+
+    fn set_safe(&mut self, safe: bool, t_s: f64, why: &str) {
+        if self.safe != safe {
+            self.safe = safe;
+            tracing::warn!(safe, why, t_s, "safe mode");
+            let v = serde_json::json!({
+                "kind": "safe_mode", "on": safe, "vehicle_id": self.args.id, "t_s": t_s, "detail": why,
+                "wall_ns": child::monotonic_ns(), "source": "vehicle",
+            });
+            child::announce_event(&v.to_string());
+            if safe {
+                self.coordinator = None;
+            }
+        }
+    }
+
     /// Logs the row of step k and integrates to k + 1 (not after the last step).
     fn control_log_advance(
         &mut self,
         core: &mut VehicleCore,
         k: u64,
-        command: Option<Vector2<f64>>,
+        order: Order,
         stats: &mut Stats,
     ) -> Result<()> {
         let t_s = self.sc.time_s(k);
-        let out = match command {
-            Some(u) => core.control(u),
-            None => core.hold(),
+        let (out, command) = match order {
+            Order::Follow(u) => (core.control(u), u),
+            Order::Hold => {
+                stats.safe_steps += 1;
+                (core.hold(), Vector2::zeros())
+            }
         };
-        let command = command.unwrap_or_else(Vector2::zeros);
         self.line.clear();
         record::push_trajectory_row(
             &mut self.line,
@@ -194,42 +288,92 @@ impl Loop<'_> {
         Ok(())
     }
 
+    /// Lockstep: publish the state of tick k, wait for the command of tick k, step. Without a
+    /// coordinator (its process exited, or silent past the deadline) the vehicle goes on in safe
+    /// mode at wall-clock pace; a SYNC from a (re)started coordinator makes it step on to the
+    /// rendezvous tick and wait there; a command ahead of it (it was stopped) makes it skip.
     fn lockstep(&mut self, core: &mut VehicleCore, stats: &mut Stats) -> Result<()> {
-        let id = core.vehicle_id;
-        let index = id as usize - 1;
-        let timeout = Duration::from_secs_f64(self.args.command_timeout_s);
-        for k in 0..=self.sc.steps {
-            let msg =
-                VehicleStateMsg::new(id, k, self.sc.time_s(k), self.args.incarnation, &core.state);
-            self.ports.send_state(&msg, true)?;
-            let deadline = Instant::now() + timeout;
-            let command = loop {
-                let mut found = None;
+        let index = core.vehicle_id as usize - 1;
+        let mut k: u64 = 0;
+        let mut last_cmd_seen: Option<(u32, u64)> = None;
+        let mut rendezvous: Option<u64> = None;
+        if let Some(t_resume) = self.resumed_at {
+            // Rejoin at the fleet's current tick: the next command tells us which (or SYNC).
+            k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
+        }
+        let mut last_command_at = Instant::now();
+        while k <= self.sc.steps {
+            if rendezvous.is_none_or(|r| k >= r) {
+                self.ports.send_state(&self.state_msg(core, k), true)?;
+            }
+            let step_started = Instant::now();
+            let order = loop {
+                let mut got: Option<(u64, u32, Order, bool, u32, u32)> = None;
                 self.ports.drain_commands(|m| {
-                    if m.seq == k {
-                        let e = m.commands[index];
-                        found = Some(Vector2::new(e.u1_mps2, e.u2_mps2));
+                    let e = m.commands[index];
+                    let o = if e.active != 0 {
+                        Order::Follow(Vector2::new(e.u1_mps2, e.u2_mps2))
+                    } else {
+                        Order::Hold
+                    };
+                    let sync = m.flags & COMMAND_FLAG_SYNC != 0;
+                    if got.is_none_or(|g| m.seq >= g.0) {
+                        got = Some((m.seq, m.incarnation, o, sync, m.pid, m.flags));
                     }
                     Ok(())
                 })?;
-                if let Some(c) = found {
-                    break c;
+                if let Some((seq, inc, o, sync, pid, _)) = got {
+                    let new = last_cmd_seen != Some((inc, seq));
+                    last_cmd_seen = Some((inc, seq));
+                    if new {
+                        self.watch_coordinator(pid);
+                        last_command_at = Instant::now();
+                        self.set_safe(false, self.sc.time_s(k), "coordinator present");
+                    }
+                    if sync {
+                        if seq > k {
+                            rendezvous = Some(seq);
+                        } else if seq == k {
+                            rendezvous = None;
+                            // Already here: announce the state the coordinator waits for.
+                            self.ports.send_state(&self.state_msg(core, k), true)?;
+                        }
+                    } else if seq == k {
+                        rendezvous = None;
+                        break o;
+                    } else if seq > k {
+                        // The fleet went on while we were stopped: skip to its tick.
+                        stats.skipped_ticks += seq + 1 - k;
+                        k = seq + 1;
+                        self.ports.send_state(&self.state_msg(core, k), true)?;
+                        continue;
+                    }
+                }
+                if rendezvous.is_some_and(|r| k < r) {
+                    // Step on to the rendezvous at wall-clock pace, holding.
+                    if step_started.elapsed() >= self.period {
+                        break Order::Hold;
+                    }
+                } else if self.safe {
+                    if step_started.elapsed() >= self.period {
+                        break Order::Hold;
+                    }
+                } else if self.coordinator_exited() {
+                    self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+                } else if last_command_at.elapsed() > self.deadline {
+                    self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
                 }
                 if self.control.stop_requested() {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                let left = deadline.saturating_duration_since(Instant::now());
-                if left.is_zero() {
-                    bail!("vehicle {id}: no command for tick {k} within {timeout:?}");
-                }
-                self.ports
-                    .wait_command(left.min(Duration::from_millis(50)))?;
+                self.ports.wait_command(Duration::from_millis(1))?;
             };
-            self.control_log_advance(core, k, Some(command), stats)?;
+            self.control_log_advance(core, k, order, stats)?;
+            k += 1;
         }
         let mut done = VehicleStateMsg::new(
-            id,
+            core.vehicle_id,
             self.sc.steps + 1,
             self.sc.duration_s,
             self.args.incarnation,
@@ -241,16 +385,36 @@ impl Loop<'_> {
     }
 
     fn realtime(&mut self, core: &mut VehicleCore, stats: &mut Stats, t0_ns: u64) -> Result<()> {
-        let id = core.vehicle_id;
-        let index = id as usize - 1;
-        let period_ns = self.sc.dt_s / self.args.time_scale * 1e9;
+        let index = core.vehicle_id as usize - 1;
+        let period_ns = self.period.as_secs_f64() * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
-        let mut latest: Option<(u64, f64, Vector2<f64>)> = None;
+        // (seq, incarnation, t_s, order, wall instant received)
+        let mut latest: Option<(u64, u32, f64, Order, Instant)> = None;
         let mut hist = child::histogram().context("creating a latency histogram")?;
         child::prepare_periodic();
-        for k in 0..=self.sc.steps {
+        // A restarted vehicle joins the schedule where the clock is.
+        let first = if self.args.incarnation > 0 {
+            ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64
+        } else {
+            0
+        };
+        for k in first..=self.sc.steps {
             let due = t0_ns + (k as f64 * period_ns) as u64;
-            if child::monotonic_ns() < due {
+            // Sleep until due, waking at once if the coordinator process dies.
+            let exited = match self.coordinator.as_ref() {
+                Some(p) => !child::wait_exits(&[((), p)], Some(due)).is_empty(),
+                None => {
+                    child::sleep_until_ns(due);
+                    false
+                }
+            };
+            // A coordinator that exits after its last tick has finished, not failed.
+            let finished = latest.is_some_and(|l| l.0 + 2 >= self.sc.steps);
+            if exited && !finished {
+                self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+            }
+            if exited {
+                self.coordinator = None;
                 child::sleep_until_ns(due);
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
@@ -263,32 +427,51 @@ impl Loop<'_> {
                 stats.stopped_early = true;
                 return Ok(());
             }
+            let mut newest: Option<(u64, u32, f64, Order, u32)> = None;
             self.ports.drain_commands(|m| {
-                if latest.is_none_or(|(seq, _, _)| m.seq > seq) {
+                if m.flags & COMMAND_FLAG_SYNC == 0
+                    && newest.is_none_or(|n| m.seq > n.0 || m.incarnation != n.1)
+                {
                     let e = m.commands[index];
-                    latest = Some((m.seq, m.t_s, Vector2::new(e.u1_mps2, e.u2_mps2)));
+                    let o = if e.active != 0 {
+                        Order::Follow(Vector2::new(e.u1_mps2, e.u2_mps2))
+                    } else {
+                        Order::Hold
+                    };
+                    newest = Some((m.seq, m.incarnation, m.t_s, o, m.pid));
                 }
                 Ok(())
             })?;
+            if let Some((seq, inc, t, o, pid)) = newest {
+                if latest.is_none_or(|l| seq > l.0 || inc != l.1) {
+                    latest = Some((seq, inc, t, o, Instant::now()));
+                    self.watch_coordinator(pid);
+                    self.set_safe(false, self.sc.time_s(k), "coordinator present");
+                }
+            }
             let t_s = self.sc.time_s(k);
-            self.ports.send_state(
-                &VehicleStateMsg::new(id, k, t_s, self.args.incarnation, &core.state),
-                false,
-            )?;
-            let command = match latest {
-                Some((_, t_cmd, u)) => {
+            self.ports.send_state(&self.state_msg(core, k), false)?;
+            let finished = latest.is_some_and(|l| l.0 + 2 >= self.sc.steps);
+            let order = match latest {
+                Some((_, _, _, o, _)) if finished => o,
+                Some((_, _, _, _, at)) if at.elapsed() > self.deadline => {
+                    self.set_safe(true, t_s, "no command within the deadline");
+                    Order::Hold
+                }
+                _ if self.safe => Order::Hold,
+                Some((_, _, t_cmd, o, _)) => {
                     if t_s - t_cmd > stale_after_s {
                         stats.stale_commands += 1;
                     }
-                    Some(u)
+                    o
                 }
                 None => {
                     // No command yet: safe inputs (no surge, hold the heading).
                     stats.steps_without_command += 1;
-                    None
+                    Order::Hold
                 }
             };
-            self.control_log_advance(core, k, command, stats)?;
+            self.control_log_advance(core, k, order, stats)?;
         }
         stats.lateness_us = child::Percentiles::from_ns(&hist);
         Ok(())

@@ -1,0 +1,208 @@
+//! The futex floor: N + 1 processes doing the lockstep pattern with nothing but futexes in
+//! shared memory, no payload and no work, which is the physical limit of the pattern on this
+//! machine.
+//!
+//! The shared page is a `memfd` (inherited by the children, so nothing is left in `/dev/shm`
+//! whatever happens) holding two 32-bit words on separate cache lines: `arrived`, a running
+//! count of vehicle arrivals, and `tick`, the last tick the coordinator released. Tick k: each
+//! vehicle increments `arrived`; the one that brings it to N (k + 1) wakes the coordinator
+//! (one `FUTEX_WAKE`); the coordinator then stores `tick = k + 1` and wakes every vehicle with
+//! one `FUTEX_WAKE`. That is the fewest wake-ups a lockstep tick can have. Every `FUTEX_WAIT`
+//! has a timeout.
+
+use super::ChildArgs;
+use super::CoordinatorResult;
+use anyhow::{bail, Context, Result};
+use shoal_shared::child::{histogram, Percentiles};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// Bytes of the shared page.
+const PAGE_BYTES: usize = 4096;
+/// Offset of the `tick` word.
+const TICK_OFFSET: usize = 0;
+/// Offset of the `arrived` word (its own cache line).
+const ARRIVED_OFFSET: usize = 128;
+/// Time allowed for the first tick (the vehicles are still being spawned).
+const FIRST_TICK_TIMEOUT: Duration = Duration::from_secs(60);
+/// Time allowed for any later tick.
+const TICK_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// A zeroed shared page as an anonymous memory file, inheritable by children.
+pub fn create_page() -> Result<OwnedFd> {
+    let fd = unsafe { libc::memfd_create(c"shoal-bench-floor".as_ptr(), 0) };
+    if fd < 0 {
+        bail!("memfd_create: {}", std::io::Error::last_os_error());
+    }
+    // SAFETY: fd was just returned by memfd_create and is owned by nobody else.
+    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+    if unsafe { libc::ftruncate(fd.as_raw_fd(), PAGE_BYTES as libc::off_t) } != 0 {
+        bail!("ftruncate memfd: {}", std::io::Error::last_os_error());
+    }
+    Ok(fd)
+}
+
+/// The shared page mapped into this process.
+struct Page {
+    ptr: *mut u8,
+}
+
+impl Page {
+    fn map(fd: i32) -> Result<Self> {
+        let ptr = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                PAGE_BYTES,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                fd,
+                0,
+            )
+        };
+        if ptr == libc::MAP_FAILED {
+            bail!("mmap of fd {fd}: {}", std::io::Error::last_os_error());
+        }
+        Ok(Self { ptr: ptr.cast() })
+    }
+
+    fn word(&self, offset: usize) -> &AtomicU32 {
+        // SAFETY: the mapping is PAGE_BYTES long, page aligned, lives as long as self, and is
+        // only ever accessed atomically by every process.
+        unsafe { &*self.ptr.add(offset).cast::<AtomicU32>() }
+    }
+}
+
+impl Drop for Page {
+    fn drop(&mut self) {
+        unsafe {
+            libc::munmap(self.ptr.cast(), PAGE_BYTES);
+        }
+    }
+}
+
+fn futex_wait(word: &AtomicU32, expected: u32, timeout: Duration) {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // Shared (not FUTEX_PRIVATE) futex: the word is in memory shared between processes.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            expected,
+            &ts as *const libc::timespec,
+            std::ptr::null::<u32>(),
+            0u32,
+        );
+    }
+}
+
+fn futex_wake(word: &AtomicU32, count: i32) {
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAKE,
+            count,
+            std::ptr::null::<libc::timespec>(),
+            std::ptr::null::<u32>(),
+            0u32,
+        );
+    }
+}
+
+/// Blocks until `word >= target` or `timeout` passes; false on timeout.
+fn wait_at_least(word: &AtomicU32, target: u32, timeout: Duration) -> bool {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let seen = word.load(Ordering::Acquire);
+        if seen >= target {
+            return true;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return false;
+        }
+        futex_wait(word, seen, left.min(Duration::from_millis(100)));
+    }
+}
+
+fn page(args: &ChildArgs) -> Result<Page> {
+    Page::map(args.shm_fd.context("--shm-fd is required")?)
+}
+
+fn fleet(args: &ChildArgs) -> Result<u32> {
+    u32::try_from(args.n)
+        .ok()
+        .filter(|&n| n > 0)
+        .with_context(|| format!("--n {} is not a fleet size", args.n))
+}
+
+/// The coordinator process of the futex floor.
+pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
+    let page = page(args)?;
+    let n = fleet(args)?;
+    let tick = page.word(TICK_OFFSET);
+    let arrived = page.word(ARRIVED_OFFSET);
+    shoal_shared::child::announce_ready();
+    let mut hist = histogram().context("creating a latency histogram")?;
+    let mut first: Option<Instant> = None;
+    let mut last = Instant::now();
+    for k in 0..=args.steps {
+        let k32 = u32::try_from(k + 1).context("too many steps")?;
+        let timeout = if k == 0 {
+            FIRST_TICK_TIMEOUT
+        } else {
+            TICK_TIMEOUT
+        };
+        let target = n.checked_mul(k32).context("too many steps for the fleet")?;
+        if !wait_at_least(arrived, target, timeout) {
+            bail!("tick {k}: the vehicles did not all arrive within {timeout:?}");
+        }
+        tick.store(k32, Ordering::Release);
+        futex_wake(tick, i32::MAX);
+        let now = Instant::now();
+        match first {
+            None => first = Some(now),
+            Some(_) => {
+                let _ = hist.record((now - last).as_nanos().max(1) as u64);
+            }
+        }
+        last = now;
+    }
+    Ok(CoordinatorResult {
+        ticks: args.steps,
+        loop_wall_s: first.map_or(0.0, |f| (last - f).as_secs_f64()),
+        tick_us: Percentiles::from_ns(&hist),
+    })
+}
+
+/// A vehicle process of the futex floor.
+pub fn vehicle(args: &ChildArgs) -> Result<()> {
+    let page = page(args)?;
+    let n = fleet(args)?;
+    let tick = page.word(TICK_OFFSET);
+    let arrived = page.word(ARRIVED_OFFSET);
+    for k in 0..=args.steps {
+        let k32 = u32::try_from(k + 1).context("too many steps")?;
+        let target = n.checked_mul(k32).context("too many steps for the fleet")?;
+        if arrived.fetch_add(1, Ordering::AcqRel) + 1 == target {
+            futex_wake(arrived, 1);
+        }
+        let timeout = if k == 0 {
+            FIRST_TICK_TIMEOUT
+        } else {
+            TICK_TIMEOUT
+        };
+        if !wait_at_least(tick, k32, timeout) {
+            bail!(
+                "vehicle {}: tick {k} not released within {timeout:?}",
+                args.id
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,379 @@
+//! The benchmark's outputs: `bench.json` (machine, run and one record per case), `bench.md`
+//! (the tables) and latency CDF plots in `plots/`, all written atomically.
+
+use super::{BenchArgs, CaseRecord, Machine, Transport};
+use anyhow::{Context, Result};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+#[derive(Serialize)]
+struct BenchJson<'a> {
+    machine: &'a Machine,
+    command: &'a str,
+    full: bool,
+    quick: bool,
+    pin: &'a str,
+    wall_time_s: f64,
+    unix_time_s: u64,
+    cases: &'a [CaseRecord],
+}
+
+/// Writes bench.json, bench.md and the plots.
+pub fn write_all(
+    out: &crate::output::OutputDir,
+    machine: &Machine,
+    records: &[CaseRecord],
+    args: &BenchArgs,
+    command: &str,
+    wall_time_s: f64,
+) -> Result<()> {
+    let doc = BenchJson {
+        machine,
+        command,
+        full: args.full,
+        quick: args.quick,
+        pin: super::pin_name(args.pin),
+        wall_time_s,
+        unix_time_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+        cases: records,
+    };
+    let json = serde_json::to_string_pretty(&doc).context("encoding bench.json")?;
+    out.write("bench.json", json.as_bytes())?;
+    let md = markdown(machine, records, args, command, wall_time_s);
+    out.write("bench.md", md.as_bytes())?;
+    if let Err(e) = plots(out, records) {
+        tracing::warn!("latency plots not drawn: {e:#}");
+    }
+    Ok(())
+}
+
+fn find<'a>(
+    records: &'a [CaseRecord],
+    mode: &str,
+    t: Transport,
+    n: usize,
+) -> Option<&'a CaseRecord> {
+    records
+        .iter()
+        .find(|r| r.mode == mode && r.transport == t.name() && r.n == n)
+}
+
+fn ok(r: Option<&CaseRecord>) -> Option<&CaseRecord> {
+    r.filter(|r| r.error.is_none())
+}
+
+fn rate(r: Option<&CaseRecord>) -> String {
+    match r {
+        Some(r) if r.error.is_none() => format!("{:.0}", r.ticks_per_s),
+        Some(_) => "failed".into(),
+        None => "-".into(),
+    }
+}
+
+fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
+    match (ok(a), ok(b)) {
+        (Some(a), Some(b)) if b.ticks_per_s > 0.0 => {
+            format!("{:.2}", a.ticks_per_s / b.ticks_per_s)
+        }
+        _ => "-".into(),
+    }
+}
+
+fn us(x: f64) -> String {
+    if x >= 100.0 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.1}")
+    }
+}
+
+fn markdown(
+    machine: &Machine,
+    records: &[CaseRecord],
+    args: &BenchArgs,
+    command: &str,
+    wall_time_s: f64,
+) -> String {
+    let mut ns: Vec<usize> = records
+        .iter()
+        .filter(|r| r.mode == "lockstep")
+        .map(|r| r.n)
+        .collect();
+    ns.dedup();
+    let mut s = String::new();
+    let _ = writeln!(s, "# Shoal exchange benchmark\n");
+    let _ = writeln!(
+        s,
+        "Machine: {} x {}, Linux {}. Command: `{command}` ({:.0} s{}{}). Placement of the iceoryx2 and UDS processes: `--pin {}`.\n",
+        machine.nproc,
+        machine.cpu_model,
+        machine.kernel,
+        wall_time_s,
+        if args.full { ", --full" } else { "" },
+        if args.quick {
+            ", --quick: tiny durations, figures not meaningful"
+        } else {
+            ""
+        },
+        super::pin_name(args.pin),
+    );
+    let _ = writeln!(s, "## Lockstep ticks per second\n");
+    let _ = writeln!(
+        s,
+        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/in-process |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &n in &ns {
+        let get = |t| find(records, "lockstep", t, n);
+        let iox = get(Transport::Iceoryx2);
+        let _ = writeln!(
+            s,
+            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            rate(iox),
+            rate(get(Transport::Uds)),
+            rate(get(Transport::FloorPinned)),
+            rate(get(Transport::FloorUnpinned)),
+            rate(get(Transport::InProcess)),
+            ratio(iox, get(Transport::Uds)),
+            ratio(iox, get(Transport::FloorPinned)),
+            ratio(iox, get(Transport::InProcess)),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Lockstep tick latency and CPU time\n\nTick-to-tick wall time at the coordinator (command k-1 sent to command k sent), us; CPU = user + sys of all the case's processes per tick.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| transport | N | steps | p50 | p99 | p99.9 | max | CPU us/tick |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");
+    for t in Transport::ALL {
+        for &n in &ns {
+            if let Some(r) = find(records, "lockstep", t, n) {
+                latency_row(&mut s, r, true);
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## 1:1 round trip (one vehicle: state -> coordinator -> command back)\n\nThe N = 1 lockstep tick, us.\n"
+    );
+    let _ = writeln!(s, "| transport | p50 | p99 | p99.9 | max | CPU us/trip |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    let trips: Vec<&CaseRecord> = records.iter().filter(|r| r.mode == "round-trip").collect();
+    if trips.is_empty() {
+        let _ = writeln!(s, "| (N = 1 not measured: add 1 to --n) | | | | | |");
+    }
+    for r in trips {
+        match &r.error {
+            Some(e) => {
+                let _ = writeln!(s, "| {} | failed: {} | | | | |", r.transport, one_line(e));
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} | {:.1} |",
+                    r.transport,
+                    us(r.p50_us),
+                    us(r.p99_us),
+                    us(r.p999_us),
+                    us(r.max_us),
+                    r.cpu_us_per_tick
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Realtime jitter (iceoryx2, `shoal run --mode realtime`, dt = 0.01 s)\n\nWake-up lateness after each due time, us, over every process of the fleet (the coordinator's `tick_us` and each vehicle's `lateness_us`). Pooled conservatively: each percentile is the MAX over the processes of that process's percentile. Missed deadline: a wake-up later than one period, summed over the processes.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| rate | N | time scale | cycles | p50 | p99 | p99.9 | max | missed deadlines | CPU us/tick |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in records.iter().filter(|r| r.mode == "realtime") {
+        let hz = r.rate_hz.unwrap_or(0.0);
+        match &r.error {
+            Some(e) => {
+                let _ = writeln!(
+                    s,
+                    "| {hz} Hz | {} | failed: {} | | | | | | | |",
+                    r.n,
+                    one_line(e)
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "| {hz} Hz | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                    r.n,
+                    r.time_scale.unwrap_or(0.0),
+                    r.cycles.unwrap_or(0),
+                    us(r.p50_us),
+                    us(r.p99_us),
+                    us(r.p999_us),
+                    us(r.max_us),
+                    r.missed_deadlines.unwrap_or(0),
+                    r.cpu_us_per_tick
+                );
+            }
+        }
+    }
+    let _ = writeln!(s, "\n## Method\n");
+    let _ = writeln!(
+        s,
+        "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp(100000/N, 1000, 50000)); figures from its `summary.json` (coordinator `ticks / loop_wall_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
+         - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator writes its formation row and each vehicle its trajectory row per tick, formatted by `shoal_shared::record`, one `write` each. Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
+         - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler.\n\
+         - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread.\n\
+         - Baseline ticks/s = measured ticks / wall time between the first and last command send; CPU per tick = RUSAGE_CHILDREN delta around the case / (steps + 1).\n\
+         - Latency plots: `plots/lockstep-n*.png` (transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
+        super::procs::cpus() - 1
+    );
+    let failed: Vec<&CaseRecord> = records
+        .iter()
+        .filter(|r| r.error.is_some() && r.mode != "round-trip")
+        .collect();
+    if !failed.is_empty() {
+        let _ = writeln!(s, "\n## Failed cases\n");
+        for r in failed {
+            let _ = writeln!(
+                s,
+                "- {} {} N = {}: {}",
+                r.mode,
+                r.transport,
+                r.n,
+                one_line(r.error.as_deref().unwrap_or(""))
+            );
+        }
+    }
+    s
+}
+
+fn one_line(e: &str) -> String {
+    e.replace(['\n', '|'], " ")
+}
+
+fn latency_row(s: &mut String, r: &CaseRecord, with_steps: bool) {
+    match &r.error {
+        Some(e) => {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | failed: {} | | | | |",
+                r.transport,
+                r.n,
+                r.steps,
+                one_line(e)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                r.transport,
+                r.n,
+                if with_steps {
+                    r.steps.to_string()
+                } else {
+                    String::new()
+                },
+                us(r.p50_us),
+                us(r.p99_us),
+                us(r.p999_us),
+                us(r.max_us),
+                r.cpu_us_per_tick
+            );
+        }
+    }
+}
+
+/// Pseudo-samples with the distribution given by (us, quantile) points: the inverse CDF,
+/// linearly interpolated, at `count` evenly spaced quantiles.
+fn resample(cdf: &[(f64, f64)], count: usize) -> Vec<f64> {
+    if cdf.len() < 2 {
+        return cdf.iter().map(|&(us, _)| us).collect();
+    }
+    (0..count)
+        .map(|j| {
+            let q = (j as f64 + 0.5) / count as f64;
+            let i = cdf
+                .windows(2)
+                .position(|w| q <= w[1].1)
+                .unwrap_or(cdf.len() - 2);
+            let (x0, q0) = cdf[i];
+            let (x1, q1) = cdf[i + 1];
+            if q1 > q0 {
+                x0 + (x1 - x0) * (q - q0) / (q1 - q0)
+            } else {
+                x1
+            }
+        })
+        .collect()
+}
+
+fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
+    const SAMPLES: usize = 10_000;
+    let dir = out.join("plots");
+    let usable = |r: &&CaseRecord| r.error.is_none() && r.cdf.len() >= 2;
+    let mut ns: Vec<usize> = records
+        .iter()
+        .filter(|r| r.mode == "lockstep")
+        .map(|r| r.n)
+        .collect();
+    ns.dedup();
+    for &n in &ns {
+        let series: Vec<(String, Vec<f64>)> = records
+            .iter()
+            .filter(|r| r.mode == "lockstep" && r.n == n)
+            .filter(usable)
+            .map(|r| (r.transport.clone(), resample(&r.cdf, SAMPLES)))
+            .collect();
+        if !series.is_empty() {
+            crate::plot::render_latency_cdfs(&dir, &format!("lockstep-n{n}"), &series)?;
+        }
+    }
+    for t in Transport::ALL {
+        let series: Vec<(String, Vec<f64>)> = records
+            .iter()
+            .filter(|r| r.mode == "lockstep" && r.transport == t.name())
+            .filter(usable)
+            .map(|r| (format!("N = {}", r.n), resample(&r.cdf, SAMPLES)))
+            .collect();
+        if !series.is_empty() {
+            crate::plot::render_latency_cdfs(&dir, &format!("lockstep-{}", t.name()), &series)?;
+        }
+    }
+    let series: Vec<(String, Vec<f64>)> = records
+        .iter()
+        .filter(|r| r.mode == "realtime")
+        .filter(usable)
+        .map(|r| {
+            (
+                format!("{} Hz, N = {}", r.rate_hz.unwrap_or(0.0), r.n),
+                resample(&r.cdf, SAMPLES),
+            )
+        })
+        .collect();
+    if !series.is_empty() {
+        crate::plot::render_latency_cdfs(&dir, "realtime", &series)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resampling_follows_the_quantile_points() {
+        let cdf = [(10.0, 0.0), (20.0, 0.5), (100.0, 1.0)];
+        let s = resample(&cdf, 1000);
+        let below_20 = s.iter().filter(|&&x| x <= 20.0).count();
+        assert!((495..=505).contains(&below_20), "{below_20}");
+        assert!(s.iter().all(|&x| (10.0..=100.0).contains(&x)));
+    }
+}

@@ -1,0 +1,113 @@
+//! `shoal bench --quick` runs every case and writes complete, sane results. No assertion here
+//! is about a time or a speed: only presence, ordering and finiteness.
+
+use shoal_tests::{heavy, shoal, TempDir};
+use std::time::Duration;
+
+const TRANSPORTS: [&str; 5] = [
+    "iceoryx2",
+    "uds",
+    "futex-floor-pinned",
+    "futex-floor-unpinned",
+    "in-process",
+];
+const LOCKSTEP_N: [u64; 5] = [1, 3, 6, 16, 64];
+
+fn number(case: &serde_json::Value, field: &str) -> f64 {
+    let x = case[field]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{field} missing or not a number in {case}"));
+    assert!(x.is_finite(), "{field} = {x} in {case}");
+    x
+}
+
+fn check_sane(case: &serde_json::Value) {
+    assert!(case.get("error").is_none(), "case failed: {case}");
+    let p50 = number(case, "p50_us");
+    let p99 = number(case, "p99_us");
+    let p999 = number(case, "p999_us");
+    let max = number(case, "max_us");
+    assert!(
+        0.0 <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max,
+        "percentiles out of order: {case}"
+    );
+    assert!(number(case, "ticks_per_s") > 0.0, "{case}");
+    assert!(number(case, "cpu_us_per_tick") >= 0.0, "{case}");
+    assert!(number(case, "samples") > 0.0, "{case}");
+}
+
+#[test]
+fn quick_bench_writes_every_case() {
+    let _guard = heavy();
+    let dir = TempDir::new("bench");
+    let out = dir.join("bench");
+    let out_s = out.to_str().expect("utf-8 temp path");
+    shoal(
+        &["bench", "--quick", "--out", out_s],
+        Duration::from_secs(120),
+    )
+    .assert_success();
+
+    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
+    let doc: serde_json::Value = serde_json::from_str(&text).expect("bench.json is JSON");
+    assert!(
+        doc["machine"]["nproc"].as_u64().unwrap_or(0) >= 1,
+        "{}",
+        doc["machine"]
+    );
+    assert!(doc["machine"]["kernel"].is_string());
+    assert!(doc["machine"]["cpu_model"].is_string());
+    let cases = doc["cases"].as_array().expect("cases array");
+    let find = |mode: &str, transport: &str, n: u64| {
+        cases
+            .iter()
+            .filter(|c| c["mode"] == mode && c["transport"] == transport && c["n"] == n)
+            .collect::<Vec<_>>()
+    };
+    for t in TRANSPORTS {
+        for n in LOCKSTEP_N {
+            let found = find("lockstep", t, n);
+            assert_eq!(found.len(), 1, "lockstep {t} N = {n}: {found:?}");
+            check_sane(found[0]);
+        }
+        let trip = find("round-trip", t, 1);
+        assert_eq!(trip.len(), 1, "round trip {t}");
+        check_sane(trip[0]);
+    }
+    for rate_hz in [100.0, 1000.0] {
+        for n in [6, 32] {
+            let found: Vec<_> = find("realtime", "iceoryx2", n)
+                .into_iter()
+                .filter(|c| c["rate_hz"].as_f64() == Some(rate_hz))
+                .collect();
+            assert_eq!(found.len(), 1, "realtime {rate_hz} Hz N = {n}");
+            check_sane(found[0]);
+            assert!(found[0]["missed_deadlines"].is_u64(), "{}", found[0]);
+            assert!(found[0]["cycles"].as_u64().unwrap_or(0) > 0, "{}", found[0]);
+        }
+    }
+
+    let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
+    for column in [
+        "iceoryx2/uds",
+        "iceoryx2/floor (pinned)",
+        "iceoryx2/in-process",
+        "floor (unpinned)",
+    ] {
+        assert!(md.contains(column), "bench.md lacks the column {column}");
+    }
+    assert!(
+        md.contains("round trip"),
+        "bench.md lacks the round trip table"
+    );
+    assert!(
+        md.contains("Realtime jitter"),
+        "bench.md lacks the realtime table"
+    );
+    assert!(
+        out.join("plots").join("lockstep-n3.png").exists(),
+        "latency plots missing"
+    );
+    // Nothing of the baselines is left behind.
+    assert!(!out.join(".scratch").exists(), "scratch directory left");
+}
