@@ -61,7 +61,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub incarnation: u32,
     /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
-    /// at the time scale (at least 20 ms, the scheduling noise of a shared VM); lockstep 250
+    /// at the time scale (at least 50 ms, the scheduling noise of a shared VM); lockstep 250
     /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
     #[arg(long)]
     pub hang_deadline_ms: Option<f64>,
@@ -121,6 +121,8 @@ struct Membership {
     members: Vec<Member>,
     controller: FormationController,
     hang: Duration,
+    /// The scenario's last step index.
+    steps: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -146,6 +148,7 @@ impl Membership {
             members,
             controller: sc.formation.clone(),
             hang,
+            steps: sc.steps,
         }
     }
 
@@ -191,10 +194,13 @@ impl Membership {
             .into_iter()
             .map(|i| (i, Lost::Exited))
             .collect();
+        // A vehicle leaving after its last step has finished, not failed.
+        lost.retain(|(i, _)| !self.finished(*i));
         for (i, m) in self.members.iter().enumerate() {
             let since = waiting_since.map_or(m.last_heard, |w| w.max(m.last_heard));
             if m.active
                 && !skip(i)
+                && !self.finished(i)
                 && since.elapsed() > self.hang
                 && !lost.iter().any(|(j, _)| *j == i)
             {
@@ -217,6 +223,13 @@ impl Membership {
         event(
             serde_json::json!({ "kind": "fault_detected", "vehicle_id": i + 1, "cause": cause, "t_s": t_s }),
         );
+    }
+
+    /// True if vehicle i has sent (one of) its last states.
+    fn finished(&self, i: usize) -> bool {
+        self.members[i]
+            .last_seq
+            .is_some_and(|s| s + 1 >= self.steps)
     }
 
     /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
@@ -298,7 +311,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let hang = Duration::from_secs_f64(match (args.hang_deadline_ms, args.timing) {
         (Some(ms), _) => ms / 1e3,
         (None, Timing::Lockstep) => 0.25,
-        (None, Timing::Realtime) => (3.0 * period_s).max(0.020),
+        (None, Timing::Realtime) => (3.0 * period_s).max(0.050),
     });
     let mut report_at: Vec<f64> = args.report_at.clone();
     report_at.sort_by(f64::total_cmp);
@@ -465,8 +478,8 @@ impl Coordinator<'_> {
                 continue;
             }
             // Rejoin: an excluded vehicle that sent a fresh state of this very tick.
-            for i in 0..n {
-                if held[i] && !self.fleet.members[i].active && self.fleet.can_rejoin(i) {
+            for (i, &h) in held.iter().enumerate() {
+                if h && !self.fleet.members[i].active && self.fleet.can_rejoin(i) {
                     self.fleet.rejoin(i, t_s, stats);
                     changed = true;
                 }
@@ -555,7 +568,10 @@ impl Coordinator<'_> {
                     .filter(|(_, m)| m.active)
                     .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
                     .collect();
-                let exited = child::wait_exits(&watched, Some(due));
+                let exited: Vec<usize> = child::wait_exits(&watched, Some(due))
+                    .into_iter()
+                    .filter(|&i| !self.fleet.finished(i))
+                    .collect();
                 if exited.is_empty() {
                     break;
                 }

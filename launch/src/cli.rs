@@ -80,11 +80,11 @@ pub enum Command {
         #[arg(long, default_value_t = 100)]
         restart_backoff_ms: u64,
         /// The coordinator declares a silent vehicle lost after this long (wall ms). Default:
-        /// realtime 3 control periods at the time scale (>= 20 ms); lockstep 250.
+        /// realtime 3 control periods at the time scale (>= 50 ms); lockstep 250.
         #[arg(long)]
         hang_deadline_ms: Option<f64>,
         /// A vehicle enters safe mode when the coordinator is silent this long (wall ms).
-        /// Default: realtime 3 control periods (>= 20 ms); lockstep 750.
+        /// Default: realtime 3 control periods (>= 50 ms); lockstep 750.
         #[arg(long)]
         coordinator_deadline_ms: Option<f64>,
         /// CPU placement of the processes.

@@ -376,6 +376,7 @@ fn run_multi(
         &shoal_shared::record::formation_header(sc.n()),
         &formation_parts,
     )?;
+    log.finish();
     let mut jsonl = String::new();
     for e in &log.entries {
         jsonl.push_str(&e.to_string());

@@ -136,7 +136,10 @@ pub fn formation_from_csv(path: &Path, n: usize) -> Result<FormationSummary> {
     let &(_, final_shape, final_center) = rows.last().unwrap_or(&(0.0, f64::NAN, f64::NAN));
     // The settling time: the first row after the last one at or above 1 % of the initial error.
     let threshold = 0.01 * initial;
-    let settle_idx = match rows.iter().rposition(|r| r.1.is_nan() || r.1 >= threshold) {
+    let settle_idx = match rows
+        .iter()
+        .rposition(|r| r.1.is_nan() || (r.1 >= threshold && r.1 > 0.0))
+    {
         None => Some(0),
         Some(i) if i + 1 < rows.len() => Some(i + 1),
         Some(_) => None,

@@ -362,11 +362,11 @@ impl Fleet {
             }
             // Exits: recorded, and restarted as the policy says.
             seen_exit.resize(self.procs.len(), false);
-            for i in 0..self.procs.len() {
-                if seen_exit[i] || self.procs[i].exit.is_none() {
+            for (i, seen) in seen_exit.iter_mut().enumerate() {
+                if *seen || self.procs[i].exit.is_none() {
                     continue;
                 }
-                seen_exit[i] = true;
+                *seen = true;
                 let p = &self.procs[i];
                 let failed = !p.exit.is_some_and(|s| s.success());
                 if !failed {
@@ -638,6 +638,9 @@ pub struct Restart {
     pub backoff: Duration,
 }
 
+/// Builds the spec of a role's process: (role, incarnation, remaining fault times).
+pub type SpecFactory<'a> = Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>;
+
 /// Faults still to inject, restart policies, and how to build a child of a role.
 pub struct Plan<'a> {
     /// Faults, in time order.
@@ -647,7 +650,7 @@ pub struct Plan<'a> {
     /// The coordinator's restart settings.
     pub coordinator: Restart,
     /// Builds the spec of a role's process: (role, incarnation, remaining fault times).
-    pub make_spec: Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>,
+    pub make_spec: SpecFactory<'a>,
     incarnations: std::collections::HashMap<String, u32>,
     restarts: std::collections::HashMap<String, u32>,
     pending: Vec<(Instant, Role)>,
@@ -659,7 +662,7 @@ impl<'a> Plan<'a> {
         faults: Vec<shoal_shared::faults::Fault>,
         vehicles: Restart,
         coordinator: Restart,
-        make_spec: Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>,
+        make_spec: SpecFactory<'a>,
     ) -> Self {
         Self {
             faults,
@@ -720,8 +723,6 @@ pub struct EventLog {
     pub t0_ns: u64,
     /// Latest simulated time known to the launcher, s.
     pub t_sim_s: f64,
-    /// Per process: wall_ns of the last fault injected or exit seen (for latencies).
-    last_fault_ns: std::collections::HashMap<String, u64>,
 }
 
 impl EventLog {
@@ -731,12 +732,12 @@ impl EventLog {
             entries: Vec::new(),
             t0_ns,
             t_sim_s: 0.0,
-            last_fault_ns: Default::default(),
         }
     }
 
     fn push(&mut self, mut v: serde_json::Value, wall_ns: u64) {
         if let Some(o) = v.as_object_mut() {
+            o.insert("wall_ns".into(), wall_ns.into());
             o.insert(
                 "wall_s".into(),
                 ((wall_ns.saturating_sub(self.t0_ns)) as f64 / 1e9).into(),
@@ -770,21 +771,10 @@ impl EventLog {
         if let (Some(o), Some(d)) = (v.as_object_mut(), detail.as_object()) {
             o.extend(d.clone());
         }
-        if let Some(r) = role {
-            if let Some(o) = v.as_object_mut() {
-                o.insert("process".into(), r.to_string().into());
-                if let Role::Vehicle(id) = r {
-                    o.insert("vehicle_id".into(), (*id).into());
-                }
-            }
-            let first_fault = match kind {
-                "fault_injected" => true,
-                // A death from outside (kill -9 by a user): the exit is the fault.
-                "process_exited" => !self.last_fault_ns.contains_key(&r.to_string()),
-                _ => false,
-            };
-            if first_fault {
-                self.last_fault_ns.insert(r.to_string(), now);
+        if let (Some(r), Some(o)) = (role, v.as_object_mut()) {
+            o.insert("process".into(), r.to_string().into());
+            if let Role::Vehicle(id) = r {
+                o.insert("vehicle_id".into(), (*id).into());
             }
         }
         self.push(v, now);
@@ -796,41 +786,81 @@ impl EventLog {
             .get("wall_ns")
             .and_then(serde_json::Value::as_u64)
             .unwrap_or_else(shoal_shared::child::monotonic_ns);
-        let kind = v
-            .get("kind")
-            .and_then(serde_json::Value::as_str)
-            .unwrap_or("")
-            .to_owned();
-        let subject = match (
-            kind.as_str(),
-            v.get("vehicle_id").and_then(serde_json::Value::as_u64),
-        ) {
-            ("safe_mode", _) => Some(Role::Coordinator.to_string()),
-            (_, Some(id)) => Some(Role::Vehicle(id as u32).to_string()),
-            _ => None,
-        };
-        let on = v
-            .get("on")
-            .and_then(serde_json::Value::as_bool)
-            .unwrap_or(true);
-        if let (Some(o), Some(subject)) = (v.as_object_mut(), subject) {
+        if let Some(o) = v.as_object_mut() {
             o.insert("reported_by".into(), from.to_string().into());
-            let detection = kind == "fault_detected" || (kind == "safe_mode" && on);
-            if detection {
-                if let Some(&t) = self.last_fault_ns.get(&subject) {
-                    if wall_ns >= t {
-                        o.insert(
-                            "detection_latency_ms".into(),
-                            ((wall_ns - t) as f64 / 1e6).into(),
-                        );
-                    }
-                }
-            }
-            if kind == "fault_detected" || kind == "rejoined" {
-                // The next fault of this process is measured from its own injection/exit.
-                self.last_fault_ns.remove(&subject);
-            }
         }
         self.push(v, wall_ns);
+    }
+
+    /// The process an entry is about: a detection names the lost process (a vehicle's
+    /// safe-mode switch-on is about the coordinator).
+    fn subject(e: &serde_json::Value) -> Option<String> {
+        if e["kind"] == "safe_mode" {
+            return Some(Role::Coordinator.to_string());
+        }
+        if let Some(p) = e.get("process").and_then(serde_json::Value::as_str) {
+            return Some(p.to_owned());
+        }
+        e["vehicle_id"]
+            .as_u64()
+            .map(|id| Role::Vehicle(id as u32).to_string())
+    }
+
+    /// Orders the log by time and adds detection latencies. Each `fault_detected` and each
+    /// `safe_mode` switch-on gets `detection_latency_ms`: for a death, from the process's exit
+    /// as the launcher's `wait` saw it (up to 5 ms after the detection is accepted: both wake
+    /// on the same kernel event); for a hang, from the SIGSTOP. `since_fault_ms` is measured
+    /// from the injection itself (the kill or stop) when the launcher injected it.
+    pub fn finish(&mut self) {
+        let ns = |e: &serde_json::Value| e["wall_ns"].as_u64().unwrap_or(0);
+        self.entries.sort_by_key(ns);
+        let mut injected: std::collections::HashMap<String, u64> = Default::default();
+        let mut latencies: Vec<(usize, Option<u64>, Option<u64>)> = Vec::new();
+        for (i, e) in self.entries.iter().enumerate() {
+            let (Some(who), t) = (Self::subject(e), ns(e)) else {
+                continue;
+            };
+            let kind = e["kind"].as_str().unwrap_or("");
+            if kind == "fault_injected" && (e["action"] == "kill" || e["action"] == "stop") {
+                injected.insert(who, t);
+            } else if kind == "fault_detected" || (kind == "safe_mode" && e["on"] == true) {
+                let exit = self
+                    .entries
+                    .iter()
+                    .filter(|x| {
+                        x["kind"] == "process_exited"
+                            && Self::subject(x).as_deref() == Some(who.as_str())
+                    })
+                    .map(ns)
+                    .filter(|&x| {
+                        x <= t + 5_000_000 && injected.get(&who).is_none_or(|&inj| x >= inj)
+                    })
+                    .max();
+                let inj = injected.get(&who).copied();
+                let death = e["cause"] == "exited" || kind == "safe_mode";
+                let reference = if death { exit.or(inj) } else { inj };
+                latencies.push((i, reference, inj));
+                if kind == "fault_detected" {
+                    injected.remove(&who);
+                }
+            }
+        }
+        for (i, reference, inj) in latencies {
+            let t = ns(&self.entries[i]);
+            if let Some(o) = self.entries[i].as_object_mut() {
+                if let Some(r) = reference {
+                    o.insert(
+                        "detection_latency_ms".into(),
+                        (t.saturating_sub(r) as f64 / 1e6).into(),
+                    );
+                }
+                if let Some(r) = inj {
+                    o.insert(
+                        "since_fault_ms".into(),
+                        (t.saturating_sub(r) as f64 / 1e6).into(),
+                    );
+                }
+            }
+        }
     }
 }

@@ -206,7 +206,7 @@ pub struct ScenarioConfig {
     /// Gains. Default: ERRATA item 20.
     #[serde(default)]
     pub control: ControlConfig,
-    /// The vehicles, N >= 2 of them.
+    /// The vehicles, N >= 1 of them (one vehicle: center tracking only).
     pub vehicles: Vec<VehicleConfig>,
     /// Faults to inject, e.g. `["kill:3@60", "restart:3@90"]` (see `shoal run --help`).
     /// Default: none.
@@ -372,11 +372,8 @@ impl Scenario {
 
         // Vehicles: ids exactly 1..N, unique.
         let n = config.vehicles.len();
-        if n < 2 {
-            return Err(invalid(
-                "vehicles",
-                format!("a formation needs at least 2 vehicles, got {n}"),
-            ));
+        if n == 0 {
+            return Err(invalid("vehicles", "the scenario has no vehicles".into()));
         }
         let mut seen = vec![false; n];
         for (i, v) in config.vehicles.iter().enumerate() {
@@ -440,6 +437,8 @@ impl Scenario {
             }),
             JacobiKind::Paper3 => JacobiTransform::paper3(),
             JacobiKind::Paper6 => JacobiTransform::paper6(),
+            // One vehicle has no shape: only its center (itself) is controlled.
+            JacobiKind::Helmert if n == 1 => Ok(JacobiTransform::single()),
             JacobiKind::Helmert => JacobiTransform::helmert(n),
             JacobiKind::Custom => {
                 let rows = f.rows.as_ref().ok_or_else(|| {
@@ -456,7 +455,11 @@ impl Scenario {
                         ),
                     ));
                 }
-                JacobiTransform::from_shape_rows(rows)
+                if n == 1 {
+                    Ok(JacobiTransform::single())
+                } else {
+                    JacobiTransform::from_shape_rows(rows)
+                }
             }
         }
         .map_err(|e| {

@@ -58,7 +58,7 @@ pub struct Args {
     pub incarnation: u32,
     /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
     /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
-    /// Default: realtime 3 control periods at the time scale (at least 20 ms); lockstep 750
+    /// Default: realtime 3 control periods at the time scale (at least 50 ms); lockstep 750
     /// (longer than the coordinator's 250 ms wait for a hung vehicle). A coordinator whose process
     /// exits is noticed at once through a pidfd.
     #[arg(long)]
@@ -154,7 +154,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.timing) {
         (Some(ms), _) => ms / 1e3,
         (None, Timing::Lockstep) => 0.75,
-        (None, Timing::Realtime) => (3.0 * period_s).max(0.020),
+        (None, Timing::Realtime) => (3.0 * period_s).max(0.050),
     });
     let mut stats = Stats {
         vehicle_id: args.id,

@@ -219,6 +219,19 @@ pub struct Machine {
     pub kernel: String,
     /// `model name` of /proc/cpuinfo.
     pub cpu_model: String,
+    /// 1-minute load average when the bench started (other work on the machine skews
+    /// every figure).
+    pub loadavg_start: f64,
+    /// 1-minute load average when the bench ended.
+    pub loadavg_end: f64,
+}
+
+/// The 1-minute load average (0 if unreadable).
+fn loadavg_1min() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|w| w.parse().ok()))
+        .unwrap_or(0.0)
 }
 
 impl Machine {
@@ -245,6 +258,8 @@ impl Machine {
             nproc: procs::cpus(),
             kernel,
             cpu_model,
+            loadavg_start: loadavg_1min(),
+            loadavg_end: 0.0,
         }
     }
 }
@@ -411,7 +426,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     for d in [&scenarios, &case_root] {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
-    let machine = Machine::probe();
+    let mut machine = Machine::probe();
     let rt_s: f64 = cases
         .iter()
         .map(|c| match c {
@@ -465,6 +480,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
         .collect();
     records.extend(round_trips);
     let wall_s = started.elapsed().as_secs_f64();
+    machine.loadavg_end = loadavg_1min();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     report::write_all(&out, &machine, &records, args, &command, wall_s)?;
     let failed = records.iter().filter(|r| r.error.is_some()).count();

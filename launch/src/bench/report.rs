@@ -106,7 +106,7 @@ fn markdown(
     let _ = writeln!(s, "# Shoal exchange benchmark\n");
     let _ = writeln!(
         s,
-        "Machine: {} x {}, Linux {}. Command: `{command}` ({:.0} s{}{}). Placement of the iceoryx2 and UDS processes: `--pin {}`.\n",
+        "Machine: {} x {}, Linux {}. Command: `{command}` ({:.0} s{}{}). Placement of the iceoryx2 and UDS processes: `--pin {}`. 1-minute load average {:.2} at the start, {:.2} at the end (above ~0.5, other work on the machine skews the figures).\n",
         machine.nproc,
         machine.cpu_model,
         machine.kernel,
@@ -118,6 +118,8 @@ fn markdown(
             ""
         },
         super::pin_name(args.pin),
+        machine.loadavg_start,
+        machine.loadavg_end,
     );
     let _ = writeln!(s, "## Lockstep ticks per second\n");
     let _ = writeln!(

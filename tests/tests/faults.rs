@@ -1,0 +1,398 @@
+//! Issue "fault tolerance": kill -9, SIGSTOP/SIGCONT, coordinator loss with restart, vehicle
+//! restart, an outside `kill -9`, and a long run with many kills, in lockstep and realtime.
+//! Each checks the detection latency bound, that the run finishes, the survivors' geometry,
+//! rejoin, that every produced row is in trajectory.csv, and that nothing is left behind.
+
+use serde_json::Value;
+use shoal_tests::*;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+const DEADLINE: Duration = Duration::from_secs(240);
+/// The hexagon's control period (dt), s.
+const DT_S: f64 = 0.01;
+
+fn events(out: &Path) -> Vec<Value> {
+    std::fs::read_to_string(out.join("events.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn of_kind<'a>(ev: &'a [Value], kind: &str) -> Vec<&'a Value> {
+    ev.iter().filter(|e| e["kind"] == kind).collect()
+}
+
+fn run_faulted(out: &Path, mode: &str, extra: &[&str]) -> Finished {
+    let mut args = vec![
+        "run".to_owned(),
+        scenario("hexagon.toml").display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--quiet".into(),
+        "--no-plots".into(),
+        "--mode".into(),
+        mode.into(),
+    ];
+    if mode == "realtime" && !extra.contains(&"--time-scale") {
+        args.extend(["--time-scale".into(), "10".into()]);
+    }
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    shoal(&refs, DEADLINE)
+}
+
+/// Last row of each vehicle in trajectory.csv: (t, x, y), and the row count per vehicle.
+fn last_positions(out: &Path) -> (Vec<(f64, f64, f64)>, Vec<usize>) {
+    let (_, rows) = read_csv(&out.join("trajectory.csv"));
+    let mut last = vec![(f64::NAN, f64::NAN, f64::NAN); 6];
+    let mut count = vec![0; 6];
+    for r in rows {
+        let i = r[1] as usize - 1;
+        last[i] = (r[0], r[2], r[3]);
+        count[i] += 1;
+    }
+    (last, count)
+}
+
+fn slots(out: &Path) -> Vec<(f64, f64)> {
+    summary(out)["formation"]["slots_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s[0].as_f64().unwrap(), s[1].as_f64().unwrap()))
+        .collect()
+}
+
+/// The survivors' pairwise distances equal their slots' pairwise distances.
+fn assert_geometry(out: &Path, who: &[usize], tol_m: f64) {
+    let (last, _) = last_positions(out);
+    let d = slots(out);
+    for (a, &i) in who.iter().enumerate() {
+        for &j in &who[a + 1..] {
+            let got = ((last[i].1 - last[j].1).powi(2) + (last[i].2 - last[j].2).powi(2)).sqrt();
+            let want = ((d[i].0 - d[j].0).powi(2) + (d[i].1 - d[j].1).powi(2)).sqrt();
+            assert!(
+                (got - want).abs() < tol_m,
+                "vehicles {} and {}: {got} m apart, slots {want} m",
+                i + 1,
+                j + 1
+            );
+        }
+    }
+}
+
+fn assert_clean(out: &Path) {
+    let pid = summary(out)["launcher_pid"].as_i64().unwrap() as i32;
+    assert!(
+        ipc_leftovers_of(pid).is_empty(),
+        "{:?}",
+        ipc_leftovers_of(pid)
+    );
+    assert!(processes_mentioning(out.to_str().unwrap()).is_empty());
+}
+
+fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64) {
+    let d = of_kind(ev, "fault_detected");
+    let det = d
+        .iter()
+        .find(|e| e["vehicle_id"] == vehicle)
+        .unwrap_or_else(|| panic!("no detection of vehicle {vehicle}: {ev:?}"));
+    assert_eq!(det["cause"], "exited", "{det}");
+    let latency = det["detection_latency_ms"].as_f64().expect("latency");
+    assert!(latency < 5.0, "detected after {latency} ms");
+    let t = det["t_sim_s"].as_f64().unwrap();
+    assert!(
+        t - t_fault <= 3.0 * DT_S + 1e-9,
+        "detected at t = {t}, fault at {t_fault}"
+    );
+}
+
+fn kill_a_vehicle(mode: &str) {
+    let _heavy = heavy();
+    let dir = TempDir::new("kill");
+    let out = dir.join("out");
+    run_faulted(&out, mode, &["--fault", "kill:3@60"]).assert_success();
+    let ev = events(&out);
+    assert_eq!(of_kind(&ev, "fault_injected").len(), 1);
+    assert_exit_detected_fast(&ev, 3, 60.0);
+    let last = of_kind(&ev, "reconfigured")
+        .last()
+        .copied()
+        .cloned()
+        .unwrap();
+    assert_eq!(last["n_active"], 5);
+    let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
+    assert_geometry(&out, &[0, 1, 3, 4, 5], tol);
+    // Every row: the killed vehicle's up to its death, the others' to the end.
+    let (last_rows, count) = last_positions(&out);
+    assert!(
+        (59.9..60.05).contains(&last_rows[2].0),
+        "vehicle 3's last row at {}",
+        last_rows[2].0
+    );
+    assert!(count[2] >= 5990, "vehicle 3 has {} rows", count[2]);
+    for i in [0, 1, 3, 4, 5] {
+        assert_eq!(count[i], 20001, "vehicle {}", i + 1);
+    }
+    assert_eq!(summary(&out)["status"], "ok");
+    assert_clean(&out);
+}
+
+#[test]
+fn lockstep_kill_9_of_a_vehicle_is_detected_within_5_ms_and_survivors_keep_their_slots() {
+    kill_a_vehicle("lockstep");
+}
+
+#[test]
+fn realtime_kill_9_of_a_vehicle_is_detected_within_5_ms_and_survivors_keep_their_slots() {
+    kill_a_vehicle("realtime");
+}
+
+fn stop_and_continue(mode: &str) {
+    let _heavy = heavy();
+    let dir = TempDir::new("stop");
+    let out = dir.join("out");
+    run_faulted(&out, mode, &["--fault", "stop:2@40-45"]).assert_success();
+    let ev = events(&out);
+    let det: Vec<_> = of_kind(&ev, "fault_detected")
+        .into_iter()
+        .filter(|e| e["vehicle_id"] == 2)
+        .collect();
+    assert_eq!(det.len(), 1, "{det:?}");
+    assert_eq!(det[0]["cause"], "deadline");
+    // Default deadline: lockstep 250 ms; realtime 3 control periods at 10x = 3 ms, floored at 50 ms.
+    let deadline_ms = if mode == "lockstep" { 250.0 } else { 50.0 };
+    let latency = det[0]["detection_latency_ms"].as_f64().unwrap();
+    assert!(
+        latency >= deadline_ms && latency < deadline_ms + 200.0,
+        "detected after {latency} ms"
+    );
+    let rejoined = of_kind(&ev, "rejoined");
+    assert!(
+        rejoined
+            .iter()
+            .any(|e| e["vehicle_id"] == 2 && e["t_sim_s"].as_f64().unwrap() >= 45.0),
+        "{ev:?}"
+    );
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
+    assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
+    assert_clean(&out);
+}
+
+#[test]
+fn lockstep_sigstop_is_detected_by_deadline_and_sigcont_rejoins() {
+    stop_and_continue("lockstep");
+}
+
+#[test]
+fn realtime_sigstop_is_detected_by_deadline_and_sigcont_rejoins() {
+    stop_and_continue("realtime");
+}
+
+fn coordinator_loss(mode: &str) {
+    let _heavy = heavy();
+    let dir = TempDir::new("coord");
+    let out = dir.join("out");
+    run_faulted(
+        &out,
+        mode,
+        &[
+            "--fault",
+            "kill:coordinator@80",
+            "--restart-coordinator",
+            "on-failure",
+        ],
+    )
+    .assert_success();
+    let ev = events(&out);
+    // Every vehicle notices the death (pidfd) and enters safe mode; its first entry is the
+    // detection (a second, brief one while the new coordinator takes over is allowed).
+    for id in 1..=6u64 {
+        let first = of_kind(&ev, "safe_mode")
+            .into_iter()
+            .find(|e| e["on"] == true && e["vehicle_id"] == id)
+            .unwrap_or_else(|| panic!("vehicle {id} never entered safe mode"));
+        assert_eq!(first["detail"], "coordinator process exited", "{first}");
+        let latency = first["detection_latency_ms"].as_f64().unwrap();
+        assert!(latency < 5.0, "safe mode after {latency} ms: {first}");
+    }
+    assert_eq!(of_kind(&ev, "restarted").len(), 1);
+    assert!(
+        of_kind(&ev, "safe_mode")
+            .iter()
+            .filter(|e| e["on"] == false)
+            .count()
+            >= 6,
+        "control resumed for all"
+    );
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    let (_, count) = last_positions(&out);
+    assert!(
+        count.iter().all(|&c| c == 20001),
+        "vehicles keep integrating and logging: {count:?}"
+    );
+    let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
+    assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
+    assert_eq!(summary(&out)["status"], "ok");
+    assert_clean(&out);
+}
+
+#[test]
+fn lockstep_coordinator_loss_enters_safe_mode_and_a_restarted_coordinator_takes_over() {
+    coordinator_loss("lockstep");
+}
+
+#[test]
+fn realtime_coordinator_loss_enters_safe_mode_and_a_restarted_coordinator_takes_over() {
+    coordinator_loss("realtime");
+}
+
+fn vehicle_restart(mode: &str) {
+    let _heavy = heavy();
+    let dir = TempDir::new("restart");
+    let out = dir.join("out");
+    run_faulted(
+        &out,
+        mode,
+        &["--fault", "kill:3@60", "--fault", "restart:3@90"],
+    )
+    .assert_success();
+    let ev = events(&out);
+    assert_exit_detected_fast(&ev, 3, 60.0);
+    assert_eq!(of_kind(&ev, "restarted").len(), 1);
+    let rejoin = of_kind(&ev, "rejoined")
+        .into_iter()
+        .find(|e| e["vehicle_id"] == 3)
+        .expect("vehicle 3 rejoined");
+    assert_eq!(rejoin["incarnation"], 1);
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    let (last, count) = last_positions(&out);
+    assert_eq!(last[2].0, 200.0, "the restarted vehicle logs to the end");
+    assert!(
+        count[2] > 15000 && count[2] < 20001,
+        "vehicle 3: {} rows (none while it was dead)",
+        count[2]
+    );
+    let tol = if mode == "lockstep" { 1e-3 } else { 0.25 };
+    assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
+    assert_clean(&out);
+}
+
+#[test]
+fn lockstep_a_killed_vehicle_restarted_rejoins_and_restores_n() {
+    vehicle_restart("lockstep");
+}
+
+#[test]
+fn realtime_a_killed_vehicle_restarted_rejoins_and_restores_n() {
+    vehicle_restart("realtime");
+}
+
+#[test]
+fn a_kill_9_from_outside_is_handled_like_an_injected_one() {
+    let _heavy = heavy();
+    let dir = TempDir::new("outside");
+    let out = dir.join("out");
+    let mut cmd = Command::new(bin("shoal"));
+    cmd.args([
+        "run",
+        scenario("hexagon.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--no-plots",
+        "--mode",
+        "realtime",
+        "--time-scale",
+        "10",
+    ])
+    .current_dir(repo_root());
+    let guard = ChildGuard::spawn(&mut cmd);
+    let part = out.join(".parts/formation-0.csv");
+    wait_until("the run to be under way", Duration::from_secs(30), || {
+        std::fs::read_to_string(&part).is_ok_and(|t| t.lines().count() > 200)
+    });
+    let victim = processes_mentioning(out.to_str().unwrap())
+        .into_iter()
+        .find(|&p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("\0--id\u{0}4\0"))
+        })
+        .expect("vehicle 4's process");
+    unsafe {
+        libc::kill(victim, libc::SIGKILL);
+    }
+    guard.wait_with_deadline(DEADLINE).assert_success();
+    let ev = events(&out);
+    let exited = of_kind(&ev, "process_exited");
+    assert!(
+        exited
+            .iter()
+            .any(|e| e["vehicle_id"] == 4 && e["status"] == "killed by signal 9"),
+        "{ev:?}"
+    );
+    let det = of_kind(&ev, "fault_detected")
+        .into_iter()
+        .find(|e| e["vehicle_id"] == 4)
+        .expect("detected");
+    assert_eq!(det["cause"], "exited");
+    assert!(det["detection_latency_ms"].as_f64().unwrap() < 5.0, "{det}");
+    assert_geometry(&out, &[0, 1, 2, 4, 5], 0.1);
+    assert_clean(&out);
+}
+
+#[test]
+fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formation() {
+    let _heavy = heavy();
+    let dir = TempDir::new("many");
+    let out = dir.join("out");
+    // 20 kills between 20 s and 134 s of a 200 s run, vehicles drawn by a fixed LCG.
+    let mut seed: u64 = 0x5eed;
+    let mut specs = Vec::new();
+    for i in 0..20 {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let id = (seed >> 33) % 6 + 1;
+        specs.push(format!("kill:{id}@{}", 20 + 6 * i));
+    }
+    let mut args: Vec<&str> = vec![
+        "--restart-vehicles",
+        "on-failure",
+        "--max-restarts",
+        "10",
+        "--restart-backoff-ms",
+        "50",
+    ];
+    for s in &specs {
+        args.extend(["--fault", s.as_str()]);
+    }
+    let mut full = vec!["--time-scale", "20"];
+    full.extend(args);
+    let f = run_faulted(&out, "realtime", &full);
+    f.assert_success();
+    let ev = events(&out);
+    let injected = of_kind(&ev, "fault_injected").len();
+    let skipped = of_kind(&ev, "fault_skipped").len();
+    assert_eq!(injected + skipped, 20);
+    assert!(
+        injected >= 15,
+        "{injected} kills injected, {skipped} skipped (vehicle not yet back)"
+    );
+    let detections: Vec<_> = of_kind(&ev, "fault_detected")
+        .into_iter()
+        .filter(|e| e["cause"] == "exited")
+        .collect();
+    assert_eq!(detections.len(), injected, "every kill detected");
+    for d in &detections {
+        assert!(d["detection_latency_ms"].as_f64().unwrap() < 5.0, "{d}");
+    }
+    assert_eq!(of_kind(&ev, "restarted").len(), injected);
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    assert_geometry(&out, &[0, 1, 2, 3, 4, 5], 0.1);
+    assert_clean(&out);
+}
