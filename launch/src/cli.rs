@@ -87,6 +87,10 @@ pub enum Command {
         /// Default: realtime 3 control periods (>= 50 ms); lockstep 750.
         #[arg(long)]
         coordinator_deadline_ms: Option<f64>,
+        /// Realtime: SCHED_FIFO priority for the processes (1..=99; 0 = normal scheduling).
+        /// Granted when permitted (root, or CAP_SYS_NICE), silently normal otherwise.
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(0..=99))]
+        rt_priority: u32,
         /// CPU placement of the processes.
         #[arg(long, value_enum, default_value_t = crate::supervise::Pin::None)]
         pin: crate::supervise::Pin,

@@ -43,6 +43,8 @@ pub struct RunOptions {
     pub coordinator_deadline_ms: Option<f64>,
     /// Children log JSON.
     pub log_json: bool,
+    /// Realtime: SCHED_FIFO priority asked for (0: normal scheduling).
+    pub rt_priority: u32,
     /// Overwrite a non-empty results directory.
     pub force: bool,
     /// No progress bar, no summary table.
@@ -306,12 +308,21 @@ fn run_multi(
                 )
             }
         };
+        // Realtime processes ask for SCHED_FIFO (granted to root; ignored otherwise) unless the
+        // user chose otherwise: scheduling noise is what realtime runs measure.
+        let env = match (opts.mode, std::env::var("SHOAL_RT_PRIORITY")) {
+            (Mode::Realtime, Err(_)) => {
+                vec![("SHOAL_RT_PRIORITY".to_owned(), opts.rt_priority.to_string())]
+            }
+            _ => Vec::new(),
+        };
         ChildSpec {
             role,
             program,
             args,
             log,
             cpu,
+            env,
         }
     };
     let fault_times: Vec<f64> = opts.faults.iter().map(|f| f.t_s).collect();
@@ -489,6 +500,26 @@ pub fn summary_table(s: &RunSummary, out: &OutputDir) -> String {
         .map_or_else(|| "never".to_owned(), |t| format!("{t:.2} s"));
     let _ = writeln!(t, "  formation: final shape error {:.3e} m, final center error {:.3e} m, shape error < 1 % after {settle}",
         f.final_shape_error_m, f.final_center_error_m);
+    if !s.events.is_empty() {
+        let count = |k: &str| s.events.iter().filter(|e| e["kind"] == k).count();
+        let latencies: Vec<f64> = s
+            .events
+            .iter()
+            .filter(|e| e["kind"] == "fault_detected")
+            .filter_map(|e| e["detection_latency_ms"].as_f64())
+            .collect();
+        let worst = latencies.iter().copied().fold(f64::NAN, f64::max);
+        let _ = writeln!(
+            t,
+            "  faults: {} injected, {} detected (worst detection {:.2} ms), {} rejoined, {} restarted, {} safe-mode switches (events.jsonl)",
+            count("fault_injected"),
+            count("fault_detected"),
+            worst,
+            count("rejoined"),
+            count("restarted"),
+            count("safe_mode")
+        );
+    }
     let _ = writeln!(t, "  results in {}", out.path().display());
     t
 }

@@ -73,6 +73,8 @@ pub struct ChildSpec {
     pub log: PathBuf,
     /// CPU to pin it to (None: the scheduler decides).
     pub cpu: Option<usize>,
+    /// Environment variables for it.
+    pub env: Vec<(String, String)>,
 }
 
 enum Event {
@@ -140,6 +142,7 @@ impl Fleet {
             .with_context(|| format!("creating {}", spec.log.display()))?;
         let mut cmd = Command::new(&spec.program);
         cmd.args(&spec.args)
+            .envs(spec.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::from(log))
@@ -748,6 +751,10 @@ impl EventLog {
                     .and_then(serde_json::Value::as_f64)
                     .unwrap_or(self.t_sim_s);
                 o.insert("t_sim_s".into(), t.into());
+            }
+            if !o.contains_key("t_s") {
+                let t = o["t_sim_s"].clone();
+                o.insert("t_s".into(), t);
             }
         }
         tracing::debug!(event = %v, "event");

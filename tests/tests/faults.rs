@@ -167,7 +167,9 @@ fn stop_and_continue(mode: &str) {
     let deadline_ms = if mode == "lockstep" { 250.0 } else { 50.0 };
     let latency = det[0]["detection_latency_ms"].as_f64().unwrap();
     assert!(
-        latency >= deadline_ms && latency < deadline_ms + 200.0,
+        // The deadline runs from the vehicle's last message, sent up to a control period before
+        // the SIGSTOP landed.
+        latency >= deadline_ms - 5.0 && latency < deadline_ms + 200.0,
         "detected after {latency} ms"
     );
     let rejoined = of_kind(&ev, "rejoined");

@@ -166,7 +166,7 @@ fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
     .current_dir(repo_root());
     let guard = ChildGuard::spawn(&mut cmd);
     let pid = guard.pid();
-    let part = out.join(".parts/formation.csv");
+    let part = out.join(".parts/formation-0.csv");
     wait_until(
         "the coordinator to write rows",
         Duration::from_secs(30),
