@@ -415,16 +415,22 @@ impl Coordinator<'_> {
             k = self.rendezvous(stats)?;
         }
         let mut reported_to = None;
+        let mut held: Vec<bool> = Vec::with_capacity(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
             if reported_to != Some(k) {
                 self.report(k, true);
                 reported_to = Some(k);
             }
-            // Collect the states of tick k from every active vehicle.
-            let mut held = vec![false; n];
+            // Collect the states of tick k from every active vehicle. Liveness (a ppoll over
+            // the pidfds, deadlines) is checked only when a wait returned without news or a
+            // millisecond passed since the last check, not on every wake-up.
+            held.clear();
+            held.resize(n, false);
             let collect_started = Instant::now();
-            let mut last_sync = Instant::now();
+            let mut last_sync = collect_started;
+            let mut last_check = collect_started;
+            let mut check_liveness = false;
             let mut jump_to = None;
             let mut changed = false;
             loop {
@@ -449,28 +455,39 @@ impl Coordinator<'_> {
                 if jump_to.is_some() {
                     break;
                 }
-                let lost = self.fleet.find_lost(&|i| held[i], Some(collect_started));
-                for (i, why) in lost {
-                    self.fleet.lose(i, why, t_s, stats);
-                    changed = true;
+                if check_liveness {
+                    let lost = self.fleet.find_lost(&|i| held[i], Some(collect_started));
+                    for (i, why) in lost {
+                        self.fleet.lose(i, why, t_s, stats);
+                        changed = true;
+                    }
+                    last_check = Instant::now();
                 }
-                let active = self.fleet.active_ids();
-                if !active.is_empty() && active.iter().all(|&i| held[i]) {
+                let mut any_active = false;
+                let mut all_held = true;
+                for (m, &h) in self.fleet.members.iter().zip(held.iter()) {
+                    if m.active {
+                        any_active = true;
+                        all_held &= h;
+                    }
+                }
+                if any_active && all_held {
                     break;
                 }
-                if active.is_empty() && held.iter().any(|h| *h) {
+                if !any_active && held.iter().any(|h| *h) {
                     break;
                 }
                 if self.control.stop_requested() {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                if active.is_empty() && last_sync.elapsed() > Duration::from_millis(100) {
+                if !any_active && last_sync.elapsed() > Duration::from_millis(100) {
                     // Nobody left: invite whoever comes back to this tick.
                     self.sync(k)?;
                     last_sync = Instant::now();
                 }
-                self.ports.wait_state(Duration::from_millis(1))?;
+                let woke = self.ports.wait_state(Duration::from_millis(1))?;
+                check_liveness = !woke || last_check.elapsed() >= Duration::from_millis(1);
             }
             if let Some(j) = jump_to {
                 k = j;
@@ -511,7 +528,7 @@ impl Coordinator<'_> {
             if self.fleet.active_ids().iter().all(|&i| done[i]) {
                 break;
             }
-            self.ports.wait_state(Duration::from_millis(5))?;
+            let _ = self.ports.wait_state(Duration::from_millis(5))?;
         }
         Ok(())
     }
@@ -529,7 +546,7 @@ impl Coordinator<'_> {
                     max_seq = max_seq.max(m.seq);
                 }
             })?;
-            self.ports.wait_state(Duration::from_millis(2))?;
+            let _ = self.ports.wait_state(Duration::from_millis(2))?;
         }
         let t_s = self.sc.time_s(max_seq);
         for i in 0..self.sc.n() {

@@ -4,21 +4,27 @@
 //! opens. Services are named by direction: `vehicle_to_coordinator/*`, `coordinator_to_vehicle/*`.
 //!
 //! Exchange per control tick k:
-//! 1. each vehicle publishes its [`VehicleStateMsg`] (state at t_k, `seq = k`) and notifies
-//!    `vehicle_to_coordinator/state_ready`;
+//! 1. each vehicle publishes its [`VehicleStateMsg`] (state at t_k, `seq = k`) and bumps the
+//!    lockstep gate (a futex word in a shared page, see `Gate`); only the last expected
+//!    vehicle's bump wakes the coordinator;
 //! 2. the coordinator, once it holds the states it needs, publishes ONE [`FleetCommandMsg`]
-//!    (every vehicle's `u_i`, `seq = k`) and notifies `coordinator_to_vehicle/command_ready`.
+//!    (every vehicle's `u_i`, `seq = k`) and wakes every vehicle with one FUTEX_WAKE.
+//!
+//! The `*_ready` iceoryx2 event services are still opened (same service layout), but lockstep
+//! wake-ups go through the gate: an iceoryx2 event costs a Unix datagram per wake-up.
 //!
 //! In realtime mode nobody waits for the other side: each process uses the latest sample and
 //! judges its age by the simulation time it carries.
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 /// Version of the message layouts below; a peer with another version is refused.
@@ -345,12 +351,171 @@ fn services(node: &Node<ipc::Service>, n: usize) -> Result<Services, ProtocolErr
     })
 }
 
+/// The lockstep wake-up gate: one shared page (`/dev/shm/<prefix>shoal_gate`, removed with the
+/// run's other segments) holding two futex words. The samples themselves still travel over
+/// iceoryx2; the gate only replaces the `*_ready` event notifications, which cost a Unix datagram
+/// per wake-up plus a scan of the event bit set. Vehicles bump `arrived` after publishing a
+/// state and wake the coordinator only when the count since the last command reaches the
+/// number of vehicles that command addressed (one FUTEX_WAKE per tick instead of N); the
+/// coordinator bumps `command` after publishing and wakes every vehicle with one FUTEX_WAKE.
+/// Every wait still has a finite timeout, so a vehicle that never arrives (dead, hung) costs
+/// the same liveness checks as before.
+#[repr(C)]
+struct GatePage {
+    /// States published (wrapping).
+    arrived: AtomicU32,
+    /// Value of `arrived` when the last command was published.
+    base: AtomicU32,
+    /// States expected for that command (vehicles it addressed); 0: wake on any.
+    expected: AtomicU32,
+    /// Commands published (wrapping).
+    command: AtomicU32,
+}
+
+struct Gate {
+    page: *const GatePage,
+}
+
+impl Gate {
+    fn open(ns: &IpcNamespace) -> Result<Self, ProtocolError> {
+        let err = |what: &str| ProtocolError::Ipc {
+            what: format!("lockstep gate: {what}"),
+            detail: std::io::Error::last_os_error().to_string(),
+        };
+        let name = std::ffi::CString::new(format!("/{}shoal_gate", ns.prefix)).map_err(|e| {
+            ProtocolError::Ipc {
+                what: "lockstep gate name".into(),
+                detail: e.to_string(),
+            }
+        })?;
+        // SAFETY: plain libc calls on a name we own; the mapping lives as long as `Gate`.
+        unsafe {
+            let fd = libc::shm_open(
+                name.as_ptr(),
+                libc::O_RDWR | libc::O_CREAT | libc::O_CLOEXEC,
+                0o600,
+            );
+            if fd < 0 {
+                return Err(err("shm_open"));
+            }
+            let len = 4096;
+            let mut st: libc::stat = std::mem::zeroed();
+            if libc::fstat(fd, &mut st) != 0 {
+                libc::close(fd);
+                return Err(err("fstat"));
+            }
+            // A fresh page is zero-filled; growing it never changes existing words.
+            if st.st_size < len && libc::ftruncate(fd, len) != 0 {
+                libc::close(fd);
+                return Err(err("ftruncate"));
+            }
+            let p = libc::mmap(
+                std::ptr::null_mut(),
+                len as usize,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                fd,
+                0,
+            );
+            libc::close(fd);
+            if p == libc::MAP_FAILED {
+                return Err(err("mmap"));
+            }
+            Ok(Self {
+                page: p as *const GatePage,
+            })
+        }
+    }
+
+    fn page(&self) -> &GatePage {
+        // SAFETY: mapped in `open`, unmapped only in `drop`; only atomics are accessed.
+        unsafe { &*self.page }
+    }
+
+    /// Waits (shared futex) while `word` still holds `seen`, at most `timeout`. True if the
+    /// word changed.
+    fn wait(word: &AtomicU32, seen: u32, timeout: Duration) -> bool {
+        if word.load(Ordering::SeqCst) != seen {
+            return true;
+        }
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: the futex word lives in the shared mapping; the timeout is relative.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                word.as_ptr(),
+                libc::FUTEX_WAIT,
+                seen,
+                &ts as *const libc::timespec,
+                std::ptr::null::<u32>(),
+                0u32,
+            );
+        }
+        word.load(Ordering::SeqCst) != seen
+    }
+
+    fn wake(word: &AtomicU32, count: i32) {
+        // SAFETY: as in `wait`.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                word.as_ptr(),
+                libc::FUTEX_WAKE,
+                count,
+                std::ptr::null::<libc::timespec>(),
+                std::ptr::null::<u32>(),
+                0u32,
+            );
+        }
+    }
+
+    /// A vehicle published a state.
+    fn state_arrived(&self) {
+        let g = self.page();
+        let c = g.arrived.fetch_add(1, Ordering::SeqCst).wrapping_add(1);
+        if c.wrapping_sub(g.base.load(Ordering::SeqCst)) >= g.expected.load(Ordering::SeqCst) {
+            Self::wake(&g.arrived, 1);
+        }
+    }
+
+    /// The coordinator is about to publish a command addressed to `expected` vehicles.
+    fn arm(&self, expected: u32) {
+        let g = self.page();
+        g.expected.store(u32::MAX, Ordering::SeqCst);
+        g.base
+            .store(g.arrived.load(Ordering::SeqCst), Ordering::SeqCst);
+        g.expected.store(expected, Ordering::SeqCst);
+    }
+
+    /// The coordinator published a command.
+    fn command_published(&self) {
+        let g = self.page();
+        g.command.fetch_add(1, Ordering::SeqCst);
+        Self::wake(&g.command, i32::MAX);
+    }
+}
+
+impl Drop for Gate {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `open`.
+        unsafe {
+            libc::munmap(self.page as *mut libc::c_void, 4096);
+        }
+    }
+}
+
 /// The ports of one vehicle process.
 pub struct VehiclePorts {
     state: Publisher<ipc::Service, VehicleStateMsg, ()>,
-    state_ready: Notifier<ipc::Service>,
+    _state_ready: Notifier<ipc::Service>,
     commands: Subscriber<ipc::Service, FleetCommandMsg, ()>,
-    command_ready: Listener<ipc::Service>,
+    _command_ready: Listener<ipc::Service>,
+    gate: Gate,
+    /// `command` gate word read before the last drain.
+    command_seen: Cell<u32>,
     _services: Services,
     _node: Node<ipc::Service>,
 }
@@ -366,7 +531,7 @@ impl VehiclePorts {
                 .publisher_builder()
                 .create()
                 .map_err(ipc("state publisher"))?,
-            state_ready: s
+            _state_ready: s
                 .state_ready
                 .notifier_builder()
                 .create()
@@ -376,11 +541,13 @@ impl VehiclePorts {
                 .subscriber_builder()
                 .create()
                 .map_err(ipc("command subscriber"))?,
-            command_ready: s
+            _command_ready: s
                 .command_ready
                 .listener_builder()
                 .create()
                 .map_err(ipc("command_ready listener"))?,
+            gate: Gate::open(ns)?,
+            command_seen: Cell::new(0),
             _services: s,
             _node: node,
         })
@@ -390,9 +557,7 @@ impl VehiclePorts {
     pub fn send_state(&self, msg: &VehicleStateMsg, wake: bool) -> Result<(), ProtocolError> {
         self.state.send_copy(*msg).map_err(ipc("sending state"))?;
         if wake {
-            self.state_ready
-                .notify()
-                .map_err(ipc("notifying state_ready"))?;
+            self.gate.state_arrived();
         }
         Ok(())
     }
@@ -402,6 +567,8 @@ impl VehiclePorts {
         &self,
         mut f: impl FnMut(&FleetCommandMsg) -> Result<(), ProtocolError>,
     ) -> Result<(), ProtocolError> {
+        self.command_seen
+            .set(self.gate.page().command.load(Ordering::SeqCst));
         while let Some(sample) = self.commands.receive().map_err(ipc("receiving command"))? {
             check_command(sample.payload())?;
             f(sample.payload())?;
@@ -409,18 +576,26 @@ impl VehiclePorts {
         Ok(())
     }
 
-    /// Blocks until a command notification arrives or `timeout` passes.
-    pub fn wait_command(&self, timeout: Duration) -> Result<(), ProtocolError> {
-        wait_interruptible(&self.command_ready, timeout, "waiting for command_ready")
+    /// Blocks until a command notification arrives or `timeout` passes; true if a
+    /// notification arrived (false: timed out or interrupted by a signal).
+    pub fn wait_command(&self, timeout: Duration) -> Result<bool, ProtocolError> {
+        Ok(Gate::wait(
+            &self.gate.page().command,
+            self.command_seen.get(),
+            timeout,
+        ))
     }
 }
 
 /// The ports of the coordinator process.
 pub struct CoordinatorPorts {
     states: Subscriber<ipc::Service, VehicleStateMsg, ()>,
-    state_ready: Listener<ipc::Service>,
+    _state_ready: Listener<ipc::Service>,
     command: Publisher<ipc::Service, FleetCommandMsg, ()>,
-    command_ready: Notifier<ipc::Service>,
+    _command_ready: Notifier<ipc::Service>,
+    gate: Gate,
+    /// `arrived` gate word read before the last drain.
+    arrived_seen: Cell<u32>,
     n: usize,
     _services: Services,
     _node: Node<ipc::Service>,
@@ -437,7 +612,7 @@ impl CoordinatorPorts {
                 .subscriber_builder()
                 .create()
                 .map_err(ipc("state subscriber"))?,
-            state_ready: s
+            _state_ready: s
                 .state_ready
                 .listener_builder()
                 .create()
@@ -447,11 +622,13 @@ impl CoordinatorPorts {
                 .publisher_builder()
                 .create()
                 .map_err(ipc("command publisher"))?,
-            command_ready: s
+            _command_ready: s
                 .command_ready
                 .notifier_builder()
                 .create()
                 .map_err(ipc("command_ready notifier"))?,
+            gate: Gate::open(ns)?,
+            arrived_seen: Cell::new(0),
             n,
             _services: s,
             _node: node,
@@ -460,6 +637,8 @@ impl CoordinatorPorts {
 
     /// Drains received states (checked), calling `f` for each.
     pub fn drain_states(&self, mut f: impl FnMut(&VehicleStateMsg)) -> Result<(), ProtocolError> {
+        self.arrived_seen
+            .set(self.gate.page().arrived.load(Ordering::SeqCst));
         while let Some(sample) = self.states.receive().map_err(ipc("receiving state"))? {
             check_state(sample.payload(), self.n)?;
             f(sample.payload());
@@ -467,9 +646,14 @@ impl CoordinatorPorts {
         Ok(())
     }
 
-    /// Blocks until a state notification arrives or `timeout` passes.
-    pub fn wait_state(&self, timeout: Duration) -> Result<(), ProtocolError> {
-        wait_interruptible(&self.state_ready, timeout, "waiting for state_ready")
+    /// Blocks until a state notification arrives or `timeout` passes; true if a notification
+    /// arrived (false: timed out or interrupted by a signal).
+    pub fn wait_state(&self, timeout: Duration) -> Result<bool, ProtocolError> {
+        Ok(Gate::wait(
+            &self.gate.page().arrived,
+            self.arrived_seen.get(),
+            timeout,
+        ))
     }
 
     /// Publishes one fleet command; with `wake`, notifies the vehicles. `commands[i]` is
@@ -505,27 +689,16 @@ impl CoordinatorPorts {
                 };
             }
         }
+        if wake {
+            self.gate
+                .arm(commands.iter().filter(|c| c.is_some()).count() as u32);
+        }
         self.command
             .send_copy(msg)
             .map_err(ipc("sending fleet command"))?;
         if wake {
-            self.command_ready
-                .notify()
-                .map_err(ipc("notifying command_ready"))?;
+            self.gate.command_published();
         }
         Ok(())
-    }
-}
-
-/// `timed_wait` that treats a signal (EINTR: SIGCONT after SIGSTOP, SIGCHLD...) as an early
-/// wake-up: callers re-check their condition and wait again.
-fn wait_interruptible(
-    l: &Listener<ipc::Service>,
-    timeout: Duration,
-    what: &str,
-) -> Result<(), ProtocolError> {
-    match l.timed_wait(|_| {}, timeout) {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(ipc(what)(e)),
     }
 }

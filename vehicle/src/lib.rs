@@ -307,6 +307,8 @@ impl Loop<'_> {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
             }
             let step_started = Instant::now();
+            let mut last_check = step_started;
+            let mut check_liveness = false;
             let order = loop {
                 let mut got: Option<(u64, u32, Order, bool, u32, u32)> = None;
                 self.ports.drain_commands(|m| {
@@ -358,16 +360,22 @@ impl Loop<'_> {
                     if step_started.elapsed() >= self.period {
                         break Order::Hold;
                     }
-                } else if self.coordinator_exited() {
-                    self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
-                } else if last_command_at.elapsed() > self.deadline {
-                    self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
+                } else if check_liveness {
+                    // Only after a wait without news (or a millisecond of them): not a ppoll
+                    // on every wake-up.
+                    if self.coordinator_exited() {
+                        self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+                    } else if last_command_at.elapsed() > self.deadline {
+                        self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
+                    }
+                    last_check = Instant::now();
                 }
                 if self.control.stop_requested() {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                self.ports.wait_command(Duration::from_millis(1))?;
+                let woke = self.ports.wait_command(Duration::from_millis(1))?;
+                check_liveness = !woke || last_check.elapsed() >= Duration::from_millis(1);
             };
             self.control_log_advance(core, k, order, stats)?;
             k += 1;
