@@ -11,26 +11,18 @@
 //! picks up the fleet where it is (lockstep: a SYNC rendezvous at a tick ahead of every vehicle).
 
 use anyhow::{Context, Result};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use nalgebra::Vector2;
-use shoal_shared::child::{self, histogram, Control, Percentiles, Pidfd, RowFile};
+use shoal_shared::child::{
+    self, histogram, ChildArgs, Control, Percentiles, Pidfd, RowFile, Timing,
+};
 use shoal_shared::formation::FormationController;
 use shoal_shared::protocol::{
     CoordinatorPorts, IpcNamespace, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
 };
 use shoal_shared::record;
 use shoal_shared::scenario::Scenario;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// Timing mode (see `shoal run --help`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Timing {
-    /// Tick by tick; waits for every active vehicle's state of tick k before commanding tick k.
-    Lockstep,
-    /// On this process's own wall-clock timer, from the latest states.
-    Realtime,
-}
 
 /// Command line of `shoal-coordinator` (started by `shoal run`, not by hand).
 #[derive(Debug, Clone, Parser)]
@@ -39,27 +31,9 @@ pub enum Timing {
     about = "The Shoal formation coordinator process (started by `shoal run`)"
 )]
 pub struct Args {
-    /// Scenario file.
-    #[arg(long)]
-    pub scenario: PathBuf,
-    /// iceoryx2 prefix of the run.
-    #[arg(long)]
-    pub prefix: String,
-    /// iceoryx2 root directory of the run.
-    #[arg(long)]
-    pub root: String,
-    /// File for formation.csv rows.
-    #[arg(long)]
-    pub rows: PathBuf,
-    /// Timing mode.
-    #[arg(long, value_enum, default_value_t = Timing::Lockstep)]
-    pub timing: Timing,
-    /// Realtime: simulated seconds per wall second.
-    #[arg(long, default_value_t = 1.0)]
-    pub time_scale: f64,
-    /// Restart count (0 for the first start).
-    #[arg(long, default_value_t = 0)]
-    pub incarnation: u32,
+    /// The arguments every child takes.
+    #[command(flatten)]
+    pub run: ChildArgs,
     /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
     /// at the time scale (at least 50 ms, the scheduling noise of a shared VM); lockstep 250
     /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
@@ -69,9 +43,6 @@ pub struct Args {
     /// injection; in lockstep the coordinator then waits for `go`.
     #[arg(long, value_delimiter = ',')]
     pub report_at: Vec<f64>,
-    /// Log format on stderr.
-    #[arg(long)]
-    pub log_json: bool,
 }
 
 /// Counters reported to the launcher at the end.
@@ -283,19 +254,19 @@ fn event(mut v: serde_json::Value) {
 
 /// Runs the coordinator to the end of the scenario (or a stop).
 pub fn run(args: &Args) -> Result<Stats> {
-    let sc = Scenario::load(&args.scenario)?;
-    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
-        return Err(BadArgs(format!("--time-scale {}: must be > 0", args.time_scale)).into());
+    let sc = Scenario::load(&args.run.scenario)?;
+    if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
+        return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
     let control = Control::from_stdin();
     let ns = IpcNamespace {
-        prefix: args.prefix.clone(),
-        root: args.root.clone(),
+        prefix: args.run.prefix.clone(),
+        root: args.run.root.clone(),
     };
     let ports =
         CoordinatorPorts::open(&ns, sc.n()).context("opening the coordinator's iceoryx2 ports")?;
-    let mut rows = RowFile::append_to(&args.rows, &record::formation_header(sc.n()))
-        .with_context(|| format!("creating {}", args.rows.display()))?;
+    let mut rows = RowFile::append_to(&args.run.rows, &record::formation_header(sc.n()))
+        .with_context(|| format!("creating {}", args.run.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
@@ -307,8 +278,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         }
         Err(e) => return Err(e.into()),
     };
-    let period_s = sc.dt_s / args.time_scale;
-    let hang = Duration::from_secs_f64(match (args.hang_deadline_ms, args.timing) {
+    let period_s = sc.dt_s / args.run.time_scale;
+    let hang = Duration::from_secs_f64(match (args.hang_deadline_ms, args.run.timing) {
         (Some(ms), _) => ms / 1e3,
         (None, Timing::Lockstep) => 0.25,
         (None, Timing::Realtime) => (3.0 * period_s).max(0.050),
@@ -323,11 +294,11 @@ pub fn run(args: &Args) -> Result<Stats> {
         control: &control,
         rows: &mut rows,
         line: String::new(),
-        fleet: Membership::new(&sc, hang, args.incarnation == 0),
+        fleet: Membership::new(&sc, hang, args.run.incarnation == 0),
         report_at,
         period_s,
     };
-    match args.timing {
+    match args.run.timing {
         Timing::Lockstep => c.lockstep(&mut stats)?,
         Timing::Realtime => c.realtime(&mut stats, t0_ns)?,
     }
@@ -373,7 +344,7 @@ impl Coordinator<'_> {
             }
         }
         self.ports
-            .send_commands(k, t_s, self.args.incarnation, &commands, 0, wake)?;
+            .send_commands(k, t_s, self.args.run.incarnation, &commands, 0, wake)?;
         Ok(())
     }
 
@@ -397,7 +368,7 @@ impl Coordinator<'_> {
         self.ports.send_commands(
             k,
             self.sc.time_s(k),
-            self.args.incarnation,
+            self.args.run.incarnation,
             &none,
             COMMAND_FLAG_SYNC,
             true,
@@ -411,7 +382,7 @@ impl Coordinator<'_> {
         let started = Instant::now();
         let mut last_send = started;
         let mut k: u64 = 0;
-        if self.args.incarnation > 0 {
+        if self.args.run.incarnation > 0 {
             k = self.rendezvous(stats)?;
         }
         let mut reported_to = None;
@@ -568,7 +539,11 @@ impl Coordinator<'_> {
         // A restarted coordinator joins the schedule where the clock is.
         let first =
             ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64;
-        let first = if self.args.incarnation == 0 { 0 } else { first };
+        let first = if self.args.run.incarnation == 0 {
+            0
+        } else {
+            first
+        };
         for k in first..=self.sc.steps {
             // Half a period after the vehicles: the states of tick k are in, and command k
             // reaches every vehicle before its tick k + 1 (one fresh command per step).

@@ -6,8 +6,8 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = shoal_coordinator::Args::parse();
-    shoal_shared::logging::init("coordinator", args.log_json);
-    let span = tracing::info_span!("coordinator", incarnation = args.incarnation);
+    shoal_shared::logging::init("coordinator", args.run.log_json);
+    let span = tracing::info_span!("coordinator", incarnation = args.run.incarnation);
     let _enter = span.enter();
     match shoal_coordinator::run(&args) {
         Ok(stats) => {

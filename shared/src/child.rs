@@ -14,6 +14,44 @@ use std::time::Duration;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
+/// Timing mode of a run (see `shoal run --help`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Timing {
+    /// Tick by tick: vehicles and coordinator exchange every step; deterministic.
+    Lockstep,
+    /// Every process on its own wall-clock timer, using the latest samples.
+    Realtime,
+}
+
+/// The arguments every child process (vehicle or coordinator) takes from `shoal run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ChildArgs {
+    /// Scenario file.
+    #[arg(long)]
+    pub scenario: std::path::PathBuf,
+    /// iceoryx2 prefix of the run.
+    #[arg(long)]
+    pub prefix: String,
+    /// iceoryx2 root directory of the run.
+    #[arg(long)]
+    pub root: String,
+    /// File for this process's rows (trajectory or formation).
+    #[arg(long)]
+    pub rows: std::path::PathBuf,
+    /// Timing mode.
+    #[arg(long, value_enum, default_value_t = Timing::Lockstep)]
+    pub timing: Timing,
+    /// Realtime: simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Restart count of this process (0 for the first start).
+    #[arg(long, default_value_t = 0)]
+    pub incarnation: u32,
+    /// Log JSON lines on stderr.
+    #[arg(long)]
+    pub log_json: bool,
+}
+
 extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
 }

@@ -3,9 +3,9 @@
 //! in-process mode uses, and appends its own rows to its part of `trajectory.csv`.
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use nalgebra::Vector2;
-use shoal_shared::child::{self, Control, Pidfd, RowFile};
+use shoal_shared::child::{self, ChildArgs, Control, Pidfd, RowFile, Timing};
 use shoal_shared::protocol::{
     IpcNamespace, VehiclePorts, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
     STATE_FLAG_SAFE_MODE,
@@ -13,17 +13,7 @@ use shoal_shared::protocol::{
 use shoal_shared::record;
 use shoal_shared::scenario::Scenario;
 use shoal_shared::vehicle::VehicleCore;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// Timing mode (see `shoal run --help`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Timing {
-    /// Tick by tick with the coordinator; deterministic.
-    Lockstep,
-    /// On this process's own wall-clock timer.
-    Realtime,
-}
 
 /// Command line of `shoal-vehicle` (started by `shoal run`, not by hand).
 #[derive(Debug, Clone, Parser)]
@@ -32,30 +22,12 @@ pub enum Timing {
     about = "One Shoal AUV process (started by `shoal run`)"
 )]
 pub struct Args {
-    /// Scenario file.
-    #[arg(long)]
-    pub scenario: PathBuf,
+    /// The arguments every child takes.
+    #[command(flatten)]
+    pub run: ChildArgs,
     /// This vehicle's id, 1..N.
     #[arg(long)]
     pub id: u32,
-    /// iceoryx2 prefix of the run.
-    #[arg(long)]
-    pub prefix: String,
-    /// iceoryx2 root directory of the run.
-    #[arg(long)]
-    pub root: String,
-    /// File for this vehicle's trajectory rows.
-    #[arg(long)]
-    pub rows: PathBuf,
-    /// Timing mode.
-    #[arg(long, value_enum, default_value_t = Timing::Lockstep)]
-    pub timing: Timing,
-    /// Realtime: simulated seconds per wall second.
-    #[arg(long, default_value_t = 1.0)]
-    pub time_scale: f64,
-    /// Restart count of this vehicle id (0 for the first start).
-    #[arg(long, default_value_t = 0)]
-    pub incarnation: u32,
     /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
     /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
     /// Default: realtime 3 control periods at the time scale (at least 50 ms); lockstep 750
@@ -63,9 +35,6 @@ pub struct Args {
     /// exits is noticed at once through a pidfd.
     #[arg(long)]
     pub coordinator_deadline_ms: Option<f64>,
-    /// Log format on stderr.
-    #[arg(long)]
-    pub log_json: bool,
 }
 
 /// Counters reported to the launcher at the end.
@@ -100,7 +69,7 @@ pub struct BadArgs(pub String);
 
 /// Runs the vehicle process to the end of the scenario (or a stop).
 pub fn run(args: &Args) -> Result<Stats> {
-    let sc = Scenario::load(&args.scenario)?;
+    let sc = Scenario::load(&args.run.scenario)?;
     let n = sc.n();
     let spec = sc
         .vehicles
@@ -111,33 +80,33 @@ pub fn run(args: &Args) -> Result<Stats> {
                 args.id
             ))
         })?;
-    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
-        return Err(BadArgs(format!("--time-scale {}: must be > 0", args.time_scale)).into());
+    if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
+        return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
     let control = Control::from_stdin();
     let ns = IpcNamespace {
-        prefix: args.prefix.clone(),
-        root: args.root.clone(),
+        prefix: args.run.prefix.clone(),
+        root: args.run.root.clone(),
     };
     let ports =
         VehiclePorts::open(&ns, n, args.id).context("opening the vehicle's iceoryx2 ports")?;
     let mut core = VehicleCore::new(spec, sc.orientation);
     // A restarted vehicle continues its own file and resumes from its last logged state: its
     // body stayed where it was while its process was down.
-    let resumed = if args.incarnation > 0 {
-        child::last_trajectory_row(&args.rows)
+    let resumed = if args.run.incarnation > 0 {
+        child::last_trajectory_row(&args.run.rows)
     } else {
         None
     };
     if let Some((_, state)) = resumed {
         core.state = state;
     }
-    let mut rows = if args.incarnation > 0 {
-        RowFile::append_to(&args.rows, record::TRAJECTORY_HEADER)
+    let mut rows = if args.run.incarnation > 0 {
+        RowFile::append_to(&args.run.rows, record::TRAJECTORY_HEADER)
     } else {
-        RowFile::create(&args.rows, record::TRAJECTORY_HEADER)
+        RowFile::create(&args.run.rows, record::TRAJECTORY_HEADER)
     }
-    .with_context(|| format!("opening {}", args.rows.display()))?;
+    .with_context(|| format!("opening {}", args.run.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
@@ -150,8 +119,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         }
         Err(e) => return Err(e.into()),
     };
-    let period_s = sc.dt_s / args.time_scale;
-    let deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.timing) {
+    let period_s = sc.dt_s / args.run.time_scale;
+    let deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.run.timing) {
         (Some(ms), _) => ms / 1e3,
         (None, Timing::Lockstep) => 0.75,
         (None, Timing::Realtime) => (3.0 * period_s).max(0.050),
@@ -173,7 +142,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         period: Duration::from_secs_f64(period_s),
         resumed_at: resumed.map(|(t, _)| t),
     };
-    match args.timing {
+    match args.run.timing {
         Timing::Lockstep => l.lockstep(&mut core, &mut stats)?,
         Timing::Realtime => l.realtime(&mut core, &mut stats, t0_ns)?,
     }
@@ -210,7 +179,7 @@ impl Loop<'_> {
             core.vehicle_id,
             k,
             self.sc.time_s(k),
-            self.args.incarnation,
+            self.args.run.incarnation,
             &core.state,
         );
         if self.safe {
@@ -384,7 +353,7 @@ impl Loop<'_> {
             core.vehicle_id,
             self.sc.steps + 1,
             self.sc.duration_s,
-            self.args.incarnation,
+            self.args.run.incarnation,
             &core.state,
         );
         done.flags |= STATE_FLAG_DONE;
@@ -401,7 +370,7 @@ impl Loop<'_> {
         let mut hist = child::histogram().context("creating a latency histogram")?;
         child::prepare_periodic();
         // A restarted vehicle joins the schedule where the clock is.
-        let first = if self.args.incarnation > 0 {
+        let first = if self.args.run.incarnation > 0 {
             ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64
         } else {
             0

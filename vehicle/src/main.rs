@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = shoal_vehicle::Args::parse();
-    shoal_shared::logging::init("vehicle", args.log_json);
+    shoal_shared::logging::init("vehicle", args.run.log_json);
     let span = tracing::info_span!("vehicle", vehicle_id = args.id);
     let _enter = span.enter();
     match shoal_vehicle::run(&args) {
