@@ -154,13 +154,7 @@ impl Membership {
         skip: &dyn Fn(usize) -> bool,
         waiting_since: Option<Instant>,
     ) -> Vec<(usize, Lost)> {
-        let watched: Vec<(usize, &Pidfd)> = self
-            .members
-            .iter()
-            .enumerate()
-            .filter(|(_, m)| m.active)
-            .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
-            .collect();
+        let watched = self.watched_active();
         let mut lost: Vec<(usize, Lost)> = child::wait_exits(&watched, None)
             .into_iter()
             .map(|i| (i, Lost::Exited))
@@ -194,6 +188,16 @@ impl Membership {
         event(
             serde_json::json!({ "kind": "fault_detected", "vehicle_id": i + 1, "cause": cause, "t_s": t_s }),
         );
+    }
+
+    /// The pidfds of the active vehicles, keyed by vehicle index.
+    fn watched_active(&self) -> Vec<(usize, &Pidfd)> {
+        self.members
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.active)
+            .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
+            .collect()
     }
 
     /// True if vehicle i has sent (one of) its last states.
@@ -552,14 +556,7 @@ impl Coordinator<'_> {
             let mut changed = false;
             // Sleep until due, waking at once if a vehicle process dies.
             loop {
-                let watched: Vec<(usize, &Pidfd)> = self
-                    .fleet
-                    .members
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, m)| m.active)
-                    .filter_map(|(i, m)| m.pidfd.as_ref().map(|p| (i, p)))
-                    .collect();
+                let watched = self.fleet.watched_active();
                 let exited: Vec<usize> = child::wait_exits(&watched, Some(due))
                     .into_iter()
                     .filter(|&i| !self.fleet.finished(i))

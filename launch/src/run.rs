@@ -358,7 +358,7 @@ fn run_multi(
         .map(|p| {
             format!(
                 "the coordinator did not finish ({}): {}",
-                crate::supervise::describe_status(p.exit),
+                crate::supervise::describe(p.exit),
                 supervise::last_line(&p.spec.log)
             )
         });
@@ -397,7 +397,7 @@ fn run_multi(
     std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
     let outcome = match (outcome, coordinator_failed) {
         (Outcome::Interrupted, _) => Err(crate::Interrupted.into()),
-        (Outcome::Failed(msg), _) | (Outcome::Completed, Some(msg)) => Err(anyhow::anyhow!(msg)),
+        (Outcome::Completed, Some(msg)) => Err(anyhow::anyhow!(msg)),
         (Outcome::Completed, None) => Ok(()),
     };
     Ok(MultiEnd {

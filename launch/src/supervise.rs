@@ -401,7 +401,7 @@ impl Fleet {
                 continue;
             }
             if outcome != Outcome::Completed && stopping.is_none() {
-                tracing::info!("stopping every process ({})", outcome.describe());
+                tracing::info!("interrupted: stopping every process");
                 // A stopped (SIGSTOP) child cannot read its `stop` line.
                 self.kill_all(libc::SIGCONT);
                 self.broadcast("stop");
@@ -516,30 +516,15 @@ impl Drop for Fleet {
 /// How a supervised run ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outcome {
-    /// Every child exited 0.
+    /// Every child exited on its own (crashes and kills are faults, handled and recorded;
+    /// whether the coordinator finished is for the caller to judge).
     Completed,
-    /// A child failed; the others were stopped.
-    Failed(String),
     /// SIGINT/SIGTERM to `shoal`.
     Interrupted,
 }
 
-impl Outcome {
-    fn describe(&self) -> String {
-        match self {
-            Outcome::Completed => "completed".into(),
-            Outcome::Failed(m) => m.clone(),
-            Outcome::Interrupted => "interrupted".into(),
-        }
-    }
-}
-
 /// A child's exit status in words.
-pub fn describe_status(s: Option<ExitStatus>) -> String {
-    describe(s)
-}
-
-fn describe(s: Option<ExitStatus>) -> String {
+pub fn describe(s: Option<ExitStatus>) -> String {
     use std::os::unix::process::ExitStatusExt;
     match s {
         None => "running".into(),

@@ -418,3 +418,41 @@ pub fn last_trajectory_row(path: &std::path::Path) -> Option<(f64, crate::model:
         },
     ))
 }
+
+/// FUTEX_WAIT on a word in memory shared between processes (not FUTEX_PRIVATE): sleeps while
+/// `word` still holds `expected`, at most `timeout`. Spurious returns are possible; callers
+/// re-check their condition.
+pub fn futex_wait(word: &std::sync::atomic::AtomicU32, expected: u32, timeout: Duration) {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: the word is a live AtomicU32; the timeout is relative; the kernel only reads it.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            expected,
+            &ts as *const libc::timespec,
+            std::ptr::null::<u32>(),
+            0u32,
+        );
+    }
+}
+
+/// FUTEX_WAKE: wakes up to `count` waiters on `word` (shared between processes).
+pub fn futex_wake(word: &std::sync::atomic::AtomicU32, count: i32) {
+    // SAFETY: as in `futex_wait`.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAKE,
+            count,
+            std::ptr::null::<libc::timespec>(),
+            std::ptr::null::<u32>(),
+            0u32,
+        );
+    }
+}

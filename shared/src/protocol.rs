@@ -438,38 +438,12 @@ impl Gate {
         if word.load(Ordering::SeqCst) != seen {
             return true;
         }
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: timeout.subsec_nanos() as libc::c_long,
-        };
-        // SAFETY: the futex word lives in the shared mapping; the timeout is relative.
-        unsafe {
-            libc::syscall(
-                libc::SYS_futex,
-                word.as_ptr(),
-                libc::FUTEX_WAIT,
-                seen,
-                &ts as *const libc::timespec,
-                std::ptr::null::<u32>(),
-                0u32,
-            );
-        }
+        crate::child::futex_wait(word, seen, timeout);
         word.load(Ordering::SeqCst) != seen
     }
 
     fn wake(word: &AtomicU32, count: i32) {
-        // SAFETY: as in `wait`.
-        unsafe {
-            libc::syscall(
-                libc::SYS_futex,
-                word.as_ptr(),
-                libc::FUTEX_WAKE,
-                count,
-                std::ptr::null::<libc::timespec>(),
-                std::ptr::null::<u32>(),
-                0u32,
-            );
-        }
+        crate::child::futex_wake(word, count);
     }
 
     /// A vehicle published a state.
