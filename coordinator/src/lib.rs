@@ -54,6 +54,8 @@ pub struct Stats {
     pub missed_deadlines: u64,
     /// Realtime: worst lateness of a tick, us.
     pub max_lateness_us: f64,
+    /// Realtime: simulated time of the step with the worst lateness, s.
+    pub max_lateness_t_s: f64,
     /// Realtime: vehicle states older than 3 control periods when used.
     pub stale_states: u64,
     /// Samples discarded (not of the tick being collected, or out of order).
@@ -306,6 +308,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         Timing::Lockstep => c.lockstep(&mut stats)?,
         Timing::Realtime => c.realtime(&mut stats, t0_ns)?,
     }
+    rows.finish()
+        .with_context(|| format!("closing {}", args.run.rows.display()))?;
     Ok(stats)
 }
 
@@ -383,6 +387,11 @@ impl Coordinator<'_> {
     fn lockstep(&mut self, stats: &mut Stats) -> Result<()> {
         let n = self.sc.n();
         let mut hist = histogram().context("creating a latency histogram")?;
+        // Same scheduling as the vehicles: a SCHED_FIFO fleet would otherwise starve a
+        // normally scheduled coordinator on a shared CPU.
+        child::prepare_periodic();
+        // Map the peers' segments now, in the lead before t0, not in the first periods.
+        self.ports.connect()?;
         let started = Instant::now();
         let mut last_send = started;
         let mut k: u64 = 0;
@@ -391,6 +400,7 @@ impl Coordinator<'_> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
+        let mut idle = child::IdleWait::default();
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
             if reported_to != Some(k) {
@@ -399,7 +409,7 @@ impl Coordinator<'_> {
             }
             // Collect the states of tick k from every active vehicle. Liveness (a ppoll over
             // the pidfds, deadlines) is checked only when a wait returned without news or a
-            // millisecond passed since the last check, not on every wake-up.
+            // timeout's worth of time passed since the last check, not on every wake-up.
             held.clear();
             held.resize(n, false);
             let collect_started = Instant::now();
@@ -447,6 +457,7 @@ impl Coordinator<'_> {
                     }
                 }
                 if any_active && all_held {
+                    idle.tick_waited(collect_started.elapsed());
                     break;
                 }
                 if !any_active && held.iter().any(|h| *h) {
@@ -461,8 +472,8 @@ impl Coordinator<'_> {
                     self.sync(k)?;
                     last_sync = Instant::now();
                 }
-                let woke = self.ports.wait_state(Duration::from_millis(1))?;
-                check_liveness = !woke || last_check.elapsed() >= Duration::from_millis(1);
+                let woke = self.ports.wait_state(idle.timeout())?;
+                check_liveness = !woke || last_check.elapsed() >= idle.timeout();
             }
             if let Some(j) = jump_to {
                 k = j;
@@ -539,6 +550,11 @@ impl Coordinator<'_> {
         let period_ns = self.period_s * 1e9;
         let stale_after_s = 3.0 * self.sc.dt_s;
         let mut hist = histogram().context("creating a latency histogram")?;
+        // Same scheduling as the vehicles: a SCHED_FIFO fleet would otherwise starve a
+        // normally scheduled coordinator on a shared CPU.
+        child::prepare_periodic();
+        // Map the peers' segments now, in the lead before t0, not in the first periods.
+        self.ports.connect()?;
         let started = Instant::now();
         // A restarted coordinator joins the schedule where the clock is.
         let first =
@@ -571,7 +587,10 @@ impl Coordinator<'_> {
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
-            stats.max_lateness_us = stats.max_lateness_us.max(late_ns as f64 / 1e3);
+            if late_ns as f64 / 1e3 > stats.max_lateness_us {
+                stats.max_lateness_us = late_ns as f64 / 1e3;
+                stats.max_lateness_t_s = self.sc.time_s(k);
+            }
             if late_ns as f64 > period_ns {
                 stats.missed_deadlines += 1;
             }

@@ -223,47 +223,179 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
-/// Appends rows to a file with one `write` per call, so every row a process has produced is in
-/// the file even if the process is killed the next instant (nothing waits in a user buffer).
+/// How long a lockstep process waits for its peer before it checks liveness (a pidfd poll and
+/// the message deadlines). A wait that ends without news costs a wake-up and a poll, so the
+/// timeout follows the fleet's pace: [`IdleWait::MIN`], or 3 times the last tick's wait when
+/// ticks are slower (large fleets: at N = 64 on one vCPU a tick takes about a millisecond, and
+/// a fixed 1 ms timeout woke every process once more per tick), at most [`IdleWait::MAX`],
+/// which bounds how late a dead peer is noticed (the fault tests hold detection under 5 ms on
+/// a loaded machine, where ticks slow down and a 10 ms cap let it reach 9 ms).
+#[derive(Debug, Clone, Copy)]
+pub struct IdleWait {
+    timeout: Duration,
+}
+
+impl Default for IdleWait {
+    fn default() -> Self {
+        Self { timeout: Self::MIN }
+    }
+}
+
+impl IdleWait {
+    /// Shortest timeout (small fleets).
+    pub const MIN: Duration = Duration::from_millis(1);
+    /// Longest timeout.
+    pub const MAX: Duration = Duration::from_millis(2);
+
+    /// The current timeout.
+    pub fn timeout(&self) -> Duration {
+        self.timeout
+    }
+
+    /// The last tick's wait for the peer took `waited`.
+    pub fn tick_waited(&mut self, waited: Duration) {
+        self.timeout = (waited * 3).clamp(Self::MIN, Self::MAX);
+    }
+}
+
+/// Appends rows to a file through a shared memory mapping of it, so every row a process has
+/// produced is in the file (the kernel's page cache) even if the process is killed the next
+/// instant, without a `write` system call per row: at N = 64 the per-row `write` was one of the
+/// costs the lockstep tick paid per vehicle (see `shoal bench`).
+///
+/// The file grows in reserved chunks (`fallocate`, so a full disk is an error here and not a
+/// SIGBUS later); dropping the `RowFile` cuts it to the rows written. A killed process leaves
+/// its last chunk's unwritten tail as NUL bytes after the last end of line; every reader takes
+/// the complete lines only (up to the last `\n`), and [`RowFile::append_to`] cuts that tail.
 pub struct RowFile {
     file: std::fs::File,
+    map: *mut u8,
+    cap: usize,
+    len: usize,
 }
+
+/// Growth step of a [`RowFile`]: about 8,000 trajectory rows.
+const ROW_CHUNK_BYTES: usize = 1 << 20;
 
 impl RowFile {
     /// Creates (truncates) `path` and writes `header`.
     pub fn create(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        let mut file = std::fs::File::create(path)?;
-        file.write_all(header.as_bytes())?;
-        Ok(Self { file })
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(path)?;
+        let mut rows = Self::over(file, 0);
+        rows.append(header)?;
+        Ok(rows)
     }
 
     /// Opens `path` for appending (a restarted process continues its own file); writes
     /// `header` if the file is new or empty.
     pub fn append_to(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        // A row cut by the previous incarnation's death is dropped, so appended rows start on
-        // a line of their own.
-        if let Ok(text) = std::fs::read(path) {
-            let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-            if keep < text.len() {
-                std::fs::OpenOptions::new()
-                    .write(true)
-                    .open(path)?
-                    .set_len(keep as u64)?;
-            }
-        }
-        let mut file = std::fs::OpenOptions::new()
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
             .create(true)
-            .append(true)
+            .truncate(false)
             .open(path)?;
-        if file.metadata()?.len() == 0 {
-            file.write_all(header.as_bytes())?;
+        // A row cut by the previous incarnation's death, and the unwritten tail of its last
+        // chunk, are dropped, so appended rows start on a line of their own.
+        let text = std::fs::read(path)?;
+        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        file.set_len(keep as u64)?;
+        let mut rows = Self::over(file, keep);
+        if keep == 0 {
+            rows.append(header)?;
         }
-        Ok(Self { file })
+        Ok(rows)
+    }
+
+    fn over(file: std::fs::File, len: usize) -> Self {
+        Self {
+            file,
+            map: std::ptr::null_mut(),
+            cap: 0,
+            len,
+        }
+    }
+
+    /// Maps the file again with room for at least `extra` more bytes.
+    fn grow(&mut self, extra: usize) -> std::io::Result<()> {
+        use std::os::fd::AsRawFd;
+        let want = (self.len + extra).max(self.cap + ROW_CHUNK_BYTES);
+        let cap = want.div_ceil(ROW_CHUNK_BYTES) * ROW_CHUNK_BYTES;
+        let fd = self.file.as_raw_fd();
+        // SAFETY: plain libc calls on a file we own; the old mapping is ours and no reference
+        // into it outlives this call.
+        unsafe {
+            let rc = libc::posix_fallocate(fd, self.cap as libc::off_t, (cap - self.cap) as _);
+            if rc != 0 {
+                return Err(std::io::Error::from_raw_os_error(rc));
+            }
+            if !self.map.is_null() {
+                libc::munmap(self.map.cast(), self.cap);
+                self.map = std::ptr::null_mut();
+            }
+            self.cap = 0;
+            let p = libc::mmap(
+                std::ptr::null_mut(),
+                cap,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                fd,
+                0,
+            );
+            if p == libc::MAP_FAILED {
+                return Err(std::io::Error::last_os_error());
+            }
+            self.map = p.cast();
+        }
+        self.cap = cap;
+        Ok(())
     }
 
     /// Appends `text` (whole rows).
     pub fn append(&mut self, text: &str) -> std::io::Result<()> {
-        self.file.write_all(text.as_bytes())
+        let b = text.as_bytes();
+        if self.len + b.len() > self.cap {
+            self.grow(b.len())?;
+        }
+        // SAFETY: `len + b.len() <= cap`, the mapped length; the source is a distinct buffer.
+        unsafe {
+            std::ptr::copy_nonoverlapping(b.as_ptr(), self.map.add(self.len), b.len());
+        }
+        self.len += b.len();
+        Ok(())
+    }
+
+    /// Unmaps and cuts the file to the rows written (also done on drop; this reports errors).
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.close()
+    }
+
+    fn close(&mut self) -> std::io::Result<()> {
+        if !self.map.is_null() {
+            // SAFETY: the mapping made in `grow`.
+            unsafe {
+                libc::munmap(self.map.cast(), self.cap);
+            }
+            self.map = std::ptr::null_mut();
+        }
+        if self.cap > 0 {
+            self.cap = 0;
+            self.file.set_len(self.len as u64)?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RowFile {
+    fn drop(&mut self) {
+        if let Err(e) = self.close() {
+            tracing::warn!("cutting a row file to its rows: {e}");
+        }
     }
 }
 
@@ -454,5 +586,65 @@ pub fn futex_wake(word: &std::sync::atomic::AtomicU32, count: i32) {
             std::ptr::null::<u32>(),
             0u32,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("shoal-rowfile-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join("rows.csv")
+    }
+
+    #[test]
+    fn row_file_is_cut_to_its_rows_across_chunk_growth() {
+        let path = scratch("grow");
+        let mut rows = RowFile::create(&path, "h\n").unwrap();
+        let row = "x".repeat(99) + "\n";
+        let n = 3 * ROW_CHUNK_BYTES / row.len();
+        for _ in 0..n {
+            rows.append(&row).unwrap();
+        }
+        rows.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.len(), 2 + n * row.len());
+        assert_eq!(text.lines().count(), n + 1);
+        assert!(!text.contains('\0'));
+    }
+
+    #[test]
+    fn rows_of_a_killed_writer_survive_and_a_restart_continues_after_them() {
+        let path = scratch("killed");
+        let mut rows = RowFile::create(&path, "h\n").unwrap();
+        rows.append("1,a\n").unwrap();
+        rows.append("2,b\n2,partial").unwrap();
+        // A killed process runs no destructor: the file keeps its reserved, unwritten tail.
+        std::mem::forget(rows);
+        let raw = std::fs::read(&path).unwrap();
+        assert_eq!(raw.len(), ROW_CHUNK_BYTES);
+        assert!(raw.starts_with(b"h\n1,a\n2,b\n2,partial\0"));
+        let mut again = RowFile::append_to(&path, "h\n").unwrap();
+        again.append("3,c\n").unwrap();
+        again.finish().unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "h\n1,a\n2,b\n3,c\n"
+        );
+    }
+
+    #[test]
+    fn idle_wait_follows_slow_ticks_within_bounds() {
+        let mut w = IdleWait::default();
+        assert_eq!(w.timeout(), IdleWait::MIN);
+        w.tick_waited(Duration::from_micros(50));
+        assert_eq!(w.timeout(), IdleWait::MIN);
+        w.tick_waited(Duration::from_micros(500));
+        assert_eq!(w.timeout(), Duration::from_micros(1500));
+        w.tick_waited(Duration::from_secs(1));
+        assert_eq!(w.timeout(), IdleWait::MAX);
     }
 }

@@ -20,6 +20,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -140,7 +141,7 @@ impl VehicleStateMsg {
             seq,
             incarnation,
             flags: 0,
-            pid: std::process::id(),
+            pid: own_pid(),
             reserved: 0,
             t_s,
             x_m: s.x_m,
@@ -200,12 +201,19 @@ pub enum ProtocolError {
     },
 }
 
+/// Maps an iceoryx2 error; `what` becomes a `String` only on the error path (the per-tick
+/// calls pass a `&'static str`, so the hot path does not allocate).
 fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> ProtocolError {
-    let what = what.into();
     move |e| ProtocolError::Ipc {
-        what,
+        what: what.into(),
         detail: format!("{e:?}"),
     }
+}
+
+/// This process's id, asked of the kernel once (it is stamped on every message).
+fn own_pid() -> u32 {
+    static PID: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+    *PID.get_or_init(std::process::id)
 }
 
 /// Checks a received state: version and vehicle id.
@@ -527,6 +535,19 @@ impl VehiclePorts {
         })
     }
 
+    /// Connects to every peer port now (mapping their data segments), so the first exchange
+    /// of a realtime run does not pay for it inside a control period. Call once all processes
+    /// are up (after `start`).
+    pub fn connect(&self) -> Result<(), ProtocolError> {
+        self.state
+            .update_connections()
+            .map_err(ipc("connecting the state publisher"))?;
+        self.commands
+            .has_samples()
+            .map_err(ipc("connecting the command subscriber"))?;
+        Ok(())
+    }
+
     /// Publishes a state; with `wake`, also notifies the coordinator.
     pub fn send_state(&self, msg: &VehicleStateMsg, wake: bool) -> Result<(), ProtocolError> {
         self.state.send_copy(*msg).map_err(ipc("sending state"))?;
@@ -609,6 +630,17 @@ impl CoordinatorPorts {
         })
     }
 
+    /// Connects to every peer port now; see [`VehiclePorts::connect`].
+    pub fn connect(&self) -> Result<(), ProtocolError> {
+        self.states
+            .has_samples()
+            .map_err(ipc("connecting the state subscriber"))?;
+        self.command
+            .update_connections()
+            .map_err(ipc("connecting the command publisher"))?;
+        Ok(())
+    }
+
     /// Drains received states (checked), calling `f` for each.
     pub fn drain_states(&self, mut f: impl FnMut(&VehicleStateMsg)) -> Result<(), ProtocolError> {
         self.arrived_seen
@@ -648,7 +680,7 @@ impl CoordinatorPorts {
             seq,
             t_s,
             incarnation,
-            pid: std::process::id(),
+            pid: own_pid(),
             flags,
             reserved: 0,
             commands: [CommandEntry::default(); MAX_VEHICLES],

@@ -12,6 +12,8 @@ use std::time::Duration;
 const DEADLINE: Duration = Duration::from_secs(240);
 /// The hexagon's control period (dt), s.
 const DT_S: f64 = 0.01;
+/// Realtime runs' `--time-scale` (simulated seconds per wall second).
+const TIME_SCALE: f64 = 10.0;
 
 fn events(out: &Path) -> Vec<Value> {
     std::fs::read_to_string(out.join("events.jsonl"))
@@ -37,7 +39,7 @@ fn run_faulted(out: &Path, mode: &str, extra: &[&str]) -> Finished {
         mode.into(),
     ];
     if mode == "realtime" && !extra.contains(&"--time-scale") {
-        args.extend(["--time-scale".into(), "10".into()]);
+        args.extend(["--time-scale".into(), TIME_SCALE.to_string()]);
     }
     args.extend(extra.iter().map(|s| s.to_string()));
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -94,7 +96,7 @@ fn assert_clean(out: &Path) {
     assert!(processes_mentioning(out.to_str().unwrap()).is_empty());
 }
 
-fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64) {
+fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64, realtime: bool) {
     let d = of_kind(ev, "fault_detected");
     let det = d
         .iter()
@@ -103,10 +105,19 @@ fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64) {
     assert_eq!(det["cause"], "exited", "{det}");
     let latency = det["detection_latency_ms"].as_f64().expect("latency");
     assert!(latency < 5.0, "detected after {latency} ms");
+    // Noticed within 3 steps of the process being gone. In realtime the fleet's clock runs on
+    // while the kernel tears the process down (1-6 ms of wall time here, longer on a loaded
+    // machine), so there the steps count from when the exit became visible.
     let t = det["t_sim_s"].as_f64().unwrap();
+    let teardown_sim_s = if realtime {
+        let since_fault_ms = det["since_fault_ms"].as_f64().expect("since_fault_ms");
+        (since_fault_ms - latency) / 1e3 * TIME_SCALE
+    } else {
+        0.0
+    };
     assert!(
-        t - t_fault <= 3.0 * DT_S + 1e-9,
-        "detected at t = {t}, fault at {t_fault}"
+        t - t_fault <= teardown_sim_s + 3.0 * DT_S + 1e-9,
+        "detected at t = {t}, fault at {t_fault}, exit visible after {teardown_sim_s} s: {det}"
     );
 }
 
@@ -117,7 +128,7 @@ fn kill_a_vehicle(mode: &str) {
     run_faulted(&out, mode, &["--fault", "kill:3@60"]).assert_success();
     let ev = events(&out);
     assert_eq!(of_kind(&ev, "fault_injected").len(), 1);
-    assert_exit_detected_fast(&ev, 3, 60.0);
+    assert_exit_detected_fast(&ev, 3, 60.0, mode == "realtime");
     let last = of_kind(&ev, "reconfigured")
         .last()
         .copied()
@@ -264,7 +275,7 @@ fn vehicle_restart(mode: &str) {
     )
     .assert_success();
     let ev = events(&out);
-    assert_exit_detected_fast(&ev, 3, 60.0);
+    assert_exit_detected_fast(&ev, 3, 60.0, mode == "realtime");
     assert_eq!(of_kind(&ev, "restarted").len(), 1);
     let rejoin = of_kind(&ev, "rejoined")
         .into_iter()

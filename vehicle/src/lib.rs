@@ -48,6 +48,8 @@ pub struct Stats {
     pub missed_deadlines: u64,
     /// Realtime: worst lateness of a step, us.
     pub max_lateness_us: f64,
+    /// Realtime: simulated time of the step with the worst lateness, s.
+    pub max_lateness_t_s: f64,
     /// Realtime: steps that used a command older than 3 control periods.
     pub stale_commands: u64,
     /// Realtime: steps before any command arrived (inputs: zero surge, hold heading).
@@ -146,6 +148,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         Timing::Lockstep => l.lockstep(&mut core, &mut stats)?,
         Timing::Realtime => l.realtime(&mut core, &mut stats, t0_ns)?,
     }
+    rows.finish()
+        .with_context(|| format!("closing {}", args.run.rows.display()))?;
     Ok(stats)
 }
 
@@ -271,6 +275,7 @@ impl Loop<'_> {
             k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
         }
         let mut last_command_at = Instant::now();
+        let mut idle = child::IdleWait::default();
         while k <= self.sc.steps {
             if rendezvous.is_none_or(|r| k >= r) {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
@@ -311,6 +316,7 @@ impl Loop<'_> {
                         }
                     } else if seq == k {
                         rendezvous = None;
+                        idle.tick_waited(step_started.elapsed());
                         break o;
                     } else if seq > k {
                         // The fleet went on while we were stopped: skip to its tick.
@@ -330,8 +336,8 @@ impl Loop<'_> {
                         break Order::Hold;
                     }
                 } else if check_liveness {
-                    // Only after a wait without news (or a millisecond of them): not a ppoll
-                    // on every wake-up.
+                    // Only after a wait without news (or a timeout's worth of them): not a
+                    // ppoll on every wake-up.
                     if self.coordinator_exited() {
                         self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
                     } else if last_command_at.elapsed() > self.deadline {
@@ -343,8 +349,8 @@ impl Loop<'_> {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                let woke = self.ports.wait_command(Duration::from_millis(1))?;
-                check_liveness = !woke || last_check.elapsed() >= Duration::from_millis(1);
+                let woke = self.ports.wait_command(idle.timeout())?;
+                check_liveness = !woke || last_check.elapsed() >= idle.timeout();
             };
             self.control_log_advance(core, k, order, stats)?;
             k += 1;
@@ -369,14 +375,23 @@ impl Loop<'_> {
         let mut latest: Option<(u64, u32, f64, Order, Instant)> = None;
         let mut hist = child::histogram().context("creating a latency histogram")?;
         child::prepare_periodic();
+        // Map the peers' segments now, in the lead before t0, not in the first periods.
+        self.ports.connect()?;
         // A restarted vehicle joins the schedule where the clock is.
         let first = if self.args.run.incarnation > 0 {
             ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64
         } else {
             0
         };
+        // Vehicles' periods are staggered over the first 40 % of the period: N vehicles
+        // sharing two CPUs that all woke at the same instant queued behind each other (N = 32
+        // at 100 Hz: median wake-up 400 us late). The coordinator's tick, half a period in,
+        // still sees every state of the step, and its command reaches every vehicle before
+        // the vehicle's next step.
+        let phase_ns = period_ns * 0.4 * index as f64 / self.sc.n() as f64;
+        let due_ns = |k: u64| t0_ns + (k as f64 * period_ns + phase_ns) as u64;
         for k in first..=self.sc.steps {
-            let due = t0_ns + (k as f64 * period_ns) as u64;
+            let due = due_ns(k);
             // Sleep until due, waking at once if the coordinator process dies.
             let exited = match self.coordinator.as_ref() {
                 Some(p) => !child::wait_exits(&[((), p)], Some(due)).is_empty(),
@@ -396,7 +411,10 @@ impl Loop<'_> {
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
-            stats.max_lateness_us = stats.max_lateness_us.max(late_ns as f64 / 1e3);
+            if late_ns as f64 / 1e3 > stats.max_lateness_us {
+                stats.max_lateness_us = late_ns as f64 / 1e3;
+                stats.max_lateness_t_s = self.sc.time_s(k);
+            }
             if late_ns as f64 > period_ns {
                 stats.missed_deadlines += 1;
             }
@@ -451,6 +469,10 @@ impl Loop<'_> {
             self.control_log_advance(core, k, order, stats)?;
         }
         stats.lateness_us = child::Percentiles::from_ns(&hist);
+        // Exit after the fleet's last period, not during it: a process's exit (unmapping its
+        // segments) costs milliseconds of CPU, and it made the last step of the vehicles still
+        // due, and the coordinator's, 3-7 ms late at N = 32.
+        child::sleep_until_ns(due_ns(self.sc.steps + 1));
         Ok(())
     }
 }
