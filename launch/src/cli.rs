@@ -91,8 +91,8 @@ pub enum Command {
         /// Granted when permitted (root, or CAP_SYS_NICE), silently normal otherwise.
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(0..=99))]
         rt_priority: u32,
-        /// CPU placement of the processes.
-        #[arg(long, value_enum, default_value_t = crate::supervise::Pin::None)]
+        /// CPU placement of the processes (auto: one-cpu for lockstep, none for realtime).
+        #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
         pin: crate::supervise::Pin,
         /// Directory of the shoal-vehicle and shoal-coordinator binaries (default: next to shoal).
         #[arg(long)]

@@ -134,6 +134,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .into());
     }
     let mut opts = opts.clone();
+    opts.pin = opts.pin.resolve(opts.mode == Mode::Realtime);
     opts.faults = sc.faults.clone();
     for spec in &opts.fault_specs {
         opts.faults.extend(
@@ -332,7 +333,9 @@ fn run_multi(
     }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
     fleet.wait_ready(connect_deadline)?;
-    let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000;
+    // The lead lets every process read `start`, map its peers' segments and sleep before the
+    // first period (the coordinator maps N of them): 20 ms + 1 ms per vehicle.
+    let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000 + 1_000_000 * sc.n() as u64;
     fleet.broadcast(&format!("start {t0_ns}"));
     let mut log = EventLog::new(t0_ns);
     let mut plan = Plan::new(

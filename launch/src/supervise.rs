@@ -573,6 +573,10 @@ pub fn binary(dir: Option<&Path>, name: &str) -> Result<PathBuf> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Pin {
+    /// The measured best for the mode: `one-cpu` for lockstep (a tick is a chain of wake-ups,
+    /// and a same-CPU wake-up costs a few us against ~50 us across vCPUs on these guests),
+    /// `none` for realtime (vehicles due at the same instant run on both CPUs at once).
+    Auto,
     /// Leave placement to the scheduler.
     None,
     /// Every child on the last CPU: wake-ups stay on one core (cheap on these VMs), the other
@@ -583,11 +587,31 @@ pub enum Pin {
 }
 
 impl Pin {
-    /// The CPU for child number `index` (0 = coordinator).
+    /// The `--pin` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Pin::Auto => "auto",
+            Pin::None => "none",
+            Pin::OneCpu => "one-cpu",
+            Pin::Spread => "spread",
+        }
+    }
+
+    /// `Auto` made concrete for a run in `realtime` (true) or lockstep (false) timing.
+    pub fn resolve(self, realtime: bool) -> Pin {
+        match (self, realtime) {
+            (Pin::Auto, false) => Pin::OneCpu,
+            (Pin::Auto, true) => Pin::None,
+            (pin, _) => pin,
+        }
+    }
+
+    /// The CPU for child number `index` (0 = coordinator); `Auto` is placed as for lockstep
+    /// (resolve it first).
     pub fn cpu_for(self, index: usize) -> Option<usize> {
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-        match self {
-            Pin::None => None,
+        match self.resolve(false) {
+            Pin::Auto | Pin::None => None,
             Pin::OneCpu => Some(cpus - 1),
             Pin::Spread => Some(index % cpus),
         }

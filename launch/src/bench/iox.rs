@@ -105,27 +105,13 @@ pub struct RunSpec<'a> {
     pub timeout: Duration,
 }
 
-fn pin_arg(pin: crate::supervise::Pin) -> &'static str {
-    match pin {
-        crate::supervise::Pin::None => "none",
-        crate::supervise::Pin::OneCpu => "one-cpu",
-        crate::supervise::Pin::Spread => "spread",
-    }
-}
-
 fn run_shoal(spec: &RunSpec) -> Result<Summary> {
     let mut cmd = procs::self_command(libc::SIGTERM)?;
     cmd.arg("run")
         .arg(spec.scenario)
         .arg("--out")
         .arg(spec.case_dir)
-        .args([
-            "--quiet",
-            "--no-plots",
-            "--force",
-            "--pin",
-            pin_arg(spec.pin),
-        ]);
+        .args(["--quiet", "--no-plots", "--force", "--pin", spec.pin.name()]);
     match spec.realtime_time_scale {
         Some(k) => cmd.args(["--mode", "realtime", "--time-scale", &format!("{k}")]),
         None => cmd.args(["--mode", "lockstep"]),
@@ -178,7 +164,7 @@ pub fn lockstep(spec: &RunSpec, n: usize, steps: u64) -> Result<CaseRecord> {
     r.ticks = c.ticks;
     r.ticks_per_s = c.ticks as f64 / c.loop_wall_s;
     r.cpu_us_per_tick = summary.children_cpu_s * 1e6 / c.ticks as f64;
-    r.pin = pin_arg(spec.pin).to_owned();
+    r.pin = spec.pin.name().to_owned();
     Ok(r)
 }
 
@@ -223,7 +209,7 @@ pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<Ca
     } else {
         0.0
     };
-    r.pin = pin_arg(spec.pin).to_owned();
+    r.pin = spec.pin.name().to_owned();
     r.rate_hz = Some(rate_hz);
     r.time_scale = spec.realtime_time_scale;
     r.cycles = Some(per_process.iter().map(|p| p.count).sum());

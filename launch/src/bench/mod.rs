@@ -42,9 +42,10 @@ pub struct BenchArgs {
     /// Fleet sizes of the lockstep cases, comma separated (default 1,3,6,16,64; +256 with --full).
     #[arg(long, value_delimiter = ',')]
     pub n: Option<Vec<usize>>,
-    /// CPU placement of the iceoryx2 and UDS processes (the futex floor is always measured both
-    /// pinned to one CPU and unpinned).
-    #[arg(long, value_enum, default_value_t = crate::supervise::Pin::None)]
+    /// CPU placement of the iceoryx2 and UDS processes, as `shoal run --pin` (auto: one-cpu
+    /// for lockstep, none for realtime; the futex floor is always measured both pinned to one
+    /// CPU and unpinned).
+    #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
     pub pin: crate::supervise::Pin,
 }
 
@@ -294,9 +295,13 @@ fn lockstep_steps(n: usize, quick: bool) -> u64 {
     }
 }
 
-/// Realtime steps for N so that the fleet's N + 1 processes count at least `cycles` wake-ups.
-fn realtime_steps(n: usize, cycles: u64) -> u64 {
-    cycles.div_ceil(n as u64 + 1).saturating_sub(1).max(1)
+/// Realtime steps of a case: `cycles` control periods for every process when that fits in
+/// `budget_s` of wall time (1 kHz), otherwise as many as fit (100 Hz: 2000 periods in 20 s),
+/// but never fewer than make the fleet's N + 1 processes count `cycles` wake-ups together.
+fn realtime_steps(n: usize, rate_hz: f64, cycles: u64, budget_s: f64) -> u64 {
+    let pooled = cycles.div_ceil(n as u64 + 1);
+    let in_budget = ((rate_hz * budget_s) as u64).min(cycles);
+    pooled.max(in_budget).max(1)
 }
 
 fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
@@ -325,13 +330,17 @@ fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
             cases.push(Case::Lockstep { t, n, steps });
         }
     }
-    let cycles = if args.full { 100_000 } else { 10_000 };
+    let (cycles, budget_s) = if args.full {
+        (100_000, 200.0)
+    } else {
+        (10_000, 20.0)
+    };
     for rate_hz in [100.0, 1000.0] {
         for n in [6, 32] {
             let steps = if args.quick {
                 50
             } else {
-                realtime_steps(n, cycles)
+                realtime_steps(n, rate_hz, cycles, budget_s)
             };
             cases.push(Case::Realtime { n, rate_hz, steps });
         }
@@ -517,7 +526,7 @@ fn run_case(
                     let spec = iox::RunSpec {
                         scenario: &scenario,
                         case_dir: &dir,
-                        pin: args.pin,
+                        pin: args.pin.resolve(false),
                         realtime_time_scale: None,
                         timeout,
                     };
@@ -525,8 +534,9 @@ fn run_case(
                 }
                 Transport::Uds => {
                     let scratch = procs::ScratchDir::new(out.join(".scratch"))?;
-                    let mut r = baseline(t, n, steps, &scenario, &scratch, args.pin, timeout)?;
-                    r.pin = pin_name(args.pin).into();
+                    let pin = args.pin.resolve(false);
+                    let mut r = baseline(t, n, steps, &scenario, &scratch, pin, timeout)?;
+                    r.pin = pin.name().into();
                     Ok(r)
                 }
                 Transport::FloorPinned | Transport::FloorUnpinned => {
@@ -544,20 +554,12 @@ fn run_case(
             let spec = iox::RunSpec {
                 scenario: &scenario,
                 case_dir: &dir,
-                pin: args.pin,
+                pin: args.pin.resolve(true),
                 realtime_time_scale: Some(time_scale),
                 timeout: Duration::from_secs_f64(steps as f64 / rate_hz + 60.0),
             };
             iox::realtime(&spec, n, steps, rate_hz)
         }
-    }
-}
-
-fn pin_name(pin: crate::supervise::Pin) -> &'static str {
-    match pin {
-        crate::supervise::Pin::None => "none",
-        crate::supervise::Pin::OneCpu => "one-cpu",
-        crate::supervise::Pin::Spread => "spread",
     }
 }
 

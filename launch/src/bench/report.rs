@@ -32,7 +32,7 @@ pub fn write_all(
         command,
         full: args.full,
         quick: args.quick,
-        pin: super::pin_name(args.pin),
+        pin: args.pin.name(),
         wall_time_s,
         unix_time_s: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -117,7 +117,7 @@ fn markdown(
         } else {
             ""
         },
-        super::pin_name(args.pin),
+        args.pin.name(),
         machine.loadavg_start,
         machine.loadavg_end,
     );
