@@ -114,7 +114,23 @@ impl JacobiTransform {
                     .collect()
             })
             .collect();
-        Self::from_shape_rows(&rows)
+        // The shape rows are orthonormal and orthogonal to the centroid row, so the inverse is
+        // known: Phi^-1 = [R^T | 1] (R R^T = I, R 1 = 0, (1/N) 1^T 1 = 1), and the condition
+        // number is sqrt(N). Built directly, not by an SVD and an LU inverse: every process
+        // of an N = 256 fleet builds the transform at start-up, and that took ~30 % of it.
+        let mut phi = DMatrix::zeros(n, n);
+        let mut phi_inv = DMatrix::zeros(n, n);
+        for (i, row) in rows.iter().enumerate() {
+            for (j, &x) in row.iter().enumerate() {
+                phi[(i, j)] = x;
+                phi_inv[(j, i)] = x;
+            }
+        }
+        for j in 0..n {
+            phi[(n - 1, j)] = 1.0 / n as f64;
+            phi_inv[(j, n - 1)] = 1.0;
+        }
+        Ok(Self { phi, phi_inv })
     }
 
     /// The trivial transform of a single vehicle: no shape, the center is the vehicle.
@@ -324,6 +340,21 @@ mod tests {
                 let dot = t.phi().row(i).dot(&t.phi().row(j));
                 assert_relative_eq!(dot, if i == j { 1.0 } else { 0.0 }, epsilon = 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn helmert_closed_form_inverse_matches_the_general_construction() {
+        for n in [2, 3, 6, 17, 64] {
+            let direct = JacobiTransform::helmert(n).unwrap();
+            let rows: Vec<Vec<f64>> = (0..n - 1)
+                .map(|i| direct.phi().row(i).iter().copied().collect())
+                .collect();
+            let general = JacobiTransform::from_shape_rows(&rows).unwrap();
+            assert_relative_eq!(direct.phi(), general.phi(), epsilon = 1e-12);
+            assert_relative_eq!(direct.phi_inv(), general.phi_inv(), epsilon = 1e-9);
+            let identity = direct.phi() * direct.phi_inv();
+            assert_relative_eq!(identity, DMatrix::identity(n, n), epsilon = 1e-12);
         }
     }
 
