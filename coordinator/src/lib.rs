@@ -269,8 +269,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports =
-        CoordinatorPorts::open(&ns, sc.n()).context("opening the coordinator's iceoryx2 ports")?;
+    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation > 0)
+        .context("opening the coordinator's iceoryx2 ports")?;
     let mut rows = RowFile::append_to(&args.run.rows, &record::formation_header(sc.n()))
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
     child::announce_ready();
@@ -387,11 +387,10 @@ impl Coordinator<'_> {
     fn lockstep(&mut self, stats: &mut Stats) -> Result<()> {
         let n = self.sc.n();
         let mut hist = histogram().context("creating a latency histogram")?;
-        // Same scheduling as the vehicles: a SCHED_FIFO fleet would otherwise starve a
-        // normally scheduled coordinator on a shared CPU.
-        child::prepare_periodic();
-        // Map the peers' segments now, in the lead before t0, not in the first periods.
+        // Map the peers' segments before the first tick: at N = 256 on one CPU, doing it in
+        // tick 0 took longer than the vehicles' 750 ms coordinator deadline.
         self.ports.connect()?;
+        tracing::debug!("connected to the vehicles' ports");
         let started = Instant::now();
         let mut last_send = started;
         let mut k: u64 = 0;
@@ -400,7 +399,7 @@ impl Coordinator<'_> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
-        let mut idle = child::IdleWait::default();
+        let mut idle = child::IdleWait::for_fleet(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
             if reported_to != Some(k) {
@@ -565,9 +564,8 @@ impl Coordinator<'_> {
             first
         };
         for k in first..=self.sc.steps {
-            // Half a period after the vehicles: the states of tick k are in, and command k
-            // reaches every vehicle before its tick k + 1 (one fresh command per step).
-            let due = t0_ns + ((k as f64 + 0.5) * period_ns) as u64;
+            // Half a period in: the states of tick k are in (child::due_ns).
+            let due = child::due_ns(child::Periodic::Coordinator, t0_ns, period_ns, k);
             let t_s = self.sc.time_s(k);
             let mut changed = false;
             // Sleep until due, waking at once if a vehicle process dies.

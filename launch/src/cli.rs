@@ -29,6 +29,9 @@ pub enum LogFormat {
     Json,
 }
 
+/// SCHED_FIFO priority realtime processes ask for unless `--rt-priority` says otherwise.
+pub const DEFAULT_RT_PRIORITY: u32 = 10;
+
 /// How the closed loop is executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -89,7 +92,7 @@ pub enum Command {
         coordinator_deadline_ms: Option<f64>,
         /// Realtime: SCHED_FIFO priority for the processes (1..=99; 0 = normal scheduling).
         /// Granted when permitted (root, or CAP_SYS_NICE), silently normal otherwise.
-        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(0..=99))]
+        #[arg(long, default_value_t = DEFAULT_RT_PRIORITY, value_parser = clap::value_parser!(u32).range(0..=99))]
         rt_priority: u32,
         /// CPU placement of the processes (auto: one-cpu for lockstep, none for realtime).
         #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
@@ -120,7 +123,7 @@ pub enum Command {
     /// (internal) a process of a benchmark baseline.
     #[command(hide = true)]
     BenchChild(crate::bench::ChildArgs),
-    /// Remove iceoryx2 leftovers (/dev/shm segments, /tmp/shoal roots) of runs that died.
+    /// Remove iceoryx2 leftovers (/dev/shm segments, /dev/shm/shoal roots) of runs that died.
     Clean,
     /// Redraw the plots of a results directory from its CSV files.
     #[command(after_help = "Example:\n  shoal plot out/triangle")]

@@ -1,5 +1,7 @@
 //! Per-run iceoryx2 namespaces and their clean-up. A run's prefix is `shl<launcher pid>x<n>_`
-//! and its root is `/tmp/shoal/<prefix>/`; `/dev/shm` segments carry the prefix. A namespace
+//! and its root is `/dev/shm/shoal/<prefix>/` (tmpfs: iceoryx2 creates and locks a few files
+//! per node and service there, and on the ext4 `/tmp` of these machines that was a third of an
+//! N = 256 fleet's start-up); `/dev/shm` segments carry the prefix. A namespace
 //! whose launcher pid is no longer alive belongs to a dead run: its leftovers are removed at the
 //! start of every run and by `shoal clean`.
 
@@ -9,7 +11,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Directory holding every run's iceoryx2 root.
-pub const ROOTS_DIR: &str = "/tmp/shoal";
+pub const ROOTS_DIR: &str = "/dev/shm/shoal";
+/// Where roots were kept before (still scanned for leftovers of dead runs).
+const OLD_ROOTS_DIR: &str = "/tmp/shoal";
 const SHM_DIR: &str = "/dev/shm";
 
 /// A fresh, unique namespace for a run of this launcher (root directory created).
@@ -87,7 +91,7 @@ pub fn find_stale() -> Stale {
             .unwrap_or_default()
     };
     Stale {
-        roots: scan(ROOTS_DIR),
+        roots: [scan(ROOTS_DIR), scan(OLD_ROOTS_DIR)].concat(),
         shm: scan(SHM_DIR),
     }
 }

@@ -119,6 +119,9 @@ pub struct RunSummary {
     pub launcher_pid: u32,
     /// Wall time of the simulation itself, s.
     pub wall_time_s: f64,
+    /// Multi-process modes: wall time from spawning the first process until every process
+    /// had connected (announced `ready`), s.
+    pub startup_s: Option<f64>,
     /// Steps per wall second.
     pub ticks_per_s: f64,
 }
@@ -163,6 +166,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             processes: Vec::new(),
             children_cpu_s: None,
             events: Vec::new(),
+            startup_s: None,
         },
         Mode::Lockstep | Mode::Realtime => run_multi(&sc, &out, opts, &progress)?,
     };
@@ -217,6 +221,8 @@ struct MultiEnd {
     processes: Vec<serde_json::Value>,
     children_cpu_s: Option<f64>,
     events: Vec<serde_json::Value>,
+    /// Spawn of the first process to every process ready, s (None: never all ready).
+    startup_s: Option<f64>,
 }
 
 /// Lockstep or realtime: N vehicle processes and a coordinator. Errors before the start (a
@@ -327,12 +333,15 @@ fn run_multi(
         }
     };
     let fault_times: Vec<f64> = opts.faults.iter().map(|f| f.t_s).collect();
+    let spawn_started = Instant::now();
     fleet.spawn(make_spec(Role::Coordinator, 0, &fault_times))?;
     for v in &sc.vehicles {
         fleet.spawn(make_spec(Role::Vehicle(v.vehicle_id), 0, &[]))?;
     }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
     fleet.wait_ready(connect_deadline)?;
+    let startup_s = spawn_started.elapsed().as_secs_f64();
+    tracing::debug!(startup_s, n = sc.n(), "every process connected");
     // The lead lets every process read `start`, map its peers' segments and sleep before the
     // first period (the coordinator maps N of them): 20 ms + 1 ms per vehicle.
     let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000 + 1_000_000 * sc.n() as u64;
@@ -408,6 +417,7 @@ fn run_multi(
         processes,
         children_cpu_s,
         events: log.entries,
+        startup_s: Some(startup_s),
     })
 }
 
@@ -461,6 +471,7 @@ fn write_summary(
         pin: opts.pin,
         launcher_pid: std::process::id(),
         wall_time_s,
+        startup_s: end.startup_s,
     };
     let mut json = serde_json::to_string_pretty(&summary).context("serialising summary.json")?;
     json.push('\n');

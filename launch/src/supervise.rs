@@ -147,7 +147,15 @@ impl Fleet {
             .stdout(Stdio::piped())
             .stderr(Stdio::from(log))
             .process_group(0);
-        let cpu = spec.cpu;
+        // The fleet starts unpinned and is placed at `start` (`broadcast`): start-up is CPU
+        // work (exec, scenario, iceoryx2 node and ports) that one CPU did at half the pace
+        // (N = 256: 257 processes took 8 s pinned, 4 s unpinned). Later starts (restarts)
+        // are placed at once.
+        let cpu = if self.t0_line.is_some() {
+            spec.cpu
+        } else {
+            None
+        };
         unsafe {
             cmd.pre_exec(move || {
                 // Die with the launcher even if it is SIGKILLed.
@@ -276,6 +284,9 @@ impl Fleet {
         if let Some(t0) = line.strip_prefix("start ") {
             for p in self.procs.iter_mut() {
                 p.started = true;
+                if let (Some(cpu), None) = (p.spec.cpu, p.exit) {
+                    pin_process(p.pid, cpu);
+                }
             }
             self.t0_line = Some(format!("start {t0}"));
         }
@@ -614,6 +625,26 @@ impl Pin {
             Pin::Auto | Pin::None => None,
             Pin::OneCpu => Some(cpus - 1),
             Pin::Spread => Some(index % cpus),
+        }
+    }
+}
+
+/// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
+/// skipped, and a refused placement only costs speed).
+fn pin_process(pid: i32, cpu: usize) {
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    unsafe { libc::CPU_SET(cpu, &mut set) };
+    let tids: Vec<i32> = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .map(|dir| {
+            dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                .collect()
+        })
+        .unwrap_or_else(|_| vec![pid]);
+    for tid in tids {
+        let rc =
+            unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+        if rc != 0 {
+            tracing::debug!(pid, tid, cpu, "sched_setaffinity refused");
         }
     }
 }

@@ -206,6 +206,34 @@ pub fn prepare_periodic() -> i32 {
     }
 }
 
+/// Which process of a realtime fleet a schedule is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Periodic {
+    /// The coordinator.
+    Coordinator,
+    /// Vehicle `index` (0-based) of a fleet of `n`.
+    Vehicle {
+        /// 0-based index (vehicle id - 1).
+        index: usize,
+        /// Fleet size.
+        n: usize,
+    },
+}
+
+/// When step `k` of a realtime process is due, CLOCK_MONOTONIC ns, for a fleet started at
+/// `t0_ns` with control period `period_ns`. Vehicles are staggered over the first 40 % of the
+/// period: N vehicles sharing two CPUs that all woke at one instant queued behind each other
+/// (N = 32 at 100 Hz: median wake-up 400 us late, 50 us staggered). The coordinator ticks half a
+/// period in: every vehicle's state of step k is in, and its command reaches every vehicle
+/// before the vehicle's step k + 1 (one fresh command per step).
+pub fn due_ns(who: Periodic, t0_ns: u64, period_ns: f64, k: u64) -> u64 {
+    let phase = match who {
+        Periodic::Coordinator => 0.5,
+        Periodic::Vehicle { index, n } => 0.4 * index as f64 / n.max(1) as f64,
+    };
+    t0_ns + ((k as f64 + phase) * period_ns) as u64
+}
+
 /// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute, so periodic loops do not drift).
 pub fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {
@@ -227,25 +255,33 @@ pub fn sleep_until_ns(t_ns: u64) {
 /// the message deadlines). A wait that ends without news costs a wake-up and a poll, so the
 /// timeout follows the fleet's pace: [`IdleWait::MIN`], or 3 times the last tick's wait when
 /// ticks are slower (large fleets: at N = 64 on one vCPU a tick takes about a millisecond, and
-/// a fixed 1 ms timeout woke every process once more per tick), at most [`IdleWait::MAX`],
-/// which bounds how late a dead peer is noticed (the fault tests hold detection under 5 ms on
-/// a loaded machine, where ticks slow down and a 10 ms cap let it reach 9 ms).
+/// a fixed 1 ms timeout woke every process once more per tick), at most `max`, which bounds how
+/// late a dead peer is noticed: [`IdleWait::MAX_SMALL_FLEET`] (the fault tests hold detection
+/// under 5 ms on a loaded machine, where ticks slow down and a 10 ms cap let it reach 9 ms), or
+/// [`IdleWait::MAX_PER_VEHICLE`] per vehicle for large fleets, whose idle checks otherwise
+/// swamp the CPU (N = 256 on one CPU with a 2 ms cap: 256 checks of ~15 us every 2 ms, and a
+/// tick took 250 ms instead of ~5 ms).
 #[derive(Debug, Clone, Copy)]
 pub struct IdleWait {
     timeout: Duration,
-}
-
-impl Default for IdleWait {
-    fn default() -> Self {
-        Self { timeout: Self::MIN }
-    }
+    max: Duration,
 }
 
 impl IdleWait {
     /// Shortest timeout (small fleets).
     pub const MIN: Duration = Duration::from_millis(1);
-    /// Longest timeout.
-    pub const MAX: Duration = Duration::from_millis(2);
+    /// Longest timeout of fleets up to 33 vehicles.
+    pub const MAX_SMALL_FLEET: Duration = Duration::from_millis(2);
+    /// Longest timeout per vehicle of larger fleets.
+    pub const MAX_PER_VEHICLE: Duration = Duration::from_micros(60);
+
+    /// The idle wait of a process of a fleet of `n` vehicles. It starts at its longest: before
+    /// the first tick there is no pace to follow, and N = 256 vehicles polling every 1 ms on
+    /// one CPU starved the coordinator connecting to them for over a second.
+    pub fn for_fleet(n: usize) -> Self {
+        let max = Self::MAX_SMALL_FLEET.max(Self::MAX_PER_VEHICLE * n as u32);
+        Self { timeout: max, max }
+    }
 
     /// The current timeout.
     pub fn timeout(&self) -> Duration {
@@ -254,7 +290,7 @@ impl IdleWait {
 
     /// The last tick's wait for the peer took `waited`.
     pub fn tick_waited(&mut self, waited: Duration) {
-        self.timeout = (waited * 3).clamp(Self::MIN, Self::MAX);
+        self.timeout = (waited * 3).clamp(Self::MIN, self.max);
     }
 }
 
@@ -637,14 +673,34 @@ mod tests {
     }
 
     #[test]
+    fn vehicles_are_due_in_the_first_40_percent_and_the_coordinator_after_them() {
+        let (t0, period) = (1_000_000_000u64, 10_000_000.0);
+        let n = 32;
+        let vehicles: Vec<u64> = (0..n)
+            .map(|index| due_ns(Periodic::Vehicle { index, n }, t0, period, 7))
+            .collect();
+        let coordinator = due_ns(Periodic::Coordinator, t0, period, 7);
+        assert_eq!(vehicles[0], t0 + 70_000_000);
+        assert!(vehicles.windows(2).all(|w| w[0] < w[1]), "{vehicles:?}");
+        assert!(*vehicles.last().unwrap() < t0 + 74_000_000);
+        assert_eq!(coordinator, t0 + 75_000_000);
+        // The next step of every vehicle comes after this step's command.
+        assert!(due_ns(Periodic::Vehicle { index: 0, n }, t0, period, 8) > coordinator);
+    }
+
+    #[test]
     fn idle_wait_follows_slow_ticks_within_bounds() {
-        let mut w = IdleWait::default();
-        assert_eq!(w.timeout(), IdleWait::MIN);
+        let mut w = IdleWait::for_fleet(6);
+        assert_eq!(w.timeout(), IdleWait::MAX_SMALL_FLEET);
         w.tick_waited(Duration::from_micros(50));
         assert_eq!(w.timeout(), IdleWait::MIN);
         w.tick_waited(Duration::from_micros(500));
         assert_eq!(w.timeout(), Duration::from_micros(1500));
         w.tick_waited(Duration::from_secs(1));
-        assert_eq!(w.timeout(), IdleWait::MAX);
+        assert_eq!(w.timeout(), IdleWait::MAX_SMALL_FLEET);
+        // A large fleet's ticks are slower, and so may its checks be.
+        let mut big = IdleWait::for_fleet(256);
+        big.tick_waited(Duration::from_secs(1));
+        assert_eq!(big.timeout(), IdleWait::MAX_PER_VEHICLE * 256);
     }
 }

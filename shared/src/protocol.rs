@@ -250,7 +250,7 @@ pub fn check_command(msg: &FleetCommandMsg) -> Result<(), ProtocolError> {
 pub struct IpcNamespace {
     /// Prefix, e.g. `shl_1234_0_`.
     pub prefix: String,
-    /// Root directory, e.g. `/tmp/shoal/shl_1234_0_/`.
+    /// Root directory, e.g. `/dev/shm/shoal/shl1234x0_/`.
     pub root: String,
 }
 
@@ -271,8 +271,17 @@ impl IpcNamespace {
     }
 
     /// Creates this process's node (signals are left to the process, not iceoryx2).
-    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, ProtocolError> {
-        let cfg = self.config()?;
+    ///
+    /// With `reap_dead`, iceoryx2 first looks for dead nodes of the namespace, and of each
+    /// service it opens, and removes their resources (a restarted process, whose predecessor was
+    /// killed). Without it, it does not: those scans list and probe every node, so a fleet
+    /// starting at once paid for them N^2 times. A run's namespace is new
+    /// and the launcher removes it at the end, so a first start has nothing to reap.
+    pub fn node(&self, name: &str, reap_dead: bool) -> Result<Node<ipc::Service>, ProtocolError> {
+        let mut cfg = self.config()?;
+        cfg.global.node.cleanup_dead_nodes_on_creation = reap_dead;
+        cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+        cfg.global.service.cleanup_dead_nodes_on_open = reap_dead;
         NodeBuilder::new()
             .name(&NodeName::new(name).map_err(ipc("node name"))?)
             .config(&cfg)
@@ -503,9 +512,15 @@ pub struct VehiclePorts {
 }
 
 impl VehiclePorts {
-    /// Opens the vehicle side for vehicle `vehicle_id` of a fleet of `n`.
-    pub fn open(ns: &IpcNamespace, n: usize, vehicle_id: u32) -> Result<Self, ProtocolError> {
-        let node = ns.node(&format!("vehicle-{vehicle_id}"))?;
+    /// Opens the vehicle side for vehicle `vehicle_id` of a fleet of `n` (`reap_dead`: see
+    /// [`IpcNamespace::node`]).
+    pub fn open(
+        ns: &IpcNamespace,
+        n: usize,
+        vehicle_id: u32,
+        reap_dead: bool,
+    ) -> Result<Self, ProtocolError> {
+        let node = ns.node(&format!("vehicle-{vehicle_id}"), reap_dead)?;
         let s = services(&node, n)?;
         Ok(Self {
             state: s
@@ -597,9 +612,10 @@ pub struct CoordinatorPorts {
 }
 
 impl CoordinatorPorts {
-    /// Opens the coordinator side for a fleet of `n`.
-    pub fn open(ns: &IpcNamespace, n: usize) -> Result<Self, ProtocolError> {
-        let node = ns.node("coordinator")?;
+    /// Opens the coordinator side for a fleet of `n` (`reap_dead`: see
+    /// [`IpcNamespace::node`]).
+    pub fn open(ns: &IpcNamespace, n: usize, reap_dead: bool) -> Result<Self, ProtocolError> {
+        let node = ns.node("coordinator", reap_dead)?;
         let s = services(&node, n)?;
         Ok(Self {
             states: s

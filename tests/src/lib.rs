@@ -256,11 +256,11 @@ pub fn processes_mentioning(needle: &str) -> Vec<i32> {
     pids
 }
 
-/// `/dev/shm` entries and `/tmp/shoal` roots belonging to the launcher with this pid.
+/// `/dev/shm` entries and `/dev/shm/shoal` roots belonging to the launcher with this pid.
 pub fn ipc_leftovers_of(launcher_pid: i32) -> Vec<String> {
     let tag = format!("shl{launcher_pid}x");
     let mut found = Vec::new();
-    for dir in ["/dev/shm", "/tmp/shoal"] {
+    for dir in ["/dev/shm", "/dev/shm/shoal"] {
         if let Ok(entries) = std::fs::read_dir(dir) {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();

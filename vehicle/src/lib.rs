@@ -90,8 +90,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports =
-        VehiclePorts::open(&ns, n, args.id).context("opening the vehicle's iceoryx2 ports")?;
+    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation > 0)
+        .context("opening the vehicle's iceoryx2 ports")?;
     let mut core = VehicleCore::new(spec, sc.orientation);
     // A restarted vehicle continues its own file and resumes from its last logged state: its
     // body stayed where it was while its process was down.
@@ -267,6 +267,9 @@ impl Loop<'_> {
     /// rendezvous tick and wait there; a command ahead of it (it was stopped) makes it skip.
     fn lockstep(&mut self, core: &mut VehicleCore, stats: &mut Stats) -> Result<()> {
         let index = core.vehicle_id as usize - 1;
+        // Map the peers' segments before the first tick (see the coordinator's `lockstep`).
+        self.ports.connect()?;
+        tracing::debug!("connected to the coordinator's ports");
         let mut k: u64 = 0;
         let mut last_cmd_seen: Option<(u32, u64)> = None;
         let mut rendezvous: Option<u64> = None;
@@ -275,7 +278,7 @@ impl Loop<'_> {
             k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
         }
         let mut last_command_at = Instant::now();
-        let mut idle = child::IdleWait::default();
+        let mut idle = child::IdleWait::for_fleet(self.sc.n());
         while k <= self.sc.steps {
             if rendezvous.is_none_or(|r| k >= r) {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
@@ -383,13 +386,11 @@ impl Loop<'_> {
         } else {
             0
         };
-        // Vehicles' periods are staggered over the first 40 % of the period: N vehicles
-        // sharing two CPUs that all woke at the same instant queued behind each other (N = 32
-        // at 100 Hz: median wake-up 400 us late). The coordinator's tick, half a period in,
-        // still sees every state of the step, and its command reaches every vehicle before
-        // the vehicle's next step.
-        let phase_ns = period_ns * 0.4 * index as f64 / self.sc.n() as f64;
-        let due_ns = |k: u64| t0_ns + (k as f64 * period_ns + phase_ns) as u64;
+        let who = child::Periodic::Vehicle {
+            index,
+            n: self.sc.n(),
+        };
+        let due_ns = |k: u64| child::due_ns(who, t0_ns, period_ns, k);
         for k in first..=self.sc.steps {
             let due = due_ns(k);
             // Sleep until due, waking at once if the coordinator process dies.
