@@ -76,14 +76,24 @@ fn quick_bench_writes_every_case() {
     }
     for rate_hz in [100.0, 1000.0] {
         for n in [6, 32] {
-            let found: Vec<_> = find("realtime", "iceoryx2", n)
-                .into_iter()
-                .filter(|c| c["rate_hz"].as_f64() == Some(rate_hz))
-                .collect();
-            assert_eq!(found.len(), 1, "realtime {rate_hz} Hz N = {n}");
-            check_sane(found[0]);
-            assert!(found[0]["missed_deadlines"].is_u64(), "{}", found[0]);
-            assert!(found[0]["cycles"].as_u64().unwrap_or(0) > 0, "{}", found[0]);
+            for t in ["iceoryx2", "timer-floor"] {
+                let found: Vec<_> = find("realtime", t, n)
+                    .into_iter()
+                    .filter(|c| c["rate_hz"].as_f64() == Some(rate_hz))
+                    .collect();
+                assert_eq!(found.len(), 1, "realtime {t} {rate_hz} Hz N = {n}");
+                check_sane(found[0]);
+                assert!(found[0]["missed_deadlines"].is_u64(), "{}", found[0]);
+                // Every process of the fleet counted its wake-ups: N + 1 schedules of
+                // steps + 1 periods (a realtime case may drop none).
+                let steps = found[0]["steps"].as_u64().expect("steps");
+                assert_eq!(
+                    found[0]["cycles"].as_u64(),
+                    Some((n + 1) * (steps + 1)),
+                    "{}",
+                    found[0]
+                );
+            }
         }
     }
 

@@ -220,7 +220,7 @@ pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<Ca
 /// Pools per-process percentiles conservatively: each pooled percentile (and each CDF point)
 /// is the maximum of the processes' values at that quantile, an upper bound of the pooled
 /// distribution's quantile.
-fn pool_max(parts: &[&Percentiles]) -> Percentiles {
+pub(super) fn pool_max(parts: &[&Percentiles]) -> Percentiles {
     let max_of =
         |f: &dyn Fn(&Percentiles) -> f64| parts.iter().map(|p| f(p)).fold(0.0_f64, f64::max);
     let mut cdf: Vec<(f64, f64)> = Vec::new();

@@ -5,7 +5,8 @@
 //! Unix-domain-socket baseline of the same exchange ([`uds`]), the futex floor ([`floor`]) pinned
 //! to one CPU and unpinned, and in-process (`sim::run_in_process`, no IPC). The N = 1 cases are
 //! the 1:1 round trip. Realtime: wake-up lateness (jitter) and missed deadlines of
-//! `shoal run --mode realtime` at 100 Hz and 1 kHz. Results: `bench.json`, `bench.md` and CDF
+//! `shoal run --mode realtime` at 100 Hz and 1 kHz, beside the timer floor ([`timer`]: the same
+//! schedules with no work and no IPC). Results: `bench.json`, `bench.md` and CDF
 //! plots in `--out` ([`report`]).
 //!
 //! The baselines' processes are `shoal bench-child ROLE ...` of the running executable
@@ -15,6 +16,7 @@ mod floor;
 mod iox;
 mod procs;
 mod report;
+mod timer;
 mod uds;
 
 use anyhow::{bail, Context, Result};
@@ -78,6 +80,9 @@ pub struct ChildArgs {
     /// Pin this process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Control rate, Hz (timer floor).
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
 }
 
 /// What a baseline coordinator reports on stdout (`result {json}`).
@@ -104,6 +109,8 @@ pub enum Transport {
     FloorUnpinned,
     /// One process, no IPC.
     InProcess,
+    /// Realtime only: the same timer schedules with no work and no IPC.
+    TimerFloor,
 }
 
 impl Transport {
@@ -124,6 +131,7 @@ impl Transport {
             Transport::FloorPinned => "futex-floor-pinned",
             Transport::FloorUnpinned => "futex-floor-unpinned",
             Transport::InProcess => "in-process",
+            Transport::TimerFloor => "timer-floor",
         }
     }
 }
@@ -268,8 +276,17 @@ impl Machine {
 /// One planned case.
 #[derive(Debug, Clone)]
 enum Case {
-    Lockstep { t: Transport, n: usize, steps: u64 },
-    Realtime { n: usize, rate_hz: f64, steps: u64 },
+    Lockstep {
+        t: Transport,
+        n: usize,
+        steps: u64,
+    },
+    Realtime {
+        t: Transport,
+        n: usize,
+        rate_hz: f64,
+        steps: u64,
+    },
 }
 
 impl Case {
@@ -278,8 +295,13 @@ impl Case {
             Case::Lockstep { t, n, steps } => {
                 format!("lockstep {} N={n} ({steps} steps)", t.name())
             }
-            Case::Realtime { n, rate_hz, steps } => {
-                format!("realtime {rate_hz} Hz N={n} ({steps} steps)")
+            Case::Realtime {
+                t,
+                n,
+                rate_hz,
+                steps,
+            } => {
+                format!("realtime {} {rate_hz} Hz N={n} ({steps} steps)", t.name())
             }
         }
     }
@@ -333,7 +355,7 @@ fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
     let (cycles, budget_s) = if args.full {
         (100_000, 200.0)
     } else {
-        (10_000, 20.0)
+        (10_000, 12.0)
     };
     for rate_hz in [100.0, 1000.0] {
         for n in [6, 32] {
@@ -342,7 +364,14 @@ fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
             } else {
                 realtime_steps(n, rate_hz, cycles, budget_s)
             };
-            cases.push(Case::Realtime { n, rate_hz, steps });
+            for t in [Transport::Iceoryx2, Transport::TimerFloor] {
+                cases.push(Case::Realtime {
+                    t,
+                    n,
+                    rate_hz,
+                    steps,
+                });
+            }
         }
     }
     Ok((ns, cases))
@@ -468,8 +497,16 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
             (Err(e), Case::Lockstep { t, n, steps }) => {
                 CaseRecord::failed(*t, "lockstep", *n, *steps, &e)
             }
-            (Err(e), Case::Realtime { n, steps, rate_hz }) => {
-                let mut r = CaseRecord::failed(Transport::Iceoryx2, "realtime", *n, *steps, &e);
+            (
+                Err(e),
+                Case::Realtime {
+                    t,
+                    n,
+                    steps,
+                    rate_hz,
+                },
+            ) => {
+                let mut r = CaseRecord::failed(*t, "realtime", *n, *steps, &e);
                 r.rate_hz = Some(*rate_hz);
                 r
             }
@@ -544,9 +581,21 @@ fn run_case(
                     baseline(t, n, steps, &scenario, &scratch, args.pin, timeout)
                 }
                 Transport::InProcess => in_process(n, steps, &scenario),
+                Transport::TimerFloor => bail!("the timer floor is a realtime case"),
             }
         }
-        Case::Realtime { n, rate_hz, steps } => {
+        Case::Realtime {
+            t: Transport::TimerFloor,
+            n,
+            rate_hz,
+            steps,
+        } => {
+            let scratch = procs::ScratchDir::new(out.join(".scratch"))?;
+            timer_floor(n, steps, rate_hz, &scratch)
+        }
+        Case::Realtime {
+            n, rate_hz, steps, ..
+        } => {
             let scenario = scenarios.join(format!("realtime-n{n}-{rate_hz}hz.toml"));
             iox::write_scenario(&scenario, n, steps)?;
             let dir = case_root.join(format!("iceoryx2-realtime-n{n}-{rate_hz}hz"));
@@ -678,6 +727,73 @@ fn baseline(
     Ok(r)
 }
 
+/// The timer floor of a realtime case ([`timer`]), at the priority `shoal run` asks for.
+fn timer_floor(
+    n: usize,
+    steps: u64,
+    rate_hz: f64,
+    scratch: &procs::ScratchDir,
+) -> Result<CaseRecord> {
+    let mut cmd = procs::self_command(libc::SIGKILL)?;
+    cmd.env("RUST_LOG", "warn").args([
+        "bench-child",
+        "timer-floor",
+        "--n",
+        &n.to_string(),
+        "--steps",
+        &steps.to_string(),
+        "--rate-hz",
+        &rate_hz.to_string(),
+    ]);
+    if std::env::var_os("SHOAL_RT_PRIORITY").is_none() {
+        cmd.env(
+            "SHOAL_RT_PRIORITY",
+            crate::cli::DEFAULT_RT_PRIORITY.to_string(),
+        );
+    }
+    let cpu_before_s = crate::supervise::children_cpu_s();
+    let mut set = procs::ChildSet::default();
+    let lines = set
+        .spawn(
+            "timer-floor",
+            cmd,
+            &scratch.join("timer-floor.log"),
+            true,
+            None,
+        )?
+        .context("timer-floor stdout not captured")?;
+    let timeout = Duration::from_secs_f64(steps as f64 / rate_hz + 60.0);
+    let result = lines
+        .expect("result", timeout, "timer-floor")
+        .map_err(|e| match set.log_tail("timer-floor") {
+            tail if tail.is_empty() => e,
+            tail => e.context(format!("timer-floor: {tail}")),
+        })?;
+    set.wait_all(Duration::from_secs(30))?;
+    drop(set);
+    let cpu_s = crate::supervise::children_cpu_s() - cpu_before_s;
+    let result: timer::TimerResult =
+        serde_json::from_str(&result).context("parsing the timer floor's result")?;
+    if result.lateness_us.len() != n + 1 {
+        bail!(
+            "the timer floor reported {} schedules, expected {}",
+            result.lateness_us.len(),
+            n + 1
+        );
+    }
+    let parts: Vec<&Percentiles> = result.lateness_us.iter().collect();
+    let pooled = iox::pool_max(&parts);
+    let mut r = CaseRecord::lockstep(Transport::TimerFloor, n, steps, &pooled);
+    r.mode = "realtime".into();
+    r.ticks = result.lateness_us[0].count;
+    r.ticks_per_s = rate_hz;
+    r.cpu_us_per_tick = cpu_s * 1e6 / (steps + 1) as f64;
+    r.rate_hz = Some(rate_hz);
+    r.cycles = Some(parts.iter().map(|p| p.count).sum());
+    r.missed_deadlines = Some(result.missed_deadlines);
+    Ok(r)
+}
+
 /// Discards rows.
 struct Discard;
 
@@ -720,6 +836,10 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     Ok(r)
 }
 
+fn to_json(r: impl Serialize) -> Result<serde_json::Value> {
+    serde_json::to_value(r).context("encoding the result")
+}
+
 /// Runs one baseline child process.
 pub fn child_main(args: &ChildArgs) -> Result<()> {
     unsafe {
@@ -730,18 +850,19 @@ pub fn child_main(args: &ChildArgs) -> Result<()> {
         procs::pin_to_cpu(cpu)?;
     }
     let result = match args.role.as_str() {
-        "uds-coordinator" => Some(uds::coordinator(args)?),
+        "uds-coordinator" => Some(to_json(uds::coordinator(args)?)?),
         "uds-vehicle" => {
             uds::vehicle(args)?;
             None
         }
-        "floor-coordinator" => Some(floor::coordinator(args)?),
+        "floor-coordinator" => Some(to_json(floor::coordinator(args)?)?),
         "floor-vehicle" => {
             floor::vehicle(args)?;
             None
         }
+        "timer-floor" => Some(to_json(timer::run(args)?)?),
         other => bail!(crate::BadInput(format!(
-            "bench-child: unknown role `{other}` (uds-coordinator, uds-vehicle, floor-coordinator, floor-vehicle)"
+            "bench-child: unknown role `{other}` (uds-coordinator, uds-vehicle, floor-coordinator, floor-vehicle, timer-floor)"
         ))),
     };
     if let Some(r) = result {

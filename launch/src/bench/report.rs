@@ -190,30 +190,32 @@ fn markdown(
     }
     let _ = writeln!(
         s,
-        "\n## Realtime jitter (iceoryx2, `shoal run --mode realtime`, dt = 0.01 s)\n\nWake-up lateness after each due time, us, over every process of the fleet (the coordinator's `tick_us` and each vehicle's `lateness_us`). Pooled conservatively: each percentile is the MAX over the processes of that process's percentile. Missed deadline: a wake-up later than one period, summed over the processes.\n"
+        "\n## Realtime jitter (`shoal run --mode realtime`, dt = 0.01 s)\n\nWake-up lateness after each due time, us, over every process of the fleet (iceoryx2: the coordinator's `tick_us` and each vehicle's `lateness_us`; timer floor: the same N + 1 schedules with no work and no IPC, the machine's own timer noise). Pooled conservatively: each percentile is the MAX over the processes of that process's percentile. Missed deadline: a wake-up later than one period, summed over the processes.\n"
     );
     let _ = writeln!(
         s,
-        "| rate | N | time scale | cycles | p50 | p99 | p99.9 | max | missed deadlines | CPU us/tick |"
+        "| rate | N | transport | time scale | cycles | p50 | p99 | p99.9 | max | missed deadlines | CPU us/tick |"
     );
-    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in records.iter().filter(|r| r.mode == "realtime") {
         let hz = r.rate_hz.unwrap_or(0.0);
         match &r.error {
             Some(e) => {
                 let _ = writeln!(
                     s,
-                    "| {hz} Hz | {} | failed: {} | | | | | | | |",
+                    "| {hz} Hz | {} | {} | failed: {} | | | | | | | |",
                     r.n,
+                    r.transport,
                     one_line(e)
                 );
             }
             None => {
+                let scale = r.time_scale.map_or("-".to_owned(), |k| k.to_string());
                 let _ = writeln!(
                     s,
-                    "| {hz} Hz | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                    "| {hz} Hz | {} | {} | {scale} | {} | {} | {} | {} | {} | {} | {:.1} |",
                     r.n,
-                    r.time_scale.unwrap_or(0.0),
+                    r.transport,
                     r.cycles.unwrap_or(0),
                     us(r.p50_us),
                     us(r.p99_us),
@@ -231,6 +233,7 @@ fn markdown(
         "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp(100000/N, 1000, 50000)); figures from its `summary.json` (coordinator `ticks / loop_wall_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
          - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator writes its formation row and each vehicle its trajectory row per tick, formatted by `shoal_shared::record`, one `write` each. Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
          - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler.\n\
+         - **timer floor** (realtime): N + 1 threads of one process at the realtime processes' scheduling (1 us timer slack, SCHED_FIFO when permitted), each sleeping to the due instants of one of Shoal's processes (vehicles staggered over the first 40 % of the period, coordinator at 50 %) and doing nothing else.\n\
          - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread.\n\
          - Baseline ticks/s = measured ticks / wall time between the first and last command send; CPU per tick = RUSAGE_CHILDREN delta around the case / (steps + 1).\n\
          - Latency plots: `plots/lockstep-n*.png` (transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
@@ -355,7 +358,12 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
         .filter(usable)
         .map(|r| {
             (
-                format!("{} Hz, N = {}", r.rate_hz.unwrap_or(0.0), r.n),
+                format!(
+                    "{} {} Hz, N = {}",
+                    r.transport,
+                    r.rate_hz.unwrap_or(0.0),
+                    r.n
+                ),
                 resample(&r.cdf, SAMPLES),
             )
         })

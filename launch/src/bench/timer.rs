@@ -1,0 +1,71 @@
+//! The timer floor of the realtime cases: what this machine's timers and scheduler give with no
+//! work and no IPC. N + 1 threads of one `bench-child timer-floor` process, at the scheduling
+//! Shoal's realtime processes get (`child::prepare_periodic`: 1 us timer slack, SCHED_FIFO at
+//! `SHOAL_RT_PRIORITY` when permitted), each sleeps to the due instants of one of Shoal's
+//! processes (`child::due_ns`: the coordinator and N staggered vehicles) and only records how late
+//! it woke. Threads, not processes: a timer wake-up schedules a thread the same way either way,
+//! and one process keeps the floor's own start-up out of the measurement.
+
+use super::ChildArgs;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use shoal_shared::child::{self, histogram, Percentiles, Periodic};
+
+/// What the timer floor reports on stdout (`result {json}`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TimerResult {
+    /// Wake-up lateness of each thread (the coordinator's schedule first).
+    pub lateness_us: Vec<Percentiles>,
+    /// Wake-ups later than one period, summed over the threads.
+    pub missed_deadlines: u64,
+}
+
+/// Runs the N + 1 schedules for steps 0..=steps at `--rate-hz`.
+pub fn run(args: &ChildArgs) -> Result<TimerResult> {
+    let rate_hz = args.rate_hz.context("timer-floor needs --rate-hz")?;
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        bail!(crate::BadInput(format!(
+            "--rate-hz {rate_hz}: must be a number > 0"
+        )));
+    }
+    let (n, steps) = (args.n, args.steps);
+    let period_ns = 1e9 / rate_hz;
+    // The same lead as `shoal run`: every thread is asleep before the first period.
+    let t0_ns = child::monotonic_ns() + 20_000_000 + 1_000_000 * n as u64;
+    let threads: Vec<_> = (0..=n)
+        .map(|i| {
+            let who = match i {
+                0 => Periodic::Coordinator,
+                _ => Periodic::Vehicle { index: i - 1, n },
+            };
+            std::thread::spawn(move || -> Result<(Percentiles, u64)> {
+                child::prepare_periodic();
+                let mut hist = histogram().context("creating a latency histogram")?;
+                let mut missed = 0;
+                for k in 0..=steps {
+                    let due = child::due_ns(who, t0_ns, period_ns, k);
+                    child::sleep_until_ns(due);
+                    let late_ns = child::monotonic_ns().saturating_sub(due);
+                    let _ = hist.record(late_ns.max(1));
+                    if late_ns as f64 > period_ns {
+                        missed += 1;
+                    }
+                }
+                Ok((Percentiles::from_ns(&hist), missed))
+            })
+        })
+        .collect();
+    let mut result = TimerResult {
+        lateness_us: Vec::with_capacity(n + 1),
+        missed_deadlines: 0,
+    };
+    for t in threads {
+        let (lateness, missed) = match t.join() {
+            Ok(r) => r?,
+            Err(_) => bail!("a timer-floor thread panicked"),
+        };
+        result.lateness_us.push(lateness);
+        result.missed_deadlines += missed;
+    }
+    Ok(result)
+}
