@@ -106,18 +106,24 @@ fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64, realtime:
     let latency = det["detection_latency_ms"].as_f64().expect("latency");
     assert!(latency < 5.0, "detected after {latency} ms");
     // Noticed within 3 steps of the process being gone. In realtime the fleet's clock runs on
-    // while the kernel tears the process down (1-6 ms of wall time here, longer on a loaded
-    // machine), so there the steps count from when the exit became visible.
+    // wall time: the launcher's kill may itself come a few ms after its nominal time (it is a
+    // normally scheduled process beside a SCHED_FIFO fleet), and the kernel then takes 1-6 ms
+    // to tear the process down, so there the steps count from when the exit became visible.
     let t = det["t_sim_s"].as_f64().unwrap();
-    let teardown_sim_s = if realtime {
+    let gone_at = if realtime {
+        let kill = of_kind(ev, "fault_injected")
+            .into_iter()
+            .find(|e| e["vehicle_id"] == vehicle && e["action"] == "kill")
+            .unwrap_or_else(|| panic!("no kill of vehicle {vehicle}: {ev:?}"));
+        let killed_at = kill["wall_s"].as_f64().expect("wall_s") * TIME_SCALE;
         let since_fault_ms = det["since_fault_ms"].as_f64().expect("since_fault_ms");
-        (since_fault_ms - latency) / 1e3 * TIME_SCALE
+        killed_at.max(t_fault) + (since_fault_ms - latency) / 1e3 * TIME_SCALE
     } else {
-        0.0
+        t_fault
     };
     assert!(
-        t - t_fault <= teardown_sim_s + 3.0 * DT_S + 1e-9,
-        "detected at t = {t}, fault at {t_fault}, exit visible after {teardown_sim_s} s: {det}"
+        t - gone_at <= 3.0 * DT_S + 1e-9,
+        "detected at t = {t}, fault at {t_fault}, process gone at t = {gone_at}: {det}"
     );
 }
 
