@@ -25,7 +25,15 @@ pub fn new_run() -> Result<IpcNamespace> {
         COUNTER.fetch_add(1, Ordering::Relaxed)
     );
     let root = Path::new(ROOTS_DIR).join(&prefix);
-    std::fs::create_dir_all(&root).with_context(|| format!("creating {}", root.display()))?;
+    // Another run may remove ROOTS_DIR (empty) between our creating it and our root: retry.
+    let mut created = std::fs::create_dir_all(&root);
+    for _ in 0..3 {
+        if created.is_ok() {
+            break;
+        }
+        created = std::fs::create_dir_all(&root);
+    }
+    created.with_context(|| format!("creating {}", root.display()))?;
     Ok(IpcNamespace {
         prefix,
         root: format!("{}/", root.display()),
@@ -54,6 +62,9 @@ pub fn remove(ns: &IpcNamespace) -> usize {
     if std::fs::remove_dir_all(ns.root.trim_end_matches('/')).is_ok() {
         removed += 1;
     }
+    // The shared parent goes too once no run uses it (rmdir refuses a non-empty directory),
+    // so nothing of Shoal stays in /dev/shm.
+    let _ = std::fs::remove_dir(ROOTS_DIR);
     removed + remove_shm_with_prefix(&ns.prefix)
 }
 
@@ -110,6 +121,7 @@ pub fn clean_stale() -> usize {
             n += 1;
         }
     }
+    let _ = std::fs::remove_dir(ROOTS_DIR);
     if n > 0 {
         tracing::info!(removed = n, "removed iceoryx2 leftovers of dead runs");
     }
