@@ -50,12 +50,9 @@ pub struct Args {
 pub struct Stats {
     /// Control ticks computed.
     pub ticks: u64,
-    /// Realtime: ticks started later than one period after their due time.
-    pub missed_deadlines: u64,
-    /// Realtime: worst lateness of a tick, us.
-    pub max_lateness_us: f64,
-    /// Realtime: simulated time of the step with the worst lateness, s.
-    pub max_lateness_t_s: f64,
+    /// Realtime: how late the ticks started after their due times.
+    #[serde(flatten)]
+    pub wake_ups: child::WakeUps,
     /// Realtime: vehicle states older than 3 control periods when used.
     pub stale_states: u64,
     /// Samples discarded (not of the tick being collected, or out of order).
@@ -585,13 +582,7 @@ impl Coordinator<'_> {
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
-            if late_ns as f64 / 1e3 > stats.max_lateness_us {
-                stats.max_lateness_us = late_ns as f64 / 1e3;
-                stats.max_lateness_t_s = self.sc.time_s(k);
-            }
-            if late_ns as f64 > period_ns {
-                stats.missed_deadlines += 1;
-            }
+            stats.wake_ups.record(late_ns, t_s, period_ns);
             if self.control.stop_requested() {
                 stats.stopped_early = true;
                 return Ok(());

@@ -234,6 +234,34 @@ pub fn due_ns(who: Periodic, t0_ns: u64, period_ns: f64, k: u64) -> u64 {
     t0_ns + ((k as f64 + phase) * period_ns) as u64
 }
 
+/// How late a realtime process woke for its steps: the worst case, when it was, and the missed
+/// deadlines. Serialised flat into the processes' stats (`missed_deadlines`,
+/// `max_lateness_us`, `max_lateness_t_s`).
+#[derive(Debug, Default, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct WakeUps {
+    /// Wake-ups later than one period after their due time.
+    pub missed_deadlines: u64,
+    /// Worst lateness of a wake-up, us.
+    pub max_lateness_us: f64,
+    /// Simulated time of the step with the worst lateness, s.
+    pub max_lateness_t_s: f64,
+}
+
+impl WakeUps {
+    /// The wake-up for the step at simulated time `t_s` came `late_ns` after its due time,
+    /// in a schedule of period `period_ns`.
+    pub fn record(&mut self, late_ns: u64, t_s: f64, period_ns: f64) {
+        let late_us = late_ns as f64 / 1e3;
+        if late_us > self.max_lateness_us {
+            self.max_lateness_us = late_us;
+            self.max_lateness_t_s = t_s;
+        }
+        if late_ns as f64 > period_ns {
+            self.missed_deadlines += 1;
+        }
+    }
+}
+
 /// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute, so periodic loops do not drift).
 pub fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {
@@ -686,6 +714,22 @@ mod tests {
         assert_eq!(coordinator, t0 + 75_000_000);
         // The next step of every vehicle comes after this step's command.
         assert!(due_ns(Periodic::Vehicle { index: 0, n }, t0, period, 8) > coordinator);
+    }
+
+    #[test]
+    fn wake_ups_keep_the_worst_and_count_the_late_ones_flat_in_json() {
+        let mut w = WakeUps::default();
+        let period_ns = 10_000_000.0;
+        w.record(50_000, 0.01, period_ns);
+        w.record(12_000_000, 0.02, period_ns);
+        w.record(900_000, 0.03, period_ns);
+        w.record(10_000_001, 0.04, period_ns);
+        assert_eq!(w.missed_deadlines, 2);
+        assert_eq!(w.max_lateness_us, 12_000.0);
+        assert_eq!(w.max_lateness_t_s, 0.02);
+        let json = serde_json::to_value(w).unwrap();
+        assert_eq!(json["missed_deadlines"], 2);
+        assert_eq!(json["max_lateness_us"], 12_000.0);
     }
 
     #[test]

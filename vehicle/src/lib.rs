@@ -44,12 +44,9 @@ pub struct Stats {
     pub vehicle_id: u32,
     /// Rows written.
     pub rows: u64,
-    /// Realtime: steps started later than one period after their due time.
-    pub missed_deadlines: u64,
-    /// Realtime: worst lateness of a step, us.
-    pub max_lateness_us: f64,
-    /// Realtime: simulated time of the step with the worst lateness, s.
-    pub max_lateness_t_s: f64,
+    /// Realtime: how late the steps started after their due times.
+    #[serde(flatten)]
+    pub wake_ups: child::WakeUps,
     /// Realtime: steps that used a command older than 3 control periods.
     pub stale_commands: u64,
     /// Realtime: steps before any command arrived (inputs: zero surge, hold heading).
@@ -412,13 +409,7 @@ impl Loop<'_> {
             }
             let late_ns = child::monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
-            if late_ns as f64 / 1e3 > stats.max_lateness_us {
-                stats.max_lateness_us = late_ns as f64 / 1e3;
-                stats.max_lateness_t_s = self.sc.time_s(k);
-            }
-            if late_ns as f64 > period_ns {
-                stats.missed_deadlines += 1;
-            }
+            stats.wake_ups.record(late_ns, self.sc.time_s(k), period_ns);
             if self.control.stop_requested() {
                 stats.stopped_early = true;
                 return Ok(());

@@ -41,17 +41,15 @@ pub fn run(args: &ChildArgs) -> Result<TimerResult> {
             std::thread::spawn(move || -> Result<(Percentiles, u64)> {
                 child::prepare_periodic();
                 let mut hist = histogram().context("creating a latency histogram")?;
-                let mut missed = 0;
+                let mut wake_ups = child::WakeUps::default();
                 for k in 0..=steps {
                     let due = child::due_ns(who, t0_ns, period_ns, k);
                     child::sleep_until_ns(due);
                     let late_ns = child::monotonic_ns().saturating_sub(due);
                     let _ = hist.record(late_ns.max(1));
-                    if late_ns as f64 > period_ns {
-                        missed += 1;
-                    }
+                    wake_ups.record(late_ns, k as f64 / rate_hz, period_ns);
                 }
-                Ok((Percentiles::from_ns(&hist), missed))
+                Ok((Percentiles::from_ns(&hist), wake_ups.missed_deadlines))
             })
         })
         .collect();
