@@ -342,9 +342,7 @@ fn run_multi(
     fleet.wait_ready(connect_deadline)?;
     let startup_s = spawn_started.elapsed().as_secs_f64();
     tracing::debug!(startup_s, n = sc.n(), "every process connected");
-    // The lead lets every process read `start`, map its peers' segments and sleep before the
-    // first period (the coordinator maps N of them): 20 ms + 1 ms per vehicle.
-    let t0_ns = shoal_shared::child::monotonic_ns() + 20_000_000 + 1_000_000 * sc.n() as u64;
+    let t0_ns = shoal_shared::child::monotonic_ns() + shoal_shared::child::start_lead_ns(sc.n());
     fleet.broadcast(&format!("start {t0_ns}"));
     let mut log = EventLog::new(t0_ns);
     let mut plan = Plan::new(

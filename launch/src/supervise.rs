@@ -161,9 +161,7 @@ impl Fleet {
                 // Die with the launcher even if it is SIGKILLed.
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
                 if let Some(cpu) = cpu {
-                    let mut set: libc::cpu_set_t = std::mem::zeroed();
-                    libc::CPU_SET(cpu, &mut set);
-                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                    let _ = shoal_shared::child::pin_thread(0, cpu);
                 }
                 Ok(())
             });
@@ -632,8 +630,6 @@ impl Pin {
 /// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
 /// skipped, and a refused placement only costs speed).
 fn pin_process(pid: i32, cpu: usize) {
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    unsafe { libc::CPU_SET(cpu, &mut set) };
     let tids: Vec<i32> = std::fs::read_dir(format!("/proc/{pid}/task"))
         .map(|dir| {
             dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
@@ -641,10 +637,8 @@ fn pin_process(pid: i32, cpu: usize) {
         })
         .unwrap_or_else(|_| vec![pid]);
     for tid in tids {
-        let rc =
-            unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
-        if rc != 0 {
-            tracing::debug!(pid, tid, cpu, "sched_setaffinity refused");
+        if let Err(e) = shoal_shared::child::pin_thread(tid, cpu) {
+            tracing::debug!(pid, tid, cpu, "sched_setaffinity refused: {e}");
         }
     }
 }

@@ -234,6 +234,29 @@ pub fn due_ns(who: Periodic, t0_ns: u64, period_ns: f64, k: u64) -> u64 {
     t0_ns + ((k as f64 + phase) * period_ns) as u64
 }
 
+/// How long before its first period a fleet of `n` vehicles is told to start, ns: time for every
+/// process to read `start`, map its peers' segments (the coordinator maps N of them) and fall
+/// asleep: 20 ms + 1 ms per vehicle.
+pub fn start_lead_ns(n: usize) -> u64 {
+    20_000_000 + 1_000_000 * n as u64
+}
+
+/// Pins thread `tid` (0: the calling thread) to CPU `cpu`. Only a system call on stack data,
+/// so it may run between `fork` and `exec`.
+pub fn pin_thread(tid: i32, cpu: usize) -> std::io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the call only reads it.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
 /// How late a realtime process woke for its steps: the worst case, when it was, and the missed
 /// deadlines. Serialised flat into the processes' stats (`missed_deadlines`,
 /// `max_lateness_us`, `max_lateness_t_s`).
@@ -333,8 +356,8 @@ impl IdleWait {
 /// the complete lines only (up to the last `\n`), and [`RowFile::append_to`] cuts that tail.
 pub struct RowFile {
     file: std::fs::File,
-    map: *mut u8,
-    cap: usize,
+    /// The file's reserved chunks, mapped (None before the first row and after `finish`).
+    map: Option<SharedMap>,
     len: usize,
 }
 
@@ -379,58 +402,46 @@ impl RowFile {
     fn over(file: std::fs::File, len: usize) -> Self {
         Self {
             file,
-            map: std::ptr::null_mut(),
-            cap: 0,
+            map: None,
             len,
         }
+    }
+
+    fn cap(&self) -> usize {
+        self.map.as_ref().map_or(0, SharedMap::len)
     }
 
     /// Maps the file again with room for at least `extra` more bytes.
     fn grow(&mut self, extra: usize) -> std::io::Result<()> {
         use std::os::fd::AsRawFd;
-        let want = (self.len + extra).max(self.cap + ROW_CHUNK_BYTES);
+        let old = self.cap();
+        let want = (self.len + extra).max(old + ROW_CHUNK_BYTES);
         let cap = want.div_ceil(ROW_CHUNK_BYTES) * ROW_CHUNK_BYTES;
         let fd = self.file.as_raw_fd();
-        // SAFETY: plain libc calls on a file we own; the old mapping is ours and no reference
-        // into it outlives this call.
-        unsafe {
-            let rc = libc::posix_fallocate(fd, self.cap as libc::off_t, (cap - self.cap) as _);
-            if rc != 0 {
-                return Err(std::io::Error::from_raw_os_error(rc));
-            }
-            if !self.map.is_null() {
-                libc::munmap(self.map.cast(), self.cap);
-                self.map = std::ptr::null_mut();
-            }
-            self.cap = 0;
-            let p = libc::mmap(
-                std::ptr::null_mut(),
-                cap,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                fd,
-                0,
-            );
-            if p == libc::MAP_FAILED {
-                return Err(std::io::Error::last_os_error());
-            }
-            self.map = p.cast();
+        // SAFETY: a plain libc call on a file we own.
+        let rc = unsafe { libc::posix_fallocate(fd, old as libc::off_t, (cap - old) as _) };
+        if rc != 0 {
+            return Err(std::io::Error::from_raw_os_error(rc));
         }
-        self.cap = cap;
+        self.map = None;
+        self.map = Some(SharedMap::new(fd, cap)?);
         Ok(())
     }
 
     /// Appends `text` (whole rows).
     pub fn append(&mut self, text: &str) -> std::io::Result<()> {
         let b = text.as_bytes();
-        if self.len + b.len() > self.cap {
+        if self.len + b.len() > self.cap() {
             self.grow(b.len())?;
         }
-        // SAFETY: `len + b.len() <= cap`, the mapped length; the source is a distinct buffer.
-        unsafe {
-            std::ptr::copy_nonoverlapping(b.as_ptr(), self.map.add(self.len), b.len());
+        if let Some(map) = &self.map {
+            // SAFETY: `len + b.len() <= cap`, the mapped length; the source is a distinct
+            // buffer.
+            unsafe {
+                std::ptr::copy_nonoverlapping(b.as_ptr(), map.as_ptr().add(self.len), b.len());
+            }
+            self.len += b.len();
         }
-        self.len += b.len();
         Ok(())
     }
 
@@ -440,15 +451,7 @@ impl RowFile {
     }
 
     fn close(&mut self) -> std::io::Result<()> {
-        if !self.map.is_null() {
-            // SAFETY: the mapping made in `grow`.
-            unsafe {
-                libc::munmap(self.map.cast(), self.cap);
-            }
-            self.map = std::ptr::null_mut();
-        }
-        if self.cap > 0 {
-            self.cap = 0;
+        if self.map.take().is_some() {
             self.file.set_len(self.len as u64)?;
         }
         Ok(())
@@ -459,6 +462,59 @@ impl Drop for RowFile {
     fn drop(&mut self) {
         if let Err(e) = self.close() {
             tracing::warn!("cutting a row file to its rows: {e}");
+        }
+    }
+}
+
+/// A read-write `MAP_SHARED` mapping of the first `len` bytes of a file, unmapped on drop: the
+/// one place Shoal calls `mmap` (row files, the lockstep gate page, the bench's futex floor).
+pub struct SharedMap {
+    ptr: std::ptr::NonNull<u8>,
+    len: usize,
+}
+
+impl SharedMap {
+    /// Maps `len` bytes of the open file `fd` (which may be closed afterwards).
+    pub fn new(fd: std::os::fd::RawFd, len: usize) -> std::io::Result<Self> {
+        // SAFETY: a fresh mapping chosen by the kernel; nothing else refers to it yet.
+        let p = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                fd,
+                0,
+            )
+        };
+        if p == libc::MAP_FAILED {
+            return Err(std::io::Error::last_os_error());
+        }
+        let ptr = std::ptr::NonNull::new(p.cast()).ok_or_else(std::io::Error::last_os_error)?;
+        Ok(Self { ptr, len })
+    }
+
+    /// Start of the mapping (page aligned).
+    pub fn as_ptr(&self) -> *mut u8 {
+        self.ptr.as_ptr()
+    }
+
+    /// Mapped bytes.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True for a zero-length mapping (never made: `mmap` refuses it).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl Drop for SharedMap {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `new`, not used after this.
+        unsafe {
+            libc::munmap(self.ptr.as_ptr().cast(), self.len);
         }
     }
 }

@@ -390,7 +390,8 @@ struct GatePage {
 }
 
 struct Gate {
-    page: *const GatePage,
+    /// One page holding a `GatePage`.
+    map: crate::child::SharedMap,
 }
 
 impl Gate {
@@ -426,27 +427,21 @@ impl Gate {
                 libc::close(fd);
                 return Err(err("ftruncate"));
             }
-            let p = libc::mmap(
-                std::ptr::null_mut(),
-                len as usize,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                fd,
-                0,
-            );
+            let map = crate::child::SharedMap::new(fd, len as usize);
             libc::close(fd);
-            if p == libc::MAP_FAILED {
-                return Err(err("mmap"));
-            }
             Ok(Self {
-                page: p as *const GatePage,
+                map: map.map_err(|e| ProtocolError::Ipc {
+                    what: "lockstep gate: mmap".into(),
+                    detail: e.to_string(),
+                })?,
             })
         }
     }
 
     fn page(&self) -> &GatePage {
-        // SAFETY: mapped in `open`, unmapped only in `drop`; only atomics are accessed.
-        unsafe { &*self.page }
+        // SAFETY: a page-aligned page mapped in `open` for as long as `self`; a fresh page is
+        // zeroed, a valid `GatePage`; only atomics are accessed.
+        unsafe { &*self.map.as_ptr().cast::<GatePage>() }
     }
 
     /// Waits (shared futex) while `word` still holds `seen`, at most `timeout`. True if the
@@ -486,15 +481,6 @@ impl Gate {
         let g = self.page();
         g.command.fetch_add(1, Ordering::SeqCst);
         Self::wake(&g.command, i32::MAX);
-    }
-}
-
-impl Drop for Gate {
-    fn drop(&mut self) {
-        // SAFETY: the mapping made in `open`.
-        unsafe {
-            libc::munmap(self.page as *mut libc::c_void, 4096);
-        }
     }
 }
 

@@ -45,39 +45,20 @@ pub fn create_page() -> Result<OwnedFd> {
 
 /// The shared page mapped into this process.
 struct Page {
-    ptr: *mut u8,
+    map: shoal_shared::child::SharedMap,
 }
 
 impl Page {
     fn map(fd: i32) -> Result<Self> {
-        let ptr = unsafe {
-            libc::mmap(
-                std::ptr::null_mut(),
-                PAGE_BYTES,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                fd,
-                0,
-            )
-        };
-        if ptr == libc::MAP_FAILED {
-            bail!("mmap of fd {fd}: {}", std::io::Error::last_os_error());
-        }
-        Ok(Self { ptr: ptr.cast() })
+        let map = shoal_shared::child::SharedMap::new(fd, PAGE_BYTES)
+            .with_context(|| format!("mmap of fd {fd}"))?;
+        Ok(Self { map })
     }
 
     fn word(&self, offset: usize) -> &AtomicU32 {
         // SAFETY: the mapping is PAGE_BYTES long, page aligned, lives as long as self, and is
         // only ever accessed atomically by every process.
-        unsafe { &*self.ptr.add(offset).cast::<AtomicU32>() }
-    }
-}
-
-impl Drop for Page {
-    fn drop(&mut self) {
-        unsafe {
-            libc::munmap(self.ptr.cast(), PAGE_BYTES);
-        }
+        unsafe { &*self.map.as_ptr().add(offset).cast::<AtomicU32>() }
     }
 }
 

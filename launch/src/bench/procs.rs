@@ -148,6 +148,14 @@ impl ChildSet {
             .unwrap_or_default()
     }
 
+    /// `e` with the last line of member `name`'s log as context (what it said before failing).
+    pub fn with_log_tail(&self, name: &str, e: anyhow::Error) -> anyhow::Error {
+        match self.log_tail(name) {
+            tail if tail.is_empty() => e,
+            tail => e.context(format!("{name}: {tail}")),
+        }
+    }
+
     fn signal_running(&self, soft: bool) {
         for m in self.members.iter().filter(|m| !m.reaped) {
             let sig = match (soft, m.soft_signal) {
@@ -244,18 +252,8 @@ impl Drop for ScratchDir {
 
 /// Pins the calling process (all its future threads) to one CPU.
 pub fn pin_to_cpu(cpu: usize) -> Result<()> {
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    unsafe {
-        libc::CPU_SET(cpu, &mut set);
-    }
-    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
-    if rc != 0 {
-        bail!(
-            "sched_setaffinity to CPU {cpu}: {}",
-            std::io::Error::last_os_error()
-        );
-    }
-    Ok(())
+    shoal_shared::child::pin_thread(0, cpu)
+        .with_context(|| format!("sched_setaffinity to CPU {cpu}"))
 }
 
 /// User + system CPU seconds of the calling thread.

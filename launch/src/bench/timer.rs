@@ -31,7 +31,7 @@ pub fn run(args: &ChildArgs) -> Result<TimerResult> {
     let (n, steps) = (args.n, args.steps);
     let period_ns = 1e9 / rate_hz;
     // The same lead as `shoal run`: every thread is asleep before the first period.
-    let t0_ns = child::monotonic_ns() + 20_000_000 + 1_000_000 * n as u64;
+    let t0_ns = child::monotonic_ns() + child::start_lead_ns(n);
     let threads: Vec<_> = (0..=n)
         .map(|i| {
             let who = match i {
