@@ -195,9 +195,7 @@ pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<Ca
             n + 1
         );
     }
-    let pooled = pool_max(&per_process);
-    let mut r = CaseRecord::lockstep(Transport::Iceoryx2, n, steps, &pooled);
-    r.mode = "realtime".into();
+    let mut r = CaseRecord::realtime(Transport::Iceoryx2, n, steps, rate_hz, &per_process, missed);
     r.ticks = c.ticks;
     r.ticks_per_s = if c.loop_wall_s > 0.0 {
         c.ticks as f64 / c.loop_wall_s
@@ -210,36 +208,6 @@ pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<Ca
         0.0
     };
     r.pin = spec.pin.name().to_owned();
-    r.rate_hz = Some(rate_hz);
     r.time_scale = spec.realtime_time_scale;
-    r.cycles = Some(per_process.iter().map(|p| p.count).sum());
-    r.missed_deadlines = Some(missed);
     Ok(r)
-}
-
-/// Pools per-process percentiles conservatively: each pooled percentile (and each CDF point)
-/// is the maximum of the processes' values at that quantile, an upper bound of the pooled
-/// distribution's quantile.
-pub(super) fn pool_max(parts: &[&Percentiles]) -> Percentiles {
-    let max_of =
-        |f: &dyn Fn(&Percentiles) -> f64| parts.iter().map(|p| f(p)).fold(0.0_f64, f64::max);
-    let mut cdf: Vec<(f64, f64)> = Vec::new();
-    if let Some(first) = parts.iter().find(|p| !p.cdf.is_empty()) {
-        for (i, &(_, q)) in first.cdf.iter().enumerate() {
-            let us = parts
-                .iter()
-                .filter_map(|p| p.cdf.get(i))
-                .map(|&(us, _)| us)
-                .fold(0.0_f64, f64::max);
-            cdf.push((us, q));
-        }
-    }
-    Percentiles {
-        count: parts.iter().map(|p| p.count).sum(),
-        p50: max_of(&|p| p.p50),
-        p99: max_of(&|p| p.p99),
-        p999: max_of(&|p| p.p999),
-        max: max_of(&|p| p.max),
-        cdf,
-    }
 }

@@ -211,11 +211,56 @@ impl CaseRecord {
         }
     }
 
+    /// A realtime record from each process's wake-up lateness (pooled with [`pool_max`]) and
+    /// the missed deadlines summed over them (rates and placement filled by the caller).
+    pub fn realtime(
+        t: Transport,
+        n: usize,
+        steps: u64,
+        rate_hz: f64,
+        per_process: &[&Percentiles],
+        missed_deadlines: u64,
+    ) -> Self {
+        let mut r = Self::lockstep(t, n, steps, &pool_max(per_process));
+        r.mode = "realtime".into();
+        r.rate_hz = Some(rate_hz);
+        r.cycles = Some(per_process.iter().map(|p| p.count).sum());
+        r.missed_deadlines = Some(missed_deadlines);
+        r
+    }
+
     fn failed(t: Transport, mode: &str, n: usize, steps: u64, e: &anyhow::Error) -> Self {
         let mut r = Self::lockstep(t, n, steps, &Percentiles::default());
         r.mode = mode.into();
         r.error = Some(format!("{e:#}"));
         r
+    }
+}
+
+/// Pools per-process percentiles conservatively: each pooled percentile (and each CDF point)
+/// is the maximum of the processes' values at that quantile, an upper bound of the pooled
+/// distribution's quantile.
+fn pool_max(parts: &[&Percentiles]) -> Percentiles {
+    let max_of =
+        |f: &dyn Fn(&Percentiles) -> f64| parts.iter().map(|p| f(p)).fold(0.0_f64, f64::max);
+    let mut cdf: Vec<(f64, f64)> = Vec::new();
+    if let Some(first) = parts.iter().find(|p| !p.cdf.is_empty()) {
+        for (i, &(_, q)) in first.cdf.iter().enumerate() {
+            let us = parts
+                .iter()
+                .filter_map(|p| p.cdf.get(i))
+                .map(|&(us, _)| us)
+                .fold(0.0_f64, f64::max);
+            cdf.push((us, q));
+        }
+    }
+    Percentiles {
+        count: parts.iter().map(|p| p.count).sum(),
+        p50: max_of(&|p| p.p50),
+        p99: max_of(&|p| p.p99),
+        p999: max_of(&|p| p.p999),
+        max: max_of(&|p| p.max),
+        cdf,
     }
 }
 
@@ -683,17 +728,9 @@ fn baseline(
             None,
         )?
         .context("coordinator stdout not captured")?;
-    let with_tail = |e: anyhow::Error, set: &procs::ChildSet| {
-        let tail = set.log_tail("coordinator");
-        if tail.is_empty() {
-            e
-        } else {
-            e.context(format!("coordinator: {tail}"))
-        }
-    };
-    if let Err(e) = lines.expect("ready", Duration::from_secs(30), "coordinator") {
-        return Err(with_tail(e, &set));
-    }
+    lines
+        .expect("ready", Duration::from_secs(30), "coordinator")
+        .map_err(|e| set.with_log_tail("coordinator", e))?;
     for id in 1..=n {
         set.spawn(
             &format!("vehicle {id}"),
@@ -703,10 +740,9 @@ fn baseline(
             None,
         )?;
     }
-    let result = match lines.expect("result", timeout, "coordinator") {
-        Ok(r) => r,
-        Err(e) => return Err(with_tail(e, &set)),
-    };
+    let result = lines
+        .expect("result", timeout, "coordinator")
+        .map_err(|e| set.with_log_tail("coordinator", e))?;
     set.wait_all(Duration::from_secs(30))?;
     drop(set);
     drop(page);
@@ -765,10 +801,7 @@ fn timer_floor(
     let timeout = Duration::from_secs_f64(steps as f64 / rate_hz + 60.0);
     let result = lines
         .expect("result", timeout, "timer-floor")
-        .map_err(|e| match set.log_tail("timer-floor") {
-            tail if tail.is_empty() => e,
-            tail => e.context(format!("timer-floor: {tail}")),
-        })?;
+        .map_err(|e| set.with_log_tail("timer-floor", e))?;
     set.wait_all(Duration::from_secs(30))?;
     drop(set);
     let cpu_s = crate::supervise::children_cpu_s() - cpu_before_s;
@@ -782,15 +815,17 @@ fn timer_floor(
         );
     }
     let parts: Vec<&Percentiles> = result.lateness_us.iter().collect();
-    let pooled = iox::pool_max(&parts);
-    let mut r = CaseRecord::lockstep(Transport::TimerFloor, n, steps, &pooled);
-    r.mode = "realtime".into();
+    let mut r = CaseRecord::realtime(
+        Transport::TimerFloor,
+        n,
+        steps,
+        rate_hz,
+        &parts,
+        result.missed_deadlines,
+    );
     r.ticks = result.lateness_us[0].count;
     r.ticks_per_s = rate_hz;
     r.cpu_us_per_tick = cpu_s * 1e6 / (steps + 1) as f64;
-    r.rate_hz = Some(rate_hz);
-    r.cycles = Some(parts.iter().map(|p| p.count).sum());
-    r.missed_deadlines = Some(result.missed_deadlines);
     Ok(r)
 }
 
