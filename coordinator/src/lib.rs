@@ -266,7 +266,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation > 0)
+    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation)
         .context("opening the coordinator's iceoryx2 ports")?;
     let mut rows = RowFile::append_to(&args.run.rows, &record::formation_header(sc.n()))
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
@@ -396,7 +396,7 @@ impl Coordinator<'_> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
-        let mut idle = child::IdleWait::for_fleet(n);
+        let idle = child::idle_timeout(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
             if reported_to != Some(k) {
@@ -453,7 +453,6 @@ impl Coordinator<'_> {
                     }
                 }
                 if any_active && all_held {
-                    idle.tick_waited(collect_started.elapsed());
                     break;
                 }
                 if !any_active && held.iter().any(|h| *h) {
@@ -468,8 +467,8 @@ impl Coordinator<'_> {
                     self.sync(k)?;
                     last_sync = Instant::now();
                 }
-                let woke = self.ports.wait_state(idle.timeout())?;
-                check_liveness = !woke || last_check.elapsed() >= idle.timeout();
+                let woke = self.ports.wait_state(idle)?;
+                check_liveness = !woke || last_check.elapsed() >= idle;
             }
             if let Some(j) = jump_to {
                 k = j;

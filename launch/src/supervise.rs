@@ -9,7 +9,7 @@
 
 use crate::namespace;
 use anyhow::{bail, Context, Result};
-use shoal_shared::protocol::IpcNamespace;
+use shoal_shared::protocol::{GateBell, IpcNamespace};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -119,6 +119,8 @@ pub struct Fleet {
     pub ns: IpcNamespace,
     /// The `start` line, for children started later (restarts).
     t0_line: Option<String>,
+    /// Rung the instant any child exits: lockstep waiters check liveness at once.
+    bell: std::sync::Arc<GateBell>,
 }
 
 impl Fleet {
@@ -126,6 +128,7 @@ impl Fleet {
     pub fn new() -> Result<Self> {
         namespace::clean_stale();
         let ns = namespace::new_run()?;
+        let bell = GateBell::open(&ns).context("mapping the run's lockstep gate")?;
         let (tx, events) = std::sync::mpsc::channel();
         Ok(Self {
             procs: Vec::new(),
@@ -133,6 +136,7 @@ impl Fleet {
             tx,
             ns,
             t0_line: None,
+            bell: std::sync::Arc::new(bell),
         })
     }
 
@@ -184,8 +188,11 @@ impl Fleet {
             let _ = tx.send(Event::Eof(idx));
         });
         let tx = self.tx.clone();
+        let bell = self.bell.clone();
         std::thread::spawn(move || {
             let status = child.wait();
+            // First, before anything else: the peers waiting for this child learn of it now.
+            bell.ring();
             let _ = tx.send(Event::Exited(
                 idx,
                 status,

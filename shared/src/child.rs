@@ -302,48 +302,26 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
-/// How long a lockstep process waits for its peer before it checks liveness (a pidfd poll and
-/// the message deadlines). A wait that ends without news costs a wake-up and a poll, so the
-/// timeout follows the fleet's pace: [`IdleWait::MIN`], or 3 times the last tick's wait when
-/// ticks are slower (large fleets: at N = 64 on one vCPU a tick takes about a millisecond, and
-/// a fixed 1 ms timeout woke every process once more per tick), at most `max`, which bounds how
-/// late a dead peer is noticed: [`IdleWait::MAX_SMALL_FLEET`] (the fault tests hold detection
-/// under 5 ms on a loaded machine, where ticks slow down and a 10 ms cap let it reach 9 ms), or
-/// [`IdleWait::MAX_PER_VEHICLE`] per vehicle for large fleets, whose idle checks otherwise
-/// swamp the CPU (N = 256 on one CPU with a 2 ms cap: 256 checks of ~15 us every 2 ms, and a
+/// How long a lockstep process waits for its peer before it checks liveness itself (a pidfd
+/// poll and the message deadlines): at least [`IDLE_TIMEOUT_MIN`], and
+/// [`IDLE_TIMEOUT_PER_VEHICLE`] per vehicle for large fleets, whose idle checks would otherwise
+/// swamp the CPU (N = 256 on one CPU with a 2 ms timeout: 256 checks of ~15 us every 2 ms, and a
 /// tick took 250 ms instead of ~5 ms).
-#[derive(Debug, Clone, Copy)]
-pub struct IdleWait {
-    timeout: Duration,
-    max: Duration,
+///
+/// This is the fallback, not the detector: the launcher rings the gate the instant a child
+/// exits (`protocol::GateBell`), which wakes every waiting process to check at once. The timeout
+/// is long on purpose: a wait whose timer is due before the kernel's next scheduler tick (4 ms
+/// at HZ = 250) reprograms the timer hardware on every wait and again on every early wake-up,
+/// and on these VMs each reprogramming is a trap to the hypervisor: a futex ping-pong between
+/// two processes on one CPU took 6.5 us per round trip with a 1 ms timeout, 2.6 us with 10 ms.
+pub fn idle_timeout(n_vehicles: usize) -> Duration {
+    IDLE_TIMEOUT_MIN.max(IDLE_TIMEOUT_PER_VEHICLE * n_vehicles as u32)
 }
 
-impl IdleWait {
-    /// Shortest timeout (small fleets).
-    pub const MIN: Duration = Duration::from_millis(1);
-    /// Longest timeout of fleets up to 33 vehicles.
-    pub const MAX_SMALL_FLEET: Duration = Duration::from_millis(2);
-    /// Longest timeout per vehicle of larger fleets.
-    pub const MAX_PER_VEHICLE: Duration = Duration::from_micros(60);
-
-    /// The idle wait of a process of a fleet of `n` vehicles. It starts at its longest: before
-    /// the first tick there is no pace to follow, and N = 256 vehicles polling every 1 ms on
-    /// one CPU starved the coordinator connecting to them for over a second.
-    pub fn for_fleet(n: usize) -> Self {
-        let max = Self::MAX_SMALL_FLEET.max(Self::MAX_PER_VEHICLE * n as u32);
-        Self { timeout: max, max }
-    }
-
-    /// The current timeout.
-    pub fn timeout(&self) -> Duration {
-        self.timeout
-    }
-
-    /// The last tick's wait for the peer took `waited`.
-    pub fn tick_waited(&mut self, waited: Duration) {
-        self.timeout = (waited * 3).clamp(Self::MIN, self.max);
-    }
-}
+/// Shortest [`idle_timeout`]: longer than a scheduler tick at any HZ >= 50.
+pub const IDLE_TIMEOUT_MIN: Duration = Duration::from_millis(20);
+/// [`idle_timeout`] per vehicle of large fleets.
+pub const IDLE_TIMEOUT_PER_VEHICLE: Duration = Duration::from_micros(60);
 
 /// Appends rows to a file through a shared memory mapping of it, so every row a process has
 /// produced is in the file (the kernel's page cache) even if the process is killed the next
@@ -789,18 +767,14 @@ mod tests {
     }
 
     #[test]
-    fn idle_wait_follows_slow_ticks_within_bounds() {
-        let mut w = IdleWait::for_fleet(6);
-        assert_eq!(w.timeout(), IdleWait::MAX_SMALL_FLEET);
-        w.tick_waited(Duration::from_micros(50));
-        assert_eq!(w.timeout(), IdleWait::MIN);
-        w.tick_waited(Duration::from_micros(500));
-        assert_eq!(w.timeout(), Duration::from_micros(1500));
-        w.tick_waited(Duration::from_secs(1));
-        assert_eq!(w.timeout(), IdleWait::MAX_SMALL_FLEET);
-        // A large fleet's ticks are slower, and so may its checks be.
-        let mut big = IdleWait::for_fleet(256);
-        big.tick_waited(Duration::from_secs(1));
-        assert_eq!(big.timeout(), IdleWait::MAX_PER_VEHICLE * 256);
+    fn idle_timeout_outlasts_a_scheduler_tick_and_grows_with_large_fleets() {
+        assert_eq!(idle_timeout(1), IDLE_TIMEOUT_MIN);
+        assert_eq!(idle_timeout(6), IDLE_TIMEOUT_MIN);
+        assert!(
+            IDLE_TIMEOUT_MIN > Duration::from_millis(10),
+            "HZ = 100 ticks every 10 ms"
+        );
+        assert_eq!(idle_timeout(1000), IDLE_TIMEOUT_PER_VEHICLE * 1000);
+        assert!(idle_timeout(256) <= Duration::from_millis(20));
     }
 }

@@ -87,7 +87,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation > 0)
+    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation)
         .context("opening the vehicle's iceoryx2 ports")?;
     let mut core = VehicleCore::new(spec, sc.orientation);
     // A restarted vehicle continues its own file and resumes from its last logged state: its
@@ -263,7 +263,6 @@ impl Loop<'_> {
     /// mode at wall-clock pace; a SYNC from a (re)started coordinator makes it step on to the
     /// rendezvous tick and wait there; a command ahead of it (it was stopped) makes it skip.
     fn lockstep(&mut self, core: &mut VehicleCore, stats: &mut Stats) -> Result<()> {
-        let index = core.vehicle_id as usize - 1;
         // Map the peers' segments before the first tick (see the coordinator's `lockstep`).
         self.ports.connect()?;
         tracing::debug!("connected to the coordinator's ports");
@@ -275,7 +274,7 @@ impl Loop<'_> {
             k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
         }
         let mut last_command_at = Instant::now();
-        let mut idle = child::IdleWait::for_fleet(self.sc.n());
+        let idle = child::idle_timeout(self.sc.n());
         while k <= self.sc.steps {
             if rendezvous.is_none_or(|r| k >= r) {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
@@ -286,9 +285,8 @@ impl Loop<'_> {
             let order = loop {
                 let mut got: Option<(u64, u32, Order, bool, u32, u32)> = None;
                 self.ports.drain_commands(|m| {
-                    let e = m.commands[index];
-                    let o = if e.active != 0 {
-                        Order::Follow(Vector2::new(e.u1_mps2, e.u2_mps2))
+                    let o = if m.active != 0 {
+                        Order::Follow(Vector2::new(m.u1_mps2, m.u2_mps2))
                     } else {
                         Order::Hold
                     };
@@ -316,7 +314,6 @@ impl Loop<'_> {
                         }
                     } else if seq == k {
                         rendezvous = None;
-                        idle.tick_waited(step_started.elapsed());
                         break o;
                     } else if seq > k {
                         // The fleet went on while we were stopped: skip to its tick.
@@ -349,8 +346,15 @@ impl Loop<'_> {
                     stats.stopped_early = true;
                     return Ok(());
                 }
-                let woke = self.ports.wait_command(idle.timeout())?;
-                check_liveness = !woke || last_check.elapsed() >= idle.timeout();
+                // Holding at wall-clock pace: wake up in time for the next step.
+                let pacing = self.safe || rendezvous.is_some_and(|r| k < r);
+                let timeout = if pacing {
+                    idle.min(self.period.saturating_sub(step_started.elapsed()))
+                } else {
+                    idle
+                };
+                let woke = self.ports.wait_command(timeout)?;
+                check_liveness = !woke || last_check.elapsed() >= idle;
             };
             self.control_log_advance(core, k, order, stats)?;
             k += 1;
@@ -419,9 +423,8 @@ impl Loop<'_> {
                 if m.flags & COMMAND_FLAG_SYNC == 0
                     && newest.is_none_or(|n| m.seq > n.0 || m.incarnation != n.1)
                 {
-                    let e = m.commands[index];
-                    let o = if e.active != 0 {
-                        Order::Follow(Vector2::new(e.u1_mps2, e.u2_mps2))
+                    let o = if m.active != 0 {
+                        Order::Follow(Vector2::new(m.u1_mps2, m.u2_mps2))
                     } else {
                         Order::Hold
                     };
