@@ -1,10 +1,11 @@
-//! The coordinator process: subscribes to every vehicle's state, runs the coordinator step
+//! The coordinator process: reads every vehicle's state board, runs the coordinator step
 //! (Jacobi transform, shape control (43), center tracking (44), `U = Phi^-1 F`) with the same
-//! `shared` function as the in-process mode, publishes one fleet command per tick, and writes
-//! `formation.csv` rows.
+//! `shared` function as the in-process mode, writes every vehicle's command on the command
+//! board once per tick, and writes `formation.csv` rows.
 //!
 //! Faults: a vehicle whose process exits is noticed through a pidfd (the pid travels in its
-//! state messages) within a millisecond; one that stops publishing (hung, SIGSTOP) is noticed
+//! state messages) within a millisecond: the launcher rings the lockstep gate when a child
+//! exits, which wakes the coordinator to poll; one that stops publishing (hung, SIGSTOP) is noticed
 //! by a deadline on its messages. Lost vehicles are excluded and the survivors keep their slots
 //! ([`shoal_shared::formation::FormationController::for_survivors`]); a vehicle that publishes
 //! fresh states again (restarted, or continued after SIGSTOP) rejoins. A restarted coordinator

@@ -1,6 +1,7 @@
-//! The vehicle process: one AUV. It owns its state, publishes it, receives its command, runs
-//! the orientation loop and integrates its dynamics with exactly the `shared` functions the
-//! in-process mode uses, and appends its own rows to its part of `trajectory.csv`.
+//! The vehicle process: one AUV. It owns its state, writes it on its state board, reads its
+//! command from the coordinator's board, runs the orientation loop and integrates its dynamics
+//! with exactly the `shared` functions the in-process mode uses, and appends its own rows to its
+//! part of `trajectory.csv`.
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
