@@ -94,6 +94,8 @@ struct Membership {
     hang: Duration,
     /// The scenario's last step index.
     steps: u64,
+    /// The scenario's last control step.
+    last_control_step: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -120,6 +122,7 @@ impl Membership {
             controller: sc.formation.clone(),
             hang,
             steps: sc.steps,
+            last_control_step: sc.last_control_step(),
         }
     }
 
@@ -200,11 +203,12 @@ impl Membership {
             .collect()
     }
 
-    /// True if vehicle i has sent (one of) its last states.
+    /// True if vehicle i has sent (one of) its last states: of the last step, or (lockstep)
+    /// of the last control step.
     fn finished(&self, i: usize) -> bool {
         self.members[i]
             .last_seq
-            .is_some_and(|s| s + 1 >= self.steps)
+            .is_some_and(|s| s + 1 >= self.steps || s >= self.last_control_step)
     }
 
     /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
@@ -472,7 +476,7 @@ impl Coordinator<'_> {
                 check_liveness = !woke || last_check.elapsed() >= idle;
             }
             if let Some(j) = jump_to {
-                k = j;
+                k = self.sc.next_control_step(j);
                 self.sync(k)?;
                 continue;
             }
@@ -493,7 +497,7 @@ impl Coordinator<'_> {
                 let _ = hist.record((now - last_send).as_nanos().max(1) as u64);
             }
             last_send = now;
-            k += 1;
+            k += self.sc.control_steps;
         }
         stats.loop_wall_s = started.elapsed().as_secs_f64();
         stats.tick_us = Percentiles::from_ns(&hist);
@@ -537,7 +541,7 @@ impl Coordinator<'_> {
             }
         }
         self.fleet.reconfigure(self.sc, t_s)?;
-        let k = max_seq + 5;
+        let k = self.sc.next_control_step(max_seq + 5);
         self.sync(k)?;
         Ok(k)
     }
@@ -558,9 +562,9 @@ impl Coordinator<'_> {
         let first = if self.args.run.incarnation == 0 {
             0
         } else {
-            first
+            self.sc.next_control_step(first)
         };
-        for k in first..=self.sc.steps {
+        for k in (first..=self.sc.steps).step_by(self.sc.control_steps as usize) {
             // Half a period in: the states of tick k are in (child::due_ns).
             let due = child::due_ns(child::Periodic::Coordinator, t0_ns, period_ns, k);
             let t_s = self.sc.time_s(k);

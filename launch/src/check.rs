@@ -18,8 +18,9 @@ pub fn describe(sc: &Scenario) -> String {
     let _ = writeln!(s, "{}: OK: scenario `{}`", sc.source.display(), sc.name);
     let _ = writeln!(
         s,
-        "  {n} vehicles, dt {} s, duration {} s ({} steps), jacobi {}, trajectory {}",
+        "  {n} vehicles, dt {} s, control period {} s, duration {} s ({} steps), jacobi {}, trajectory {}",
         sc.dt_s,
+        sc.control_period_s(),
         sc.duration_s,
         sc.steps,
         format!("{:?}", sc.config.formation.jacobi).to_lowercase(),

@@ -94,6 +94,8 @@ pub struct RunSummary {
     pub duration_s: f64,
     /// Step, s.
     pub dt_s: f64,
+    /// Formation control period (coordinator ticks, exchanges), s.
+    pub control_period_s: f64,
     /// Steps.
     pub steps: u64,
     /// Formation figures (flattened: final_shape_error_m, ...).
@@ -122,7 +124,7 @@ pub struct RunSummary {
     /// Multi-process modes: wall time from spawning the first process until every process
     /// had connected (announced `ready`), s.
     pub startup_s: Option<f64>,
-    /// Steps per wall second.
+    /// Coordinator ticks (formation rows, one per control period) per wall second.
     pub ticks_per_s: f64,
 }
 
@@ -448,6 +450,7 @@ fn write_summary(
         mode,
         duration_s: sc.duration_s,
         dt_s: sc.dt_s,
+        control_period_s: sc.control_period_s(),
         steps: sc.steps,
         ticks_per_s: formation_result.rows as f64 / wall_time_s.max(1e-9),
         formation_result,
@@ -555,7 +558,8 @@ impl Progress {
         });
         Self {
             bar,
-            every: (sc.steps / 200).max(1),
+            // A multiple of the control period: only control steps report.
+            every: sc.next_control_step((sc.steps / 200).max(1)),
             dt_s: sc.dt_s,
         }
     }

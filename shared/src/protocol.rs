@@ -11,7 +11,7 @@
 //! publish-subscribe (queues per connection, loans, returns, and a scan of every publisher's
 //! queue on each receive: N^2 per tick for the coordinator's N publishers).
 //!
-//! Exchange per control tick k:
+//! Exchange per control tick k (every step, or every `control_period_s / dt_s` steps):
 //! 1. each vehicle writes its state at t_k (`seq = k`) and bumps the lockstep gate (a futex
 //!    word in a shared page, see `Gate`); only the last expected vehicle's bump wakes the
 //!    coordinator;

@@ -193,9 +193,16 @@ pub struct ScenarioConfig {
     pub description: Option<String>,
     /// Simulated duration, s; a multiple of `dt_s`. Required.
     pub duration_s: f64,
-    /// Integration step, s (also the control period). Default 0.01.
+    /// Integration step, s: each vehicle runs its orientation loop and integrates its dynamics
+    /// every `dt_s`. Default 0.01.
     #[serde(default = "default_dt_s")]
     pub dt_s: f64,
+    /// Formation control period, s: the coordinator's loop and the vehicle-coordinator exchange
+    /// run every `control_period_s`, a multiple of `dt_s`; between two exchanges each vehicle
+    /// holds its last command (u_i1, u_i2) while its own loop runs every `dt_s` (a formation
+    /// loop slower than the vehicles' autopilots, as over an acoustic link). Default: `dt_s`.
+    #[serde(default)]
+    pub control_period_s: Option<f64>,
     /// Fleet vehicle model. Default: `preset = "odin"`.
     #[serde(default)]
     pub vehicle_model: ModelConfig,
@@ -240,10 +247,13 @@ pub struct Scenario {
     pub config: ScenarioConfig,
     /// Simulated duration, s.
     pub duration_s: f64,
-    /// Integration step and control period, s.
+    /// Integration step, s.
     pub dt_s: f64,
     /// Number of steps; rows are written for steps 0..=steps.
     pub steps: u64,
+    /// Steps per formation control period (>= 1): the coordinator runs, and the vehicles
+    /// exchange with it, at the steps k with k % control_steps == 0.
+    pub control_steps: u64,
     /// Vehicles sorted by id (index i holds id i + 1).
     pub vehicles: Vec<VehicleSpec>,
     /// The coordinator's controller.
@@ -340,6 +350,26 @@ impl Scenario {
             ));
         }
         let steps = steps_f as u64;
+        let control_steps = match config.control_period_s {
+            None => 1,
+            Some(p) => {
+                let p = finite("control_period_s", p)?;
+                let m = (p / dt_s).round();
+                if p <= 0.0 || m < 1.0 || (m * dt_s - p).abs() > 1e-9 * p.max(1.0) {
+                    return Err(invalid(
+                        "control_period_s",
+                        format!("{p} s is not a positive multiple of dt_s = {dt_s} s"),
+                    ));
+                }
+                if m > steps_f.max(1.0) {
+                    return Err(invalid(
+                        "control_period_s",
+                        format!("{p} s is longer than duration_s = {duration_s} s"),
+                    ));
+                }
+                m as u64
+            }
+        };
 
         // Control.
         let c = config.control;
@@ -567,6 +597,7 @@ impl Scenario {
             duration_s,
             dt_s,
             steps,
+            control_steps,
             vehicles,
             formation,
             slots_m,
@@ -583,6 +614,26 @@ impl Scenario {
     /// Simulation time of step k, s (computed, never accumulated, so every process agrees).
     pub fn time_s(&self, step: u64) -> f64 {
         step as f64 * self.dt_s
+    }
+
+    /// Formation control period, s.
+    pub fn control_period_s(&self) -> f64 {
+        self.control_steps as f64 * self.dt_s
+    }
+
+    /// True if the coordinator runs (and the fleet exchanges) at step k.
+    pub fn is_control_step(&self, step: u64) -> bool {
+        step.is_multiple_of(self.control_steps)
+    }
+
+    /// The first control step at or after step k.
+    pub fn next_control_step(&self, step: u64) -> u64 {
+        step.div_ceil(self.control_steps) * self.control_steps
+    }
+
+    /// The last control step of the run (<= `steps`).
+    pub fn last_control_step(&self) -> u64 {
+        self.steps / self.control_steps * self.control_steps
     }
 }
 
@@ -637,4 +688,41 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn triangle_with(extra: &str) -> Result<Scenario, ScenarioError> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/triangle.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let text = text.replace("dt_s = 0.01\n", &format!("dt_s = 0.01\n{extra}\n"));
+        Scenario::from_toml_str(&text, &path)
+    }
+
+    #[test]
+    fn the_control_period_defaults_to_dt_and_counts_whole_steps() {
+        let sc = triangle_with("").unwrap();
+        assert_eq!(sc.control_steps, 1);
+        assert_eq!(sc.control_period_s(), sc.dt_s);
+        assert_eq!(sc.last_control_step(), sc.steps);
+        let sc = triangle_with("control_period_s = 0.07").unwrap();
+        assert_eq!(sc.control_steps, 7);
+        assert!(sc.is_control_step(0) && sc.is_control_step(14) && !sc.is_control_step(15));
+        assert_eq!(sc.next_control_step(15), 21);
+        assert_eq!(sc.next_control_step(21), 21);
+        // 30000 steps: the last control step is 29995.
+        assert_eq!(sc.last_control_step(), 29995);
+    }
+
+    #[test]
+    fn a_control_period_that_is_not_a_whole_number_of_steps_is_refused_naming_it() {
+        for bad in ["0.015", "0.0", "-0.1", "nan", "400.0"] {
+            let e = triangle_with(&format!("control_period_s = {bad}")).unwrap_err();
+            let msg = e.to_string();
+            assert!(msg.contains("control_period_s"), "{bad}: {msg}");
+            assert!(!msg.contains('\n'), "{bad}: {msg}");
+        }
+    }
 }

@@ -1,7 +1,8 @@
 //! The whole closed loop in one process, tick by tick: the reference against which the
-//! multi-process lockstep mode is checked byte for byte. At step k (t = k dt) the coordinator
-//! step reads every vehicle's state at t, then each vehicle turns its command into inputs,
-//! logs its row, and integrates to t + dt. No clocks, no I/O besides the two row sinks.
+//! multi-process lockstep mode is checked byte for byte. At a control step k (t = k dt, every
+//! `control_steps` steps) the coordinator step reads every vehicle's state at t; at every step
+//! each vehicle turns its latest command into inputs, logs its row, and integrates to t + dt.
+//! No clocks, no I/O besides the two row sinks.
 
 use crate::formation::FormationStep;
 use crate::record;
@@ -50,17 +51,23 @@ pub fn run_in_process(
     let mut form = String::with_capacity(1 << 14);
     let mut positions: Vec<Vector2<f64>> = Vec::with_capacity(sc.n());
     let mut velocities: Vec<Vector2<f64>> = Vec::with_capacity(sc.n());
+    // The coordinator runs at the control steps; the vehicles hold its last commands between.
+    let mut commands: Vec<Vector2<f64>> = vec![Vector2::zeros(); sc.n()];
     for k in 0..=sc.steps {
         let t_s = sc.time_s(k);
-        positions.clear();
-        velocities.clear();
-        for v in &vehicles {
-            positions.push(v.state.position_m());
-            velocities.push(v.state.world_velocity_mps());
+        if sc.is_control_step(k) {
+            positions.clear();
+            velocities.clear();
+            for v in &vehicles {
+                positions.push(v.state.position_m());
+                velocities.push(v.state.world_velocity_mps());
+            }
+            let step = sc.formation.step(t_s, &positions, &velocities);
+            record::push_formation_row(&mut form, t_s, &step, sc.n());
+            commands.copy_from_slice(&step.commands_mps2);
+            on_step(k, &step);
         }
-        let step = sc.formation.step(t_s, &positions, &velocities);
-        record::push_formation_row(&mut form, t_s, &step, sc.n());
-        for (v, &command) in vehicles.iter_mut().zip(&step.commands_mps2) {
+        for (v, &command) in vehicles.iter_mut().zip(&commands) {
             let out = v.control(command);
             record::push_trajectory_row(&mut traj, t_s, v.vehicle_id, &v.state, &out, command);
             if k < sc.steps {
@@ -75,7 +82,6 @@ pub fn run_in_process(
                 }
             }
         }
-        on_step(k, &step);
         if traj.len() > 1 << 16 {
             sink.trajectory(&traj)?;
             traj.clear();

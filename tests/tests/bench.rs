@@ -74,6 +74,15 @@ fn quick_bench_writes_every_case() {
         assert_eq!(trip.len(), 1, "round trip {t}");
         check_sane(trip[0]);
     }
+    // The formation loop every 10 steps, at N = 6 and 64.
+    for n in [6, 64] {
+        for t in ["iceoryx2", "in-process"] {
+            let found = find("slow-loop", t, n);
+            assert_eq!(found.len(), 1, "slow-loop {t} N = {n}: {found:?}");
+            check_sane(found[0]);
+            assert_eq!(found[0]["control_steps"], 10, "{}", found[0]);
+        }
+    }
     for rate_hz in [100.0, 1000.0] {
         for n in [6, 32] {
             for t in ["iceoryx2", "timer-floor"] {
@@ -113,6 +122,10 @@ fn quick_bench_writes_every_case() {
     assert!(
         md.contains("Realtime jitter"),
         "bench.md lacks the realtime table"
+    );
+    assert!(
+        md.contains("Formation loop every 10 steps"),
+        "bench.md lacks the slow-loop table"
     );
     assert!(
         out.join("plots").join("lockstep-n3.png").exists(),

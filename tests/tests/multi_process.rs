@@ -275,3 +275,117 @@ fn a_vehicle_started_with_a_bad_id_exits_2_naming_it() {
         f.stderr
     );
 }
+
+/// The triangle with the formation loop at `control_period_s` (every `m` steps of 0.01 s).
+fn triangle_with_control_period(dir: &TempDir, m: u64, duration_s: f64) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(scenario("triangle.toml")).unwrap();
+    let text = text
+        .replace(
+            "dt_s = 0.01\n",
+            &format!("dt_s = 0.01\ncontrol_period_s = {:?}\n", m as f64 * 0.01),
+        )
+        .replace(
+            "duration_s = 300.0\n",
+            &format!("duration_s = {duration_s:?}\n"),
+        );
+    assert!(
+        text.contains("control_period_s"),
+        "triangle.toml changed shape"
+    );
+    let path = dir.join("triangle-slow-loop.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_formation_loop_5_steps_long_is_byte_identical_in_lockstep_and_holds_each_command() {
+    let _heavy = heavy();
+    let dir = TempDir::new("cp");
+    let sc = triangle_with_control_period(&dir, 5, 60.0);
+    let sc = sc.to_str().unwrap();
+    let (ls, ip) = (dir.join("lockstep"), dir.join("in_process"));
+    for (out, mode) in [(&ls, "lockstep"), (&ip, "in-process")] {
+        let out = out.to_str().unwrap();
+        let args = [
+            "run",
+            sc,
+            "--out",
+            out,
+            "--quiet",
+            "--no-plots",
+            "--force",
+            "--mode",
+            mode,
+        ];
+        shoal(&args, DEADLINE).assert_success();
+    }
+    assert_identical(&ls, &ip);
+    // The coordinator ran at steps 0, 5, ..., 6000: 1201 formation rows.
+    let (_, formation) = read_csv(&ls.join("formation.csv"));
+    assert_eq!(formation.len(), 1201);
+    assert!(
+        (formation[1][0] - 0.05).abs() < 1e-12,
+        "{:?}",
+        formation[1][0]
+    );
+    // Every vehicle logged every step, holding u = (u1, u2) over each control period.
+    let (header, rows) = read_csv(&ls.join("trajectory.csv"));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (t, id, u1, u2) = (col("t"), col("id"), col("u1"), col("u2"));
+    let v1: Vec<&Vec<f64>> = rows.iter().filter(|r| r[id] == 1.0).collect();
+    assert_eq!(v1.len(), 6001);
+    let mut changes = 0;
+    for (k, pair) in v1.windows(2).enumerate() {
+        let same = pair[0][u1] == pair[1][u1] && pair[0][u2] == pair[1][u2];
+        if (k + 1) % 5 != 0 {
+            assert!(
+                same,
+                "command changed inside a control period at t = {}",
+                pair[1][t]
+            );
+        } else if !same {
+            changes += 1;
+        }
+    }
+    assert!(
+        changes > 1000,
+        "the command changed at only {changes} control steps"
+    );
+    // And the formation still converges.
+    let s = summary(&ls);
+    assert!(s["final_shape_error_m"].as_f64().unwrap() < 0.05, "{s}");
+}
+
+#[test]
+fn realtime_with_a_formation_loop_10_steps_long_converges() {
+    let _heavy = heavy();
+    let dir = TempDir::new("cprt");
+    let sc = triangle_with_control_period(&dir, 10, 100.0);
+    let out = dir.join("rt");
+    let args = [
+        "run",
+        sc.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--no-plots",
+        "--force",
+        "--mode",
+        "realtime",
+        "--time-scale",
+        "20",
+    ];
+    shoal(&args, DEADLINE).assert_success();
+    let s = summary(&out);
+    assert_eq!(s["control_period_s"].as_f64(), Some(0.1));
+    let coordinator = s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["process"] == "coordinator")
+        .unwrap();
+    // One tick per control period: 1001 of them (a few may be skipped by a stalled host).
+    let ticks = coordinator["stats"]["ticks"].as_u64().unwrap();
+    assert!((950..=1001).contains(&ticks), "{ticks} coordinator ticks");
+    assert!(s["final_shape_error_m"].as_f64().unwrap() < 0.5, "{s}");
+}

@@ -123,7 +123,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.run.timing) {
         (Some(ms), _) => ms / 1e3,
         (None, Timing::Lockstep) => 0.75,
-        (None, Timing::Realtime) => (3.0 * period_s).max(0.050),
+        (None, Timing::Realtime) => (3.0 * sc.control_period_s() / args.run.time_scale).max(0.050),
     });
     let mut stats = Stats {
         vehicle_id: args.id,
@@ -188,6 +188,11 @@ impl Loop<'_> {
             m.flags |= STATE_FLAG_SAFE_MODE;
         }
         m
+    }
+
+    /// True if a command of tick `seq` is (one of) the coordinator's last.
+    fn last_command(&self, seq: u64) -> bool {
+        seq + 2 >= self.sc.steps || seq >= self.sc.last_control_step()
     }
 
     fn watch_coordinator(&mut self, pid: u32) {
@@ -259,7 +264,8 @@ impl Loop<'_> {
         Ok(())
     }
 
-    /// Lockstep: publish the state of tick k, wait for the command of tick k, step. Without a
+    /// Lockstep: at a control step k publish the state of tick k, wait for the command of tick
+    /// k, step; between control steps, step on the held command. Without a
     /// coordinator (its process exited, or silent past the deadline) the vehicle goes on in safe
     /// mode at wall-clock pace; a SYNC from a (re)started coordinator makes it step on to the
     /// rendezvous tick and wait there; a command ahead of it (it was stopped) makes it skip.
@@ -276,7 +282,16 @@ impl Loop<'_> {
         }
         let mut last_command_at = Instant::now();
         let idle = child::idle_timeout(self.sc.n());
+        // The order of the last exchange, held until the next control step.
+        let mut held = Order::Hold;
         while k <= self.sc.steps {
+            // Between control steps nothing is exchanged: the vehicle's own loop runs on the
+            // held command. A vehicle pacing itself (safe mode, rendezvous) listens every step.
+            if !self.sc.is_control_step(k) && !self.safe && rendezvous.is_none() {
+                self.control_log_advance(core, k, held, stats)?;
+                k += 1;
+                continue;
+            }
             if rendezvous.is_none_or(|r| k >= r) {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
             }
@@ -317,9 +332,10 @@ impl Loop<'_> {
                         rendezvous = None;
                         break o;
                     } else if seq > k {
-                        // The fleet went on while we were stopped: skip to its tick.
-                        stats.skipped_ticks += seq + 1 - k;
-                        k = seq + 1;
+                        // The fleet went on while we were stopped: skip to its next tick.
+                        let next = self.sc.next_control_step(seq + 1);
+                        stats.skipped_ticks += next - k;
+                        k = next;
                         self.ports.send_state(&self.state_msg(core, k), true)?;
                         continue;
                     }
@@ -357,6 +373,7 @@ impl Loop<'_> {
                 let woke = self.ports.wait_command(timeout)?;
                 check_liveness = !woke || last_check.elapsed() >= idle;
             };
+            held = order;
             self.control_log_advance(core, k, order, stats)?;
             k += 1;
         }
@@ -375,7 +392,7 @@ impl Loop<'_> {
     fn realtime(&mut self, core: &mut VehicleCore, stats: &mut Stats, t0_ns: u64) -> Result<()> {
         let index = core.vehicle_id as usize - 1;
         let period_ns = self.period.as_secs_f64() * 1e9;
-        let stale_after_s = 3.0 * self.sc.dt_s;
+        let stale_after_s = 3.0 * self.sc.control_period_s();
         // (seq, incarnation, t_s, order, wall instant received)
         let mut latest: Option<(u64, u32, f64, Order, Instant)> = None;
         let mut hist = child::histogram().context("creating a latency histogram")?;
@@ -404,7 +421,7 @@ impl Loop<'_> {
                 }
             };
             // A coordinator that exits after its last tick has finished, not failed.
-            let finished = latest.is_some_and(|l| l.0 + 2 >= self.sc.steps);
+            let finished = latest.is_some_and(|l| self.last_command(l.0));
             if exited && !finished {
                 self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
             }
@@ -442,7 +459,7 @@ impl Loop<'_> {
             }
             let t_s = self.sc.time_s(k);
             self.ports.send_state(&self.state_msg(core, k), false)?;
-            let finished = latest.is_some_and(|l| l.0 + 2 >= self.sc.steps);
+            let finished = latest.is_some_and(|l| self.last_command(l.0));
             let order = match latest {
                 Some((_, _, _, o, _)) if finished => o,
                 Some((_, _, _, _, at)) if at.elapsed() > self.deadline => {

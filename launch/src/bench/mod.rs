@@ -141,8 +141,12 @@ impl Transport {
 pub struct CaseRecord {
     /// `iceoryx2`, `uds`, `futex-floor-pinned`, `futex-floor-unpinned`, `in-process`.
     pub transport: String,
-    /// `lockstep`, `round-trip` (the N = 1 lockstep case) or `realtime`.
+    /// `lockstep`, `round-trip` (the N = 1 lockstep case), `slow-loop` (lockstep with the
+    /// formation loop every [`SLOW_LOOP_STEPS`] steps) or `realtime`.
     pub mode: String,
+    /// Steps per coordinator tick (`control_period_s / dt_s`); 1 but for `slow-loop`.
+    #[serde(default = "one")]
+    pub control_steps: u64,
     /// Vehicles.
     pub n: usize,
     /// Scenario steps (ticks 0..=steps).
@@ -201,6 +205,7 @@ impl CaseRecord {
             max_us: p.max,
             samples: p.count,
             cpu_us_per_tick: 0.0,
+            control_steps: 1,
             pin: "none".into(),
             rate_hz: None,
             time_scale: None,
@@ -236,6 +241,15 @@ impl CaseRecord {
         r
     }
 }
+
+fn one() -> u64 {
+    1
+}
+
+/// Steps per coordinator tick of the `slow-loop` cases: the formation loop at a tenth of the
+/// vehicles' rate (each vehicle integrates and runs its orientation loop every step, holding
+/// its command in between), the lever for a control period longer than dt.
+pub const SLOW_LOOP_STEPS: u64 = 10;
 
 /// Pools per-process percentiles conservatively: each pooled percentile (and each CDF point)
 /// is the maximum of the processes' values at that quantile, an upper bound of the pooled
@@ -325,6 +339,8 @@ enum Case {
         t: Transport,
         n: usize,
         steps: u64,
+        /// Steps per coordinator tick (1, or [`SLOW_LOOP_STEPS`]).
+        control_steps: u64,
     },
     Realtime {
         t: Transport,
@@ -337,9 +353,21 @@ enum Case {
 impl Case {
     fn label(&self) -> String {
         match self {
-            Case::Lockstep { t, n, steps } => {
-                format!("lockstep {} N={n} ({steps} steps)", t.name())
-            }
+            Case::Lockstep {
+                t,
+                n,
+                steps,
+                control_steps: 1,
+            } => format!("lockstep {} N={n} ({steps} steps)", t.name()),
+            Case::Lockstep {
+                t,
+                n,
+                steps,
+                control_steps,
+            } => format!(
+                "lockstep {} N={n} ({steps} steps, coordinator every {control_steps})",
+                t.name()
+            ),
             Case::Realtime {
                 t,
                 n,
@@ -394,7 +422,28 @@ fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
     for &n in &ns {
         let steps = lockstep_steps(n, args.quick);
         for t in Transport::ALL {
-            cases.push(Case::Lockstep { t, n, steps });
+            cases.push(Case::Lockstep {
+                t,
+                n,
+                steps,
+                control_steps: 1,
+            });
+        }
+    }
+    // The slow formation loop, at N = 6 and 64 (or the largest N asked for).
+    let mut slow: Vec<usize> = ns.iter().copied().filter(|n| [6, 64].contains(n)).collect();
+    if slow.is_empty() {
+        slow.extend(ns.iter().copied().max());
+    }
+    for n in slow {
+        let steps = lockstep_steps(n, args.quick) * SLOW_LOOP_STEPS;
+        for t in [Transport::Iceoryx2, Transport::InProcess] {
+            cases.push(Case::Lockstep {
+                t,
+                n,
+                steps,
+                control_steps: SLOW_LOOP_STEPS,
+            });
         }
     }
     let (cycles, budget_s) = if args.full {
@@ -539,8 +588,23 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
         let record = run_case(case, args, &scenarios, &case_root, &out);
         let record = match (record, case) {
             (Ok(r), _) => r,
-            (Err(e), Case::Lockstep { t, n, steps }) => {
-                CaseRecord::failed(*t, "lockstep", *n, *steps, &e)
+            (
+                Err(e),
+                Case::Lockstep {
+                    t,
+                    n,
+                    steps,
+                    control_steps,
+                },
+            ) => {
+                let mode = if *control_steps > 1 {
+                    "slow-loop"
+                } else {
+                    "lockstep"
+                };
+                let mut r = CaseRecord::failed(*t, mode, *n, *steps, &e);
+                r.control_steps = *control_steps;
+                r
             }
             (
                 Err(e),
@@ -595,16 +659,26 @@ fn run_case(
     out: &crate::output::OutputDir,
 ) -> Result<CaseRecord> {
     match *case {
-        Case::Lockstep { t, n, steps } => {
-            let scenario = scenarios.join(format!("lockstep-n{n}.toml"));
+        Case::Lockstep {
+            t,
+            n,
+            steps,
+            control_steps,
+        } => {
+            let tag = if control_steps > 1 {
+                format!("n{n}-c{control_steps}")
+            } else {
+                format!("n{n}")
+            };
+            let scenario = scenarios.join(format!("lockstep-{tag}.toml"));
             if !scenario.exists() {
-                iox::write_scenario(&scenario, n, steps)?;
+                iox::write_scenario(&scenario, n, steps, control_steps)?;
             }
             // Generous: the slowest transport at N = 256 does a few hundred ticks/s.
             let timeout = Duration::from_secs(120);
             match t {
                 Transport::Iceoryx2 => {
-                    let dir = case_root.join(format!("iceoryx2-lockstep-n{n}"));
+                    let dir = case_root.join(format!("iceoryx2-lockstep-{tag}"));
                     let spec = iox::RunSpec {
                         scenario: &scenario,
                         case_dir: &dir,
@@ -612,7 +686,7 @@ fn run_case(
                         realtime_time_scale: None,
                         timeout,
                     };
-                    iox::lockstep(&spec, n, steps)
+                    iox::lockstep(&spec, n, steps).map(|r| slow_loop(r, control_steps))
                 }
                 Transport::Uds => {
                     let scratch = procs::ScratchDir::new(out.join(".scratch"))?;
@@ -625,7 +699,9 @@ fn run_case(
                     let scratch = procs::ScratchDir::new(out.join(".scratch"))?;
                     baseline(t, n, steps, &scenario, &scratch, args.pin, timeout)
                 }
-                Transport::InProcess => in_process(n, steps, &scenario),
+                Transport::InProcess => {
+                    in_process(n, steps, &scenario).map(|r| slow_loop(r, control_steps))
+                }
                 Transport::TimerFloor => bail!("the timer floor is a realtime case"),
             }
         }
@@ -642,7 +718,7 @@ fn run_case(
             n, rate_hz, steps, ..
         } => {
             let scenario = scenarios.join(format!("realtime-n{n}-{rate_hz}hz.toml"));
-            iox::write_scenario(&scenario, n, steps)?;
+            iox::write_scenario(&scenario, n, steps, 1)?;
             let dir = case_root.join(format!("iceoryx2-realtime-n{n}-{rate_hz}hz"));
             let time_scale = rate_hz * iox::DT_S;
             let spec = iox::RunSpec {
@@ -842,6 +918,16 @@ impl shoal_shared::sim::RowSink for Discard {
 }
 
 /// In-process: the same work with no IPC (rows formatted, then discarded).
+/// Marks a lockstep record as a `slow-loop` one when the coordinator ran every
+/// `control_steps` steps.
+fn slow_loop(mut r: CaseRecord, control_steps: u64) -> CaseRecord {
+    if control_steps > 1 {
+        r.mode = "slow-loop".into();
+        r.control_steps = control_steps;
+    }
+    r
+}
+
 fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     let sc = Scenario::load(scenario).with_context(|| format!("loading {}", scenario.display()))?;
     let mut hist = histogram().context("creating a latency histogram")?;
@@ -864,10 +950,12 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     if wall_s <= 0.0 {
         bail!("no ticks measured");
     }
+    // Tick intervals between the first and the last coordinator step.
+    let ticks = sc.last_control_step() / sc.control_steps;
     let mut r = CaseRecord::lockstep(Transport::InProcess, n, steps, &Percentiles::from_ns(&hist));
-    r.ticks = sc.steps;
-    r.ticks_per_s = sc.steps as f64 / wall_s;
-    r.cpu_us_per_tick = cpu_s * 1e6 / (sc.steps + 1) as f64;
+    r.ticks = ticks;
+    r.ticks_per_s = ticks as f64 / wall_s;
+    r.cpu_us_per_tick = cpu_s * 1e6 / (ticks + 1) as f64;
     Ok(r)
 }
 

@@ -81,6 +81,55 @@ fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
     }
 }
 
+/// Physics steps per wall second of a lockstep record (a tick covers `control_steps` steps).
+fn steps_per_s(r: Option<&CaseRecord>) -> Option<f64> {
+    ok(r).map(|r| r.ticks_per_s * r.control_steps as f64)
+}
+
+fn per_s(x: Option<f64>) -> String {
+    x.map_or_else(|| "-".into(), |x| format!("{x:.0}"))
+}
+
+fn over(a: Option<f64>, b: Option<f64>) -> String {
+    match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
+        _ => "-".into(),
+    }
+}
+
+/// The `slow-loop` cases beside the loop-every-step ones, in physics steps per second.
+fn slow_loop_table(s: &mut String, records: &[CaseRecord]) {
+    let slow: Vec<&CaseRecord> = records.iter().filter(|r| r.mode == "slow-loop").collect();
+    let Some(m) = slow.first().map(|r| r.control_steps) else {
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "\n## Formation loop every {m} steps\n\nLockstep with `control_period_s = {m} dt`: the coordinator and the exchange run every {m} steps, each vehicle integrates and runs its orientation loop every step on its held command. Physics steps (of the whole fleet) per wall second.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| N | iceoryx2, loop every step | iceoryx2, loop every {m} | gain | in-process, loop every {m} | iceoryx2/in-process |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|");
+    let mut ns: Vec<usize> = slow.iter().map(|r| r.n).collect();
+    ns.dedup();
+    for n in ns {
+        let every = steps_per_s(find(records, "lockstep", Transport::Iceoryx2, n));
+        let iox = steps_per_s(find(records, "slow-loop", Transport::Iceoryx2, n));
+        let ip = steps_per_s(find(records, "slow-loop", Transport::InProcess, n));
+        let _ = writeln!(
+            s,
+            "| {n} | {} | {} | {} | {} | {} |",
+            per_s(every),
+            per_s(iox),
+            over(iox, every),
+            per_s(ip),
+            over(iox, ip)
+        );
+    }
+}
+
 fn us(x: f64) -> String {
     if x >= 100.0 {
         format!("{x:.0}")
@@ -188,6 +237,7 @@ fn markdown(
             }
         }
     }
+    slow_loop_table(&mut s, records);
     let _ = writeln!(
         s,
         "\n## Realtime jitter (`shoal run --mode realtime`, dt = 0.01 s)\n\nWake-up lateness after each due time, us, over every process of the fleet (iceoryx2: the coordinator's `tick_us` and each vehicle's `lateness_us`; timer floor: the same N + 1 schedules with no work and no IPC, the machine's own timer noise). Pooled conservatively: each percentile is the MAX over the processes of that process's percentile. Missed deadline: a wake-up later than one period, summed over the processes.\n"
