@@ -1,9 +1,11 @@
-//! Gathering the rows that each process wrote into the user's CSV files. Rows are merged by
-//! (t, vehicle id), which reproduces the in-process order exactly; a last line without its end
-//! of line (a process killed mid-write) is dropped, never passed on half-written.
+//! Gathering the rows that each process wrote into the user's CSV files. The vehicles' binary
+//! records are merged by (t, vehicle id), which reproduces the in-process order exactly, and
+//! formatted with the same function as in-process rows; a record or line cut by its writer's
+//! death is dropped, never passed on half-written.
 
 use crate::output::OutputDir;
 use anyhow::{Context, Result};
+use shoal_shared::record::{push_trajectory_row, TrajectoryRecord};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::path::Path;
@@ -35,30 +37,21 @@ impl Ord for Key {
     }
 }
 
-fn key(line: &str, part: usize) -> Key {
-    let mut f = line.splitn(3, ',');
-    let t = f
-        .next()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(f64::INFINITY);
-    let id = f.next().and_then(|s| s.parse().ok()).unwrap_or(u32::MAX);
-    Key(t, id, part)
-}
-
-/// Merges `parts` (trajectory part files) into `DIR/name` under `header`; returns the row count.
+/// Merges `parts` (the vehicles' binary record files) into `DIR/name` under `header`, formatting
+/// each record as its text row; returns the row count.
 pub fn merge_trajectory(
     out: &OutputDir,
     name: &str,
     header: &str,
     parts: &[impl AsRef<Path>],
 ) -> Result<u64> {
-    let texts: Vec<String> = parts
+    let bytes: Vec<Vec<u8>> = parts
         .iter()
         .map(|p| {
-            std::fs::read_to_string(p.as_ref())
+            std::fs::read(p.as_ref())
                 .or_else(|e| {
                     if e.kind() == std::io::ErrorKind::NotFound {
-                        Ok(String::new())
+                        Ok(Vec::new())
                     } else {
                         Err(e)
                     }
@@ -66,11 +59,15 @@ pub fn merge_trajectory(
                 .with_context(|| format!("reading {}", p.as_ref().display()))
         })
         .collect::<Result<_>>()?;
-    let mut iters: Vec<_> = texts.iter().map(|t| complete_rows(t).peekable()).collect();
+    let mut iters: Vec<_> = bytes
+        .iter()
+        .map(|b| TrajectoryRecord::read_all(b).peekable())
+        .collect();
+    let key = |r: &TrajectoryRecord, part: usize| Key(r.t_s, r.vehicle_id, part);
     let mut heap = BinaryHeap::new();
     for (i, it) in iters.iter_mut().enumerate() {
-        if let Some(l) = it.peek() {
-            heap.push(Reverse(key(l, i)));
+        if let Some(r) = it.peek() {
+            heap.push(Reverse(key(r, i)));
         }
     }
     let mut file = out.create(name)?;
@@ -78,13 +75,12 @@ pub fn merge_trajectory(
     let mut buf = String::with_capacity(1 << 20);
     let mut rows = 0;
     while let Some(Reverse(Key(_, _, i))) = heap.pop() {
-        if let Some(l) = iters[i].next() {
-            buf.push_str(l);
-            buf.push('\n');
+        if let Some(r) = iters[i].next() {
+            push_trajectory_row(&mut buf, &r);
             rows += 1;
         }
-        if let Some(l) = iters[i].peek() {
-            heap.push(Reverse(key(l, i)));
+        if let Some(r) = iters[i].peek() {
+            heap.push(Reverse(key(r, i)));
         }
         if buf.len() > 1 << 20 {
             file.write_all(buf.as_bytes())?;

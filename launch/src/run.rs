@@ -257,7 +257,7 @@ fn run_multi(
     let cpu_before = supervise::children_cpu_s();
     let mut fleet = Fleet::new()?;
     let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
-    let vehicle_part = |id: u32| parts.join(format!("vehicle-{id}.csv"));
+    let vehicle_part = |id: u32| parts.join(format!("vehicle-{id}.rows"));
     let formation_part = |inc: u32| parts.join(format!("formation-{inc}.csv"));
     let log_name = |base: String, inc: u32| {
         if inc == 0 {

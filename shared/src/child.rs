@@ -332,6 +332,8 @@ pub const IDLE_TIMEOUT_PER_VEHICLE: Duration = Duration::from_micros(60);
 /// SIGBUS later); dropping the `RowFile` cuts it to the rows written. A killed process leaves
 /// its last chunk's unwritten tail as NUL bytes after the last end of line; every reader takes
 /// the complete lines only (up to the last `\n`), and [`RowFile::append_to`] cuts that tail.
+/// Vehicles append binary [`crate::record::TrajectoryRecord`]s instead
+/// ([`RowFile::append_record`]): there a record counts once its commit word, written last, is.
 pub struct RowFile {
     file: std::fs::File,
     /// The file's reserved chunks, mapped (None before the first row and after `finish`).
@@ -375,6 +377,62 @@ impl RowFile {
             rows.append(header)?;
         }
         Ok(rows)
+    }
+
+    /// Creates (truncates) `path` for binary trajectory records
+    /// ([`crate::record::TrajectoryRecord`]; no header).
+    pub fn create_records(path: &std::path::Path) -> std::io::Result<Self> {
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(path)?;
+        Ok(Self::over(file, 0))
+    }
+
+    /// Opens a record file for appending (a restarted process continues its own file): a
+    /// record cut by the previous incarnation's death, and the zeroed tail of its last chunk,
+    /// are dropped.
+    pub fn append_records_to(path: &std::path::Path) -> std::io::Result<Self> {
+        use crate::record::TrajectoryRecord;
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)?;
+        let bytes = std::fs::read(path)?;
+        let keep = TrajectoryRecord::read_all(&bytes).count() * TrajectoryRecord::BYTES;
+        file.set_len(keep as u64)?;
+        Ok(Self::over(file, keep))
+    }
+
+    /// Appends one record: its bytes, then its commit word, so that a reader (after this
+    /// process's death, even mid-append) sees either the whole record or none of it.
+    pub fn append_record(&mut self, r: &crate::record::TrajectoryRecord) -> std::io::Result<()> {
+        use crate::record::TrajectoryRecord;
+        let n = TrajectoryRecord::BYTES;
+        if self.len + n > self.cap() {
+            self.grow(n)?;
+        }
+        if let Some(map) = &self.map {
+            let mut body = *r;
+            body.commit = 0;
+            // SAFETY: `len + n <= cap`, the mapped length; the source is a distinct value.
+            // Records start at multiples of 112 bytes in a page-aligned mapping, so the commit
+            // word (offset 108) is 4-byte aligned for the atomic store.
+            unsafe {
+                let at = map.as_ptr().add(self.len);
+                std::ptr::copy_nonoverlapping(body.as_bytes().as_ptr(), at, n);
+                let commit = &*at
+                    .add(TrajectoryRecord::COMMIT_OFFSET)
+                    .cast::<std::sync::atomic::AtomicU32>();
+                commit.store(r.commit, Ordering::Release);
+            }
+            self.len += n;
+        }
+        Ok(())
     }
 
     fn over(file: std::fs::File, len: usize) -> Self {
@@ -621,32 +679,12 @@ pub fn wait_exits<K: Copy>(watched: &[(K, &Pidfd)], until_ns: Option<u64>) -> Ve
     }
 }
 
-/// The last complete row of a trajectory part file: (t, state). A restarted vehicle resumes
+/// The last complete record of a vehicle's part file: (t, state). A restarted vehicle resumes
 /// from it: its body stayed where it was while its process was down.
 pub fn last_trajectory_row(path: &std::path::Path) -> Option<(f64, crate::model::VehicleState)> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let complete = &text[..text.rfind('\n')?];
-    let line = complete.rsplit('\n').next()?;
-    let f: Vec<f64> = line
-        .split(',')
-        .take(8)
-        .map(|x| x.parse::<f64>())
-        .collect::<Result<_, _>>()
-        .ok()?;
-    if f.len() < 8 {
-        return None;
-    }
-    Some((
-        f[0],
-        crate::model::VehicleState {
-            x_m: f[2],
-            y_m: f[3],
-            psi_rad: f[4],
-            u_mps: f[5],
-            v_mps: f[6],
-            r_radps: f[7],
-        },
-    ))
+    let bytes = std::fs::read(path).ok()?;
+    let last = crate::record::TrajectoryRecord::read_all(&bytes).last()?;
+    Some((last.t_s, last.vehicle_state()))
 }
 
 /// FUTEX_WAIT on a word in memory shared between processes (not FUTEX_PRIVATE): sleeps while
@@ -731,6 +769,70 @@ mod tests {
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
             "h\n1,a\n2,b\n3,c\n"
+        );
+    }
+
+    fn record(t_s: f64) -> crate::record::TrajectoryRecord {
+        let mut r = crate::record::TrajectoryRecord::new(
+            t_s,
+            3,
+            &crate::model::VehicleState {
+                x_m: t_s,
+                ..Default::default()
+            },
+            &crate::orientation::OrientationOutput {
+                inputs: crate::model::Inputs::default(),
+                psi_d_rad: 0.0,
+                psi_d_dot_radps: 0.0,
+                psi_d_ddot_radps2: 0.0,
+                surge_saturated: false,
+                yaw_saturated: false,
+            },
+            nalgebra::Vector2::new(0.5, -0.5),
+        );
+        r.saturated = 2;
+        r
+    }
+
+    #[test]
+    fn records_of_a_killed_writer_survive_a_cut_one_is_dropped_and_a_restart_resumes() {
+        use crate::record::TrajectoryRecord;
+        let path = scratch("records");
+        let mut rows = RowFile::create_records(&path).unwrap();
+        for k in 0..3 {
+            rows.append_record(&record(f64::from(k))).unwrap();
+        }
+        // Killed mid-append: the body of a fourth record is there, its commit word is not.
+        let mut cut = record(3.0);
+        cut.commit = 0;
+        rows.append_record(&cut).unwrap();
+        std::mem::forget(rows);
+        let raw = std::fs::read(&path).unwrap();
+        assert_eq!(
+            raw.len(),
+            ROW_CHUNK_BYTES,
+            "the reserved tail is still there"
+        );
+        let got: Vec<TrajectoryRecord> = TrajectoryRecord::read_all(&raw).collect();
+        assert_eq!(got, [record(0.0), record(1.0), record(2.0)]);
+        let (t, state) = last_trajectory_row(&path).unwrap();
+        assert_eq!((t, state.x_m), (2.0, 2.0));
+        let mut again = RowFile::append_records_to(&path).unwrap();
+        again.append_record(&record(9.0)).unwrap();
+        again.finish().unwrap();
+        let raw = std::fs::read(&path).unwrap();
+        assert_eq!(raw.len(), 4 * TrajectoryRecord::BYTES);
+        let t: Vec<f64> = TrajectoryRecord::read_all(&raw).map(|r| r.t_s).collect();
+        assert_eq!(t, [0.0, 1.0, 2.0, 9.0]);
+    }
+
+    #[test]
+    fn a_record_formats_as_the_row_it_was_made_from() {
+        let mut s = String::new();
+        crate::record::push_trajectory_row(&mut s, &record(0.25));
+        assert_eq!(
+            s,
+            "0.25,3,0.25,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.5,-0.5,0,1\n"
         );
     }
 

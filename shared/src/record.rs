@@ -32,35 +32,125 @@ fn sep_num(out: &mut String, x: f64) {
     num(out, x);
 }
 
-/// Appends one `trajectory.csv` row: the state at `t_s` and the input applied over [t, t + dt).
-pub fn push_trajectory_row(
-    out: &mut String,
-    t_s: f64,
-    vehicle_id: u32,
-    x: &VehicleState,
-    control: &OrientationOutput,
-    command_mps2: Vector2<f64>,
-) {
-    num(out, t_s);
-    let _ = write!(out, ",{vehicle_id}");
-    for v in [x.x_m, x.y_m, x.psi_rad, x.u_mps, x.v_mps, x.r_radps] {
+/// One `trajectory.csv` row as a vehicle process logs it: the values themselves, fixed-size,
+/// `#[repr(C)]`, 112 bytes without padding. Vehicle processes append these to their part
+/// files and the launcher formats them ([`push_trajectory_row`]) when it merges the parts:
+/// formatting 15 shortest-round-trip numbers per step was the largest share of a vehicle's
+/// tick (its code runs cold in each of the fleet's processes on a shared CPU: at N = 64 a
+/// lockstep fleet ran ~2x the ticks/s without it).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryRecord {
+    /// Simulation time of the state, s.
+    pub t_s: f64,
+    /// The state at `t_s`: x, y (m), psi (rad), u, v (m/s), r (rad/s).
+    pub state: [f64; 6],
+    /// Surge force held over [t, t + dt), N.
+    pub surge_force_n: f64,
+    /// Yaw moment held over [t, t + dt), N m.
+    pub yaw_moment_nm: f64,
+    /// Desired heading psi_d, rad.
+    pub psi_d_rad: f64,
+    /// Commanded u_i1, m/s^2.
+    pub u1_mps2: f64,
+    /// Commanded u_i2, m/s^2.
+    pub u2_mps2: f64,
+    /// Vehicle id.
+    pub vehicle_id: u32,
+    /// Bit 0: surge force saturated; bit 1: yaw moment saturated.
+    pub saturated: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// [`TrajectoryRecord::COMMITTED`] in a complete record: written last, so a record cut by
+    /// its writer's death (or the zeroed tail of a file) is never taken for a row.
+    pub commit: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<TrajectoryRecord>() == TrajectoryRecord::BYTES);
+
+impl TrajectoryRecord {
+    /// Size in a part file, bytes.
+    pub const BYTES: usize = 112;
+    /// Byte offset of `commit`.
+    pub const COMMIT_OFFSET: usize = 108;
+    /// The `commit` word of a complete record ("SHRW").
+    pub const COMMITTED: u32 = u32::from_le_bytes(*b"SHRW");
+
+    /// The row of vehicle `vehicle_id` at `t_s`: its state and the input applied over
+    /// [t, t + dt) for the command `command_mps2` (committed).
+    pub fn new(
+        t_s: f64,
+        vehicle_id: u32,
+        x: &VehicleState,
+        control: &OrientationOutput,
+        command_mps2: Vector2<f64>,
+    ) -> Self {
+        Self {
+            t_s,
+            state: [x.x_m, x.y_m, x.psi_rad, x.u_mps, x.v_mps, x.r_radps],
+            surge_force_n: control.inputs.surge_force_n,
+            yaw_moment_nm: control.inputs.yaw_moment_nm,
+            psi_d_rad: control.psi_d_rad,
+            u1_mps2: command_mps2.x,
+            u2_mps2: command_mps2.y,
+            vehicle_id,
+            saturated: u32::from(control.surge_saturated) | (u32::from(control.yaw_saturated) << 1),
+            reserved: 0,
+            commit: Self::COMMITTED,
+        }
+    }
+
+    /// The vehicle state it holds.
+    pub fn vehicle_state(&self) -> VehicleState {
+        let [x_m, y_m, psi_rad, u_mps, v_mps, r_radps] = self.state;
+        VehicleState {
+            x_m,
+            y_m,
+            psi_rad,
+            u_mps,
+            v_mps,
+            r_radps,
+        }
+    }
+
+    /// Its bytes as laid out in memory (and in a part file).
+    pub fn as_bytes(&self) -> &[u8] {
+        // SAFETY: #[repr(C)], Copy, f64 and u32 fields laid out without padding (12 x 8 then
+        // 4 x 4 bytes, size asserted above): every byte is initialised.
+        unsafe { std::slice::from_raw_parts((self as *const Self).cast::<u8>(), Self::BYTES) }
+    }
+
+    /// The record at the start of `bytes`, if `bytes` holds a complete, committed one.
+    pub fn read(bytes: &[u8]) -> Option<Self> {
+        let b = bytes.get(..Self::BYTES)?;
+        // SAFETY: the length is checked and every bit pattern is a valid f64 / u32.
+        let r = unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<Self>()) };
+        (r.commit == Self::COMMITTED).then_some(r)
+    }
+
+    /// The complete records at the start of a part file's bytes, up to the first that is not.
+    pub fn read_all(bytes: &[u8]) -> impl Iterator<Item = Self> + '_ {
+        bytes.chunks(Self::BYTES).map_while(Self::read)
+    }
+}
+
+/// Appends one `trajectory.csv` row: the state at `t` and the input applied over [t, t + dt).
+pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord) {
+    num(out, r.t_s);
+    let _ = write!(out, ",{}", r.vehicle_id);
+    for v in r.state {
         sep_num(out, v);
     }
     for v in [
-        control.inputs.surge_force_n,
-        control.inputs.yaw_moment_nm,
-        control.psi_d_rad,
-        command_mps2.x,
-        command_mps2.y,
+        r.surge_force_n,
+        r.yaw_moment_nm,
+        r.psi_d_rad,
+        r.u1_mps2,
+        r.u2_mps2,
     ] {
         sep_num(out, v);
     }
-    let _ = writeln!(
-        out,
-        ",{},{}",
-        u8::from(control.surge_saturated),
-        u8::from(control.yaw_saturated)
-    );
+    let _ = writeln!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
 }
 
 /// Appends one `formation.csv` row for a fleet of `n`: when fewer vehicles fly, the shape

@@ -69,7 +69,10 @@ pub fn run_in_process(
         }
         for (v, &command) in vehicles.iter_mut().zip(&commands) {
             let out = v.control(command);
-            record::push_trajectory_row(&mut traj, t_s, v.vehicle_id, &v.state, &out, command);
+            record::push_trajectory_row(
+                &mut traj,
+                &record::TrajectoryRecord::new(t_s, v.vehicle_id, &v.state, &out, command),
+            );
             if k < sc.steps {
                 v.advance(&out.inputs, sc.dt_s);
                 if !v.state.is_finite() {

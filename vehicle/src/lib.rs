@@ -102,9 +102,9 @@ pub fn run(args: &Args) -> Result<Stats> {
         core.state = state;
     }
     let mut rows = if args.run.incarnation > 0 {
-        RowFile::append_to(&args.run.rows, record::TRAJECTORY_HEADER)
+        RowFile::append_records_to(&args.run.rows)
     } else {
-        RowFile::create(&args.run.rows, record::TRAJECTORY_HEADER)
+        RowFile::create_records(&args.run.rows)
     }
     .with_context(|| format!("opening {}", args.run.rows.display()))?;
     child::announce_ready();
@@ -135,7 +135,6 @@ pub fn run(args: &Args) -> Result<Stats> {
         ports: &ports,
         control: &control,
         rows: &mut rows,
-        line: String::new(),
         coordinator: None,
         safe: false,
         deadline,
@@ -166,7 +165,6 @@ struct Loop<'a> {
     ports: &'a VehiclePorts,
     control: &'a Control,
     rows: &'a mut RowFile,
-    line: String,
     /// The coordinator process we follow, watched through a pidfd.
     coordinator: Option<Pidfd>,
     safe: bool,
@@ -238,17 +236,10 @@ impl Loop<'_> {
                 (core.hold(), Vector2::zeros())
             }
         };
-        self.line.clear();
-        record::push_trajectory_row(
-            &mut self.line,
-            t_s,
-            core.vehicle_id,
-            &core.state,
-            &out,
-            command,
-        );
+        // The values, not their text: the launcher formats them when it merges the parts.
+        let row = record::TrajectoryRecord::new(t_s, core.vehicle_id, &core.state, &out, command);
         self.rows
-            .append(&self.line)
+            .append_record(&row)
             .context("writing trajectory rows")?;
         stats.rows += 1;
         if k < self.sc.steps {

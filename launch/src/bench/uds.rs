@@ -6,8 +6,8 @@
 //! blocks in `recv` until it holds the N states of tick k, runs the same
 //! `FormationController::step`, formats and writes its `formation.csv` row (one `write`), and
 //! sends each vehicle its 16-byte command (u1, u2). Each vehicle then runs
-//! `VehicleCore::control`, formats and writes its `trajectory.csv` row (one `write`, as the real
-//! vehicle does) and integrates. Every blocking `recv` has a timeout.
+//! `VehicleCore::control`, appends its binary trajectory record (as the real vehicle does) and
+//! integrates. Every blocking `recv` has a timeout.
 
 use super::ChildArgs;
 use super::CoordinatorResult;
@@ -171,9 +171,8 @@ pub fn vehicle(args: &ChildArgs) -> Result<()> {
     sock.set_read_timeout(Some(FIRST_TICK_TIMEOUT))
         .context("setting a receive timeout")?;
     let rows_path = args.rows.as_deref().context("--rows is required")?;
-    let mut rows = RowFile::create(rows_path, record::TRAJECTORY_HEADER)
+    let mut rows = RowFile::create_records(rows_path)
         .with_context(|| format!("creating {}", rows_path.display()))?;
-    let mut line = String::with_capacity(512);
     let mut buf = [0u8; 64];
     for k in 0..=sc.steps {
         let t_s = sc.time_s(k);
@@ -205,9 +204,9 @@ pub fn vehicle(args: &ChildArgs) -> Result<()> {
         };
         let command = Vector2::new(word(0), word(8));
         let out = core.control(command);
-        line.clear();
-        record::push_trajectory_row(&mut line, t_s, id, &core.state, &out, command);
-        rows.append(&line).context("writing trajectory rows")?;
+        let row = record::TrajectoryRecord::new(t_s, id, &core.state, &out, command);
+        rows.append_record(&row)
+            .context("writing trajectory rows")?;
         if k < sc.steps {
             core.advance(&out.inputs, sc.dt_s);
         }
