@@ -347,13 +347,7 @@ const ROW_CHUNK_BYTES: usize = 1 << 20;
 impl RowFile {
     /// Creates (truncates) `path` and writes `header`.
     pub fn create(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        let file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(path)?;
-        let mut rows = Self::over(file, 0);
+        let mut rows = Self::create_records(path)?;
         rows.append(header)?;
         Ok(rows)
     }
@@ -361,19 +355,12 @@ impl RowFile {
     /// Opens `path` for appending (a restarted process continues its own file); writes
     /// `header` if the file is new or empty.
     pub fn append_to(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        let file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)?;
         // A row cut by the previous incarnation's death, and the unwritten tail of its last
         // chunk, are dropped, so appended rows start on a line of their own.
-        let text = std::fs::read(path)?;
-        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        file.set_len(keep as u64)?;
-        let mut rows = Self::over(file, keep);
-        if keep == 0 {
+        let mut rows = Self::reopen(path, |text| {
+            text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+        })?;
+        if rows.len == 0 {
             rows.append(header)?;
         }
         Ok(rows)
@@ -396,14 +383,21 @@ impl RowFile {
     /// are dropped.
     pub fn append_records_to(path: &std::path::Path) -> std::io::Result<Self> {
         use crate::record::TrajectoryRecord;
+        Self::reopen(path, |bytes| {
+            TrajectoryRecord::read_all(bytes).count() * TrajectoryRecord::BYTES
+        })
+    }
+
+    /// Opens (or creates) `path` and cuts it to the first `keep(contents)` bytes, to append
+    /// after them.
+    fn reopen(path: &std::path::Path, keep: impl Fn(&[u8]) -> usize) -> std::io::Result<Self> {
         let file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
             .open(path)?;
-        let bytes = std::fs::read(path)?;
-        let keep = TrajectoryRecord::read_all(&bytes).count() * TrajectoryRecord::BYTES;
+        let keep = keep(&std::fs::read(path)?);
         file.set_len(keep as u64)?;
         Ok(Self::over(file, keep))
     }
