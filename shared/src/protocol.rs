@@ -393,40 +393,70 @@ impl Limits {
     }
 }
 
-/// Attempts at a fresh board name before giving up (see [`create_board`]).
+/// Attempts at a fresh board name before giving up (see [`WriteBoard::create`]).
 const BOARD_GENERATIONS: u32 = 64;
 
-/// Creates a board holding `entries` (key, initial value), named `name(g)` for the first
-/// generation g >= `first` not taken: a process started again with an incarnation whose board a
-/// dead process left behind writes the next one. Returns the board, g and its name.
-fn create_board<V: Copy + ZeroCopySend + 'static>(
-    node: &Node<ipc::Service>,
-    name: impl Fn(u32) -> String,
-    first: u32,
-    limits: &Limits,
-    entries: &[(Key, V)],
-) -> Result<(Board, u32, String), ProtocolError> {
-    let mut generation = first;
-    loop {
-        let full = name(generation);
-        let service = ServiceName::new(&full).map_err(ipc(format!("service name {full}")))?;
-        let mut creator = node
-            .service_builder(&service)
-            .blackboard_creator::<Key>()
-            .max_readers(limits.readers)
-            .max_nodes(limits.nodes);
-        for &(key, value) in entries {
-            creator = creator.add::<V>(key, value);
-        }
-        match creator.create() {
-            Ok(board) => return Ok((board, generation, full)),
-            Err(BlackboardCreateError::AlreadyExists)
-                if generation < first.saturating_add(BOARD_GENERATIONS) =>
-            {
-                generation += 1;
+/// A board this process writes, and its entries in the order they were created.
+struct WriteBoard<V: Copy + 'static> {
+    // Field order is drop order: the entries before their writer, the writer before its service.
+    entries: Vec<EntryHandleMut<ipc::Service, Key, V>>,
+    _writer: Writer<ipc::Service, Key>,
+    _board: Board,
+    /// Generation of the board (its name's last part).
+    generation: u32,
+}
+
+impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> WriteBoard<V> {
+    /// Creates a board holding `entries` (key, initial value), named `name(g)` for the first
+    /// generation g >= `first` not taken (a process started again with an incarnation whose
+    /// board a dead process left behind writes the next one), and this process's writer.
+    fn create(
+        node: &Node<ipc::Service>,
+        name: impl Fn(u32) -> String,
+        first: u32,
+        limits: &Limits,
+        entries: &[(Key, V)],
+    ) -> Result<Self, ProtocolError> {
+        let mut generation = first;
+        let (board, name) = loop {
+            let full = name(generation);
+            let service = ServiceName::new(&full).map_err(ipc(format!("service name {full}")))?;
+            let mut creator = node
+                .service_builder(&service)
+                .blackboard_creator::<Key>()
+                .max_readers(limits.readers)
+                .max_nodes(limits.nodes);
+            for &(key, value) in entries {
+                creator = creator.add::<V>(key, value);
             }
-            Err(e) => return Err(ipc(format!("creating {full}"))(e)),
-        }
+            match creator.create() {
+                Ok(board) => break (board, full),
+                Err(BlackboardCreateError::AlreadyExists)
+                    if generation < first.saturating_add(BOARD_GENERATIONS) =>
+                {
+                    generation += 1;
+                }
+                Err(e) => return Err(ipc(format!("creating {full}"))(e)),
+            }
+        };
+        let writer = board
+            .writer_builder()
+            .create()
+            .map_err(ipc(format!("writer of {name}")))?;
+        let handles = entries
+            .iter()
+            .map(|(key, _)| {
+                writer
+                    .entry::<V>(key)
+                    .map_err(ipc(format!("entry {key} of {name}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            entries: handles,
+            _writer: writer,
+            _board: board,
+            generation,
+        })
     }
 }
 
@@ -673,10 +703,8 @@ impl GateBell {
 /// The ports of one vehicle process.
 pub struct VehiclePorts {
     vehicle_id: u32,
-    // Field order is drop order (entry, writer, board).
-    state: EntryHandleMut<ipc::Service, Key, VehicleStateMsg>,
-    _state_writer: Writer<ipc::Service, Key>,
-    _state_board: Board,
+    /// This vehicle's state board (one entry).
+    state: WriteBoard<VehicleStateMsg>,
     /// The command board of the coordinator the gate announces (none before it is up).
     command: RefCell<Option<ReadBoard<VehicleCommandMsg>>>,
     /// Gate word of a command board that could not be opened.
@@ -707,28 +735,20 @@ impl VehiclePorts {
             return Err(ProtocolError::UnknownVehicle { vehicle_id, n });
         }
         let node = ns.node(&format!("vehicle-{vehicle_id}"), incarnation > 0)?;
-        let (board, generation, name) = create_board(
+        let state = WriteBoard::create(
             &node,
             |g| names::state(vehicle_id, g),
             incarnation,
             &Limits::state(),
             &[(STATE_KEY, VehicleStateMsg::UNWRITTEN)],
         )?;
-        let writer = board
-            .writer_builder()
-            .create()
-            .map_err(ipc(format!("writer of {name}")))?;
-        let state = writer
-            .entry::<VehicleStateMsg>(&STATE_KEY)
-            .map_err(ipc(format!("entry of {name}")))?;
         let gate = Gate::open(ns)?;
-        gate.page().state_boards[vehicle_id as usize - 1].store(generation + 1, Ordering::SeqCst);
+        gate.page().state_boards[vehicle_id as usize - 1]
+            .store(state.generation + 1, Ordering::SeqCst);
         let exits_seen = gate.page().exits.load(Ordering::SeqCst);
         Ok(Self {
             vehicle_id,
             state,
-            _state_writer: writer,
-            _state_board: board,
             command: RefCell::new(None),
             command_failed: Cell::new(0),
             gate,
@@ -768,7 +788,9 @@ impl VehiclePorts {
 
     /// Publishes a state; with `wake`, also notifies the coordinator.
     pub fn send_state(&self, msg: &VehicleStateMsg, wake: bool) -> Result<(), ProtocolError> {
-        self.state.update_with_copy(*msg);
+        for entry in &self.state.entries {
+            entry.update_with_copy(*msg);
+        }
         if wake {
             self.gate.state_arrived();
         }
@@ -811,11 +833,8 @@ impl VehiclePorts {
 
 /// The ports of the coordinator process.
 pub struct CoordinatorPorts {
-    // Field order is drop order (entries, writer, board).
-    /// Entry i is vehicle i + 1's command.
-    commands: Vec<EntryHandleMut<ipc::Service, Key, VehicleCommandMsg>>,
-    _command_writer: Writer<ipc::Service, Key>,
-    _command_board: Board,
+    /// The command board; entry i is vehicle i + 1's command.
+    commands: WriteBoard<VehicleCommandMsg>,
     /// Entry i: the state board of vehicle i + 1 the gate announces.
     states: RefCell<Vec<Option<ReadBoard<VehicleStateMsg>>>>,
     /// Per vehicle: gate word of a state board that could not be opened.
@@ -838,38 +857,23 @@ impl CoordinatorPorts {
             return Err(ProtocolError::FleetTooLarge { n });
         }
         let node = ns.node("coordinator", incarnation > 0)?;
-        let ids = 1..=n as u32;
-        let entries: Vec<_> = ids
-            .clone()
+        let entries: Vec<_> = (1..=n as u32)
             .map(|id| (id, VehicleCommandMsg::UNWRITTEN))
             .collect();
-        let (board, generation, name) = create_board(
+        let commands = WriteBoard::create(
             &node,
             names::command,
             incarnation,
             &Limits::command(n),
             &entries,
         )?;
-        let writer = board
-            .writer_builder()
-            .create()
-            .map_err(ipc(format!("writer of {name}")))?;
-        let commands = ids
-            .map(|id| {
-                writer
-                    .entry::<VehicleCommandMsg>(&id)
-                    .map_err(ipc(format!("entry {id} of {name}")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
         let gate = Gate::open(ns)?;
         gate.page()
             .command_board
-            .store(generation + 1, Ordering::SeqCst);
+            .store(commands.generation + 1, Ordering::SeqCst);
         let exits_seen = gate.page().exits.load(Ordering::SeqCst);
         Ok(Self {
             commands,
-            _command_writer: writer,
-            _command_board: board,
             states: RefCell::new((0..n).map(|_| None).collect()),
             states_failed: (0..n).map(|_| Cell::new(0)).collect(),
             gate,
@@ -949,7 +953,7 @@ impl CoordinatorPorts {
             self.gate
                 .arm(commands.iter().filter(|c| c.is_some()).count() as u32);
         }
-        for (i, (entry, u)) in self.commands.iter().zip(commands).enumerate() {
+        for (i, (entry, u)) in self.commands.entries.iter().zip(commands).enumerate() {
             let (u1_mps2, u2_mps2) = u.map_or((0.0, 0.0), |u| (u.x, u.y));
             entry.update_with_copy(VehicleCommandMsg {
                 protocol_version: PROTOCOL_VERSION,
