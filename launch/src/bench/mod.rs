@@ -596,16 +596,10 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
                     steps,
                     control_steps,
                 },
-            ) => {
-                let mode = if *control_steps > 1 {
-                    "slow-loop"
-                } else {
-                    "lockstep"
-                };
-                let mut r = CaseRecord::failed(*t, mode, *n, *steps, &e);
-                r.control_steps = *control_steps;
-                r
-            }
+            ) => slow_loop(
+                CaseRecord::failed(*t, "lockstep", *n, *steps, &e),
+                *control_steps,
+            ),
             (
                 Err(e),
                 Case::Realtime {
