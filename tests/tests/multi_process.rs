@@ -8,9 +8,14 @@ use std::time::Duration;
 const DEADLINE: Duration = Duration::from_secs(180);
 
 fn run(name: &str, out: &std::path::Path, extra: &[&str]) -> Finished {
+    run_file(&scenario(name), out, extra)
+}
+
+/// `shoal run FILE --out OUT --quiet --no-plots --force EXTRA..`.
+fn run_file(file: &std::path::Path, out: &std::path::Path, extra: &[&str]) -> Finished {
     let mut args = vec![
         "run",
-        scenario(name).to_str().unwrap().to_owned().leak() as &str,
+        file.to_str().unwrap().to_owned().leak() as &str,
         "--out",
         out.to_str().unwrap().to_owned().leak(),
         "--quiet",
@@ -302,22 +307,9 @@ fn a_formation_loop_5_steps_long_is_byte_identical_in_lockstep_and_holds_each_co
     let _heavy = heavy();
     let dir = TempDir::new("cp");
     let sc = triangle_with_control_period(&dir, 5, 60.0);
-    let sc = sc.to_str().unwrap();
     let (ls, ip) = (dir.join("lockstep"), dir.join("in_process"));
     for (out, mode) in [(&ls, "lockstep"), (&ip, "in-process")] {
-        let out = out.to_str().unwrap();
-        let args = [
-            "run",
-            sc,
-            "--out",
-            out,
-            "--quiet",
-            "--no-plots",
-            "--force",
-            "--mode",
-            mode,
-        ];
-        shoal(&args, DEADLINE).assert_success();
+        run_file(&sc, out, &["--mode", mode]).assert_success();
     }
     assert_identical(&ls, &ip);
     // The coordinator ran at steps 0, 5, ..., 6000: 1201 formation rows.
@@ -362,20 +354,7 @@ fn realtime_with_a_formation_loop_10_steps_long_converges() {
     let dir = TempDir::new("cprt");
     let sc = triangle_with_control_period(&dir, 10, 100.0);
     let out = dir.join("rt");
-    let args = [
-        "run",
-        sc.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--no-plots",
-        "--force",
-        "--mode",
-        "realtime",
-        "--time-scale",
-        "20",
-    ];
-    shoal(&args, DEADLINE).assert_success();
+    run_file(&sc, &out, &["--mode", "realtime", "--time-scale", "20"]).assert_success();
     let s = summary(&out);
     assert_eq!(s["control_period_s"].as_f64(), Some(0.1));
     let coordinator = s["processes"]
