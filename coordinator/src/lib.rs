@@ -92,10 +92,6 @@ struct Membership {
     members: Vec<Member>,
     controller: FormationController,
     hang: Duration,
-    /// The scenario's last step index.
-    steps: u64,
-    /// The scenario's last control step.
-    last_control_step: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -121,8 +117,6 @@ impl Membership {
             members,
             controller: sc.formation.clone(),
             hang,
-            steps: sc.steps,
-            last_control_step: sc.last_control_step(),
         }
     }
 
@@ -154,6 +148,7 @@ impl Membership {
     /// for the current tick: time spent waiting for someone else is not their silence).
     fn find_lost(
         &self,
+        sc: &Scenario,
         skip: &dyn Fn(usize) -> bool,
         waiting_since: Option<Instant>,
     ) -> Vec<(usize, Lost)> {
@@ -163,12 +158,12 @@ impl Membership {
             .map(|i| (i, Lost::Exited))
             .collect();
         // A vehicle leaving after its last step has finished, not failed.
-        lost.retain(|(i, _)| !self.finished(*i));
+        lost.retain(|(i, _)| !self.finished(sc, *i));
         for (i, m) in self.members.iter().enumerate() {
             let since = waiting_since.map_or(m.last_heard, |w| w.max(m.last_heard));
             if m.active
                 && !skip(i)
-                && !self.finished(i)
+                && !self.finished(sc, i)
                 && since.elapsed() > self.hang
                 && !lost.iter().any(|(j, _)| *j == i)
             {
@@ -205,10 +200,8 @@ impl Membership {
 
     /// True if vehicle i has sent (one of) its last states: of the last step, or (lockstep)
     /// of the last control step.
-    fn finished(&self, i: usize) -> bool {
-        self.members[i]
-            .last_seq
-            .is_some_and(|s| s + 1 >= self.steps || s >= self.last_control_step)
+    fn finished(&self, sc: &Scenario, i: usize) -> bool {
+        self.members[i].last_seq.is_some_and(|s| sc.ends_at(s, 1))
     }
 
     /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
@@ -442,7 +435,9 @@ impl Coordinator<'_> {
                     break;
                 }
                 if check_liveness {
-                    let lost = self.fleet.find_lost(&|i| held[i], Some(collect_started));
+                    let lost = self
+                        .fleet
+                        .find_lost(self.sc, &|i| held[i], Some(collect_started));
                     for (i, why) in lost {
                         self.fleet.lose(i, why, t_s, stats);
                         changed = true;
@@ -574,7 +569,7 @@ impl Coordinator<'_> {
                 let watched = self.fleet.watched_active();
                 let exited: Vec<usize> = child::wait_exits(&watched, Some(due))
                     .into_iter()
-                    .filter(|&i| !self.fleet.finished(i))
+                    .filter(|&i| !self.fleet.finished(self.sc, i))
                     .collect();
                 if exited.is_empty() {
                     break;
@@ -605,7 +600,7 @@ impl Coordinator<'_> {
                 }
             })?;
             stats.discarded_samples += discarded;
-            for (i, why) in self.fleet.find_lost(&|_| false, None) {
+            for (i, why) in self.fleet.find_lost(self.sc, &|_| false, None) {
                 self.fleet.lose(i, why, t_s, stats);
                 changed = true;
             }

@@ -635,6 +635,12 @@ impl Scenario {
     pub fn last_control_step(&self) -> u64 {
         self.steps / self.control_steps * self.control_steps
     }
+
+    /// True if a message of step `step` is one of the run's last: within `slack` steps of the
+    /// end, or of the last control step (a peer that leaves after it has finished, not failed).
+    pub fn ends_at(&self, step: u64, slack: u64) -> bool {
+        step + slack >= self.steps || step >= self.last_control_step()
+    }
 }
 
 /// Resolves a model table against a preset (fleet) or a base model (per-vehicle override).
@@ -714,6 +720,8 @@ mod tests {
         assert_eq!(sc.next_control_step(21), 21);
         // 30000 steps: the last control step is 29995.
         assert_eq!(sc.last_control_step(), 29995);
+        assert!(sc.ends_at(29995, 1) && sc.ends_at(29999, 1) && !sc.ends_at(29990, 1));
+        assert!(sc.ends_at(29998, 2) && !sc.ends_at(29994, 2));
     }
 
     #[test]

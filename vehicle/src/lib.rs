@@ -190,7 +190,7 @@ impl Loop<'_> {
 
     /// True if a command of tick `seq` is (one of) the coordinator's last.
     fn last_command(&self, seq: u64) -> bool {
-        seq + 2 >= self.sc.steps || seq >= self.sc.last_control_step()
+        self.sc.ends_at(seq, 2)
     }
 
     fn watch_coordinator(&mut self, pid: u32) {
