@@ -134,3 +134,56 @@ fn quick_bench_writes_every_case() {
     // Nothing of the baselines is left behind.
     assert!(!out.join(".scratch").exists(), "scratch directory left");
 }
+
+#[test]
+fn with_rounds_each_lockstep_case_reports_its_median_round() {
+    let _guard = heavy();
+    let dir = TempDir::new("bench-rounds");
+    let out = dir.join("bench");
+    let out_s = out.to_str().expect("utf-8 temp path");
+    shoal(
+        &[
+            "bench", "--quick", "--rounds", "3", "--n", "3", "--out", out_s,
+        ],
+        Duration::from_secs(120),
+    )
+    .assert_success();
+    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
+    let doc: serde_json::Value = serde_json::from_str(&text).expect("bench.json is JSON");
+    let cases = doc["cases"].as_array().expect("cases array");
+    let mut lockstep = 0;
+    for case in cases {
+        let mode = case["mode"].as_str().expect("mode");
+        let rounds = case.get("round_ticks_per_s");
+        if mode == "realtime" {
+            assert!(rounds.is_none(), "a realtime case has rounds: {case}");
+            continue;
+        }
+        lockstep += 1;
+        check_sane(case);
+        let mut rates: Vec<f64> = rounds
+            .and_then(|r| r.as_array())
+            .unwrap_or_else(|| panic!("no round_ticks_per_s in {case}"))
+            .iter()
+            .map(|x| x.as_f64().expect("a rate"))
+            .collect();
+        assert_eq!(rates.len(), 3, "{case}");
+        assert!(rates.iter().all(|r| r.is_finite() && *r > 0.0), "{case}");
+        rates.sort_by(f64::total_cmp);
+        assert_eq!(
+            number(case, "ticks_per_s"),
+            rates[1],
+            "not the median round: {case}"
+        );
+    }
+    // 5 transports at N = 3, their round trip copies (N = 1 is not asked for: none), and the
+    // 2 slow-loop cases.
+    assert_eq!(lockstep, 7, "lockstep cases in {text}");
+    let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| 3 |"))
+        .expect("the N = 3 row of the lockstep table");
+    // The three ratio columns carry the range of the per-round ratios.
+    assert_eq!(row.matches(" (").count(), 3, "{row}");
+}

@@ -49,6 +49,19 @@ pub struct BenchArgs {
     /// CPU and unpinned).
     #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
     pub pin: crate::supervise::Pin,
+    /// Rounds of the lockstep cases: every lockstep case runs once per round, round after
+    /// round, and reports its median round; ratios are the median of the ratios within a
+    /// round (cases of one round ran seconds apart), with their range. Default 3, 1 with
+    /// --quick.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
+    pub rounds: Option<u32>,
+}
+
+impl BenchArgs {
+    /// Rounds of the lockstep cases (see `--rounds`).
+    pub fn rounds(&self) -> u32 {
+        self.rounds.unwrap_or(if self.quick { 1 } else { 3 })
+    }
 }
 
 /// Arguments of the hidden `shoal bench-child` (processes of the baselines).
@@ -181,6 +194,10 @@ pub struct CaseRecord {
     /// Realtime: wake-ups later than one period, summed over all processes.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub missed_deadlines: Option<u64>,
+    /// Lockstep: ticks per wall second of each round, in run order; the record's other figures
+    /// are those of the median round.
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub round_ticks_per_s: Vec<f64>,
     /// Why the case failed (its numbers are then 0).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub error: Option<String>,
@@ -211,6 +228,7 @@ impl CaseRecord {
             time_scale: None,
             cycles: None,
             missed_deadlines: None,
+            round_ticks_per_s: Vec::new(),
             error: None,
             cdf: p.cdf.clone(),
         }
@@ -351,6 +369,31 @@ enum Case {
 }
 
 impl Case {
+    /// The record of this case when it failed with `e`.
+    fn failed(&self, e: &anyhow::Error) -> CaseRecord {
+        match *self {
+            Case::Lockstep {
+                t,
+                n,
+                steps,
+                control_steps,
+            } => slow_loop(
+                CaseRecord::failed(t, "lockstep", n, steps, e),
+                control_steps,
+            ),
+            Case::Realtime {
+                t,
+                n,
+                steps,
+                rate_hz,
+            } => {
+                let mut r = CaseRecord::failed(t, "realtime", n, steps, e);
+                r.rate_hz = Some(rate_hz);
+                r
+            }
+        }
+    }
+
     fn label(&self) -> String {
         match self {
             Case::Lockstep {
@@ -380,13 +423,13 @@ impl Case {
     }
 }
 
-/// Lockstep steps for N: about 2-4 s for the iceoryx2 case on this machine (the faster
-/// baselines run the same steps); 100 with --quick.
+/// Lockstep steps for N: about 0.3-1 s per round for the iceoryx2 case on this machine (the
+/// faster baselines run the same steps); 100 with --quick.
 fn lockstep_steps(n: usize, quick: bool) -> u64 {
     if quick {
         100
     } else {
-        (100_000 / n.max(1) as u64).clamp(1_000, 50_000)
+        (60_000 / n.max(1) as u64).clamp(600, 30_000)
     }
 }
 
@@ -567,7 +610,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
         })
         .sum();
     eprintln!(
-        "shoal bench: {} cases on {} CPU(s) ({}); lockstep N = {:?}, steps {}; realtime 100 Hz and 1 kHz, N = 6 and 32, {:.0} s of timers; results in {}",
+        "shoal bench: {} cases on {} CPU(s) ({}); lockstep N = {:?}, steps {}, {} round(s); realtime 100 Hz and 1 kHz, N = 6 and 32, {:.0} s of timers; results in {}",
         cases.len(),
         machine.nproc,
         machine.cpu_model,
@@ -576,46 +619,39 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
             .map(|&n| format!("{n}:{}", lockstep_steps(n, args.quick)))
             .collect::<Vec<_>>()
             .join(" "),
+        args.rounds(),
         rt_s,
         out.path().display()
     );
-    let mut progress = Progress::new(cases.len());
-    let mut records = Vec::new();
-    for case in &cases {
-        let label = case.label();
-        progress.start(&label);
+    let rounds = args.rounds();
+    let (lockstep, realtime): (Vec<&Case>, Vec<&Case>) = cases
+        .iter()
+        .partition(|c| matches!(c, Case::Lockstep { .. }));
+    let mut progress = Progress::new(lockstep.len() * rounds as usize + realtime.len());
+    let mut measure = |case: &Case, label: &str| {
+        progress.start(label);
         let t0 = Instant::now();
         let record = run_case(case, args, &scenarios, &case_root, &out);
-        let record = match (record, case) {
-            (Ok(r), _) => r,
-            (
-                Err(e),
-                Case::Lockstep {
-                    t,
-                    n,
-                    steps,
-                    control_steps,
-                },
-            ) => slow_loop(
-                CaseRecord::failed(*t, "lockstep", *n, *steps, &e),
-                *control_steps,
-            ),
-            (
-                Err(e),
-                Case::Realtime {
-                    t,
-                    n,
-                    steps,
-                    rate_hz,
-                },
-            ) => {
-                let mut r = CaseRecord::failed(*t, "realtime", *n, *steps, &e);
-                r.rate_hz = Some(*rate_hz);
-                r
-            }
-        };
+        let record = record.unwrap_or_else(|e| case.failed(&e));
         progress.finish(&record, t0.elapsed().as_secs_f64());
-        records.push(record);
+        record
+    };
+    // Round after round, so that a stretch of heavy load on the machine hits one round of
+    // every case rather than every round of a few.
+    let mut by_case: Vec<Vec<CaseRecord>> = vec![Vec::new(); lockstep.len()];
+    for round in 1..=rounds {
+        for (case, runs) in lockstep.iter().zip(&mut by_case) {
+            let label = if rounds > 1 {
+                format!("{} round {round}/{rounds}", case.label())
+            } else {
+                case.label()
+            };
+            runs.push(measure(case, &label));
+        }
+    }
+    let mut records: Vec<CaseRecord> = by_case.into_iter().filter_map(median_round).collect();
+    for case in realtime {
+        records.push(measure(case, &case.label()));
     }
     progress.end();
     // The 1:1 round trip is the N = 1 lockstep tick.
@@ -643,6 +679,27 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
         }
     );
     Ok(())
+}
+
+/// One record of a lockstep case from its rounds (in run order): the round with the median
+/// rate (the lower middle one of an even count), carrying every round's rate. A failed round
+/// fails the case.
+fn median_round(mut runs: Vec<CaseRecord>) -> Option<CaseRecord> {
+    let total = runs.len();
+    if let Some(i) = runs.iter().position(|r| r.error.is_some()) {
+        let mut r = runs.swap_remove(i);
+        if total > 1 {
+            r.error = r.error.map(|e| format!("round {} of {total}: {e}", i + 1));
+        }
+        return Some(r);
+    }
+    let rates: Vec<f64> = runs.iter().map(|r| r.ticks_per_s).collect();
+    let mut order: Vec<usize> = (0..total).collect();
+    order.sort_by(|&a, &b| rates[a].total_cmp(&rates[b]));
+    let middle = *order.get(total.checked_sub(1)? / 2)?;
+    let mut r = runs.swap_remove(middle);
+    r.round_ticks_per_s = rates;
+    Some(r)
 }
 
 fn run_case(

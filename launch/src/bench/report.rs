@@ -72,13 +72,34 @@ fn rate(r: Option<&CaseRecord>) -> String {
     }
 }
 
+/// `a`'s rate over `b`'s. With rounds (`--rounds`), the median of the ratios within each
+/// round, with their range: cases of one round ran seconds apart, so a slow stretch of the
+/// machine weighs on both sides of a ratio.
 fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
-    match (ok(a), ok(b)) {
-        (Some(a), Some(b)) if b.ticks_per_s > 0.0 => {
-            format!("{:.2}", a.ticks_per_s / b.ticks_per_s)
+    let (Some(a), Some(b)) = (ok(a), ok(b)) else {
+        return "-".into();
+    };
+    let per_round: Vec<f64> = a
+        .round_ticks_per_s
+        .iter()
+        .zip(&b.round_ticks_per_s)
+        .filter(|(_, &y)| y > 0.0)
+        .map(|(x, y)| x / y)
+        .collect();
+    match spread(&per_round) {
+        Some((lo, median, hi)) if per_round.len() > 1 => {
+            format!("{median:.2} ({lo:.2}-{hi:.2})")
         }
+        _ if b.ticks_per_s > 0.0 => format!("{:.2}", a.ticks_per_s / b.ticks_per_s),
         _ => "-".into(),
     }
+}
+
+/// (smallest, median, largest) of `xs` (the lower middle for an even count); None if empty.
+fn spread(xs: &[f64]) -> Option<(f64, f64, f64)> {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    Some((*v.first()?, v[(v.len() - 1) / 2], *v.last()?))
 }
 
 /// Physics steps per wall second of a lockstep record (a tick covers `control_steps` steps).
@@ -171,6 +192,13 @@ fn markdown(
         machine.loadavg_end,
     );
     let _ = writeln!(s, "## Lockstep ticks per second\n");
+    let rounds = args.rounds();
+    if rounds > 1 {
+        let _ = writeln!(
+            s,
+            "Each lockstep case ran {rounds} times, round after round; a rate (and every other lockstep figure below) is the case's median round, a ratio the median of the ratios within a round, with their range in brackets.\n"
+        );
+    }
     let _ = writeln!(
         s,
         "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/in-process |"
