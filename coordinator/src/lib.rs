@@ -127,7 +127,9 @@ impl Membership {
     }
 
     /// Takes in one message; true if it is fresh (newer than what we had from that vehicle).
-    fn observe(&mut self, m: &VehicleStateMsg) -> bool {
+    /// `now`: the instant of the drain that found it (one clock read per drain, not per
+    /// message).
+    fn observe(&mut self, m: &VehicleStateMsg, now: &mut child::LazyInstant) -> bool {
         let member = &mut self.members[m.vehicle_id as usize - 1];
         let new_incarnation = member.incarnation != Some(m.incarnation);
         let fresh = new_incarnation || member.last_seq.is_none_or(|s| m.seq > s);
@@ -137,7 +139,7 @@ impl Membership {
         if fresh {
             member.incarnation = Some(m.incarnation);
             member.last_seq = Some(m.seq);
-            member.last_heard = Instant::now();
+            member.last_heard = now.get();
             member.latest = Some(*m);
         }
         fresh
@@ -406,21 +408,26 @@ impl Coordinator<'_> {
             // timeout's worth of time passed since the last check, not on every wake-up.
             held.clear();
             held.resize(n, false);
-            let collect_started = Instant::now();
-            let mut last_sync = collect_started;
-            let mut last_check = collect_started;
+            // Clocks read only off the every-tick path (see `child::LazyInstant`): the wait's
+            // start as of its first liveness check (at most one idle timeout late), the
+            // last liveness check and the last SYNC, each from its first use in this tick.
+            let mut collect_started = child::LazyInstant::default();
+            let mut last_sync = child::LazyInstant::default();
+            let mut last_check = child::LazyInstant::default();
             let mut check_liveness = false;
+            let mut woken = false;
             let mut jump_to = None;
             let mut changed = false;
             loop {
                 let fleet = &mut self.fleet;
                 let mut discarded = 0;
+                let mut now = child::LazyInstant::default();
                 self.ports.drain_states(|m| {
                     let i = m.vehicle_id as usize - 1;
                     if m.flags & STATE_FLAG_DONE != 0 {
                         return;
                     }
-                    fleet.observe(m);
+                    fleet.observe(m, &mut now);
                     if m.seq == k {
                         held[i] = true;
                     } else if m.seq > k && fleet.members[i].active {
@@ -434,15 +441,15 @@ impl Coordinator<'_> {
                 if jump_to.is_some() {
                     break;
                 }
-                if check_liveness {
-                    let lost = self
-                        .fleet
-                        .find_lost(self.sc, &|i| held[i], Some(collect_started));
+                if check_liveness || (woken && last_check.elapsed() >= idle) {
+                    let lost =
+                        self.fleet
+                            .find_lost(self.sc, &|i| held[i], Some(collect_started.get()));
                     for (i, why) in lost {
                         self.fleet.lose(i, why, t_s, stats);
                         changed = true;
                     }
-                    last_check = Instant::now();
+                    last_check.mark_now();
                 }
                 let mut any_active = false;
                 let mut all_held = true;
@@ -465,10 +472,11 @@ impl Coordinator<'_> {
                 if !any_active && last_sync.elapsed() > Duration::from_millis(100) {
                     // Nobody left: invite whoever comes back to this tick.
                     self.sync(k)?;
-                    last_sync = Instant::now();
+                    last_sync.mark_now();
                 }
                 let woke = self.ports.wait_state(idle)?;
-                check_liveness = !woke || last_check.elapsed() >= idle;
+                check_liveness = !woke;
+                woken |= woke;
             }
             if let Some(j) = jump_to {
                 k = self.sc.next_control_step(j);
@@ -522,8 +530,9 @@ impl Coordinator<'_> {
         let mut max_seq = 0;
         while Instant::now() < until && !self.control.stop_requested() {
             let fleet = &mut self.fleet;
+            let mut now = child::LazyInstant::default();
             self.ports.drain_states(|m| {
-                if m.flags & STATE_FLAG_DONE == 0 && fleet.observe(m) {
+                if m.flags & STATE_FLAG_DONE == 0 && fleet.observe(m, &mut now) {
                     max_seq = max_seq.max(m.seq);
                 }
             })?;
@@ -589,11 +598,12 @@ impl Coordinator<'_> {
             let fleet = &mut self.fleet;
             let mut discarded = 0;
             let mut fresh_from = vec![false; self.sc.n()];
+            let mut now = child::LazyInstant::default();
             self.ports.drain_states(|m| {
                 if m.flags & STATE_FLAG_DONE != 0 {
                     return;
                 }
-                if fleet.observe(m) {
+                if fleet.observe(m, &mut now) {
                     fresh_from[m.vehicle_id as usize - 1] = true;
                 } else {
                     discarded += 1;

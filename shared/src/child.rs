@@ -10,7 +10,7 @@
 use std::io::{BufRead, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -322,6 +322,42 @@ pub fn idle_timeout(n_vehicles: usize) -> Duration {
 pub const IDLE_TIMEOUT_MIN: Duration = Duration::from_millis(20);
 /// [`idle_timeout`] per vehicle of large fleets.
 pub const IDLE_TIMEOUT_PER_VEHICLE: Duration = Duration::from_micros(60);
+
+/// A wall-clock mark that reads the clock only when first asked for. The lockstep wait loops
+/// time their liveness checks with these: a tick whose message arrives on the first wake-up
+/// reads no clock at all (after a context switch a clock read costs a cache and TLB miss on
+/// the vDSO data page; 7 processes read ~3 clocks each per tick at N = 6), only waits without
+/// news do.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LazyInstant(Option<Instant>);
+
+impl LazyInstant {
+    /// Unset: the next [`LazyInstant::elapsed`] starts the mark.
+    pub fn reset(&mut self) {
+        self.0 = None;
+    }
+
+    /// Sets the mark to now.
+    pub fn mark_now(&mut self) {
+        self.0 = Some(Instant::now());
+    }
+
+    /// Time since the mark; an unset mark is set to now (and zero returned).
+    pub fn elapsed(&mut self) -> Duration {
+        match self.0 {
+            Some(t) => t.elapsed(),
+            None => {
+                self.0 = Some(Instant::now());
+                Duration::ZERO
+            }
+        }
+    }
+
+    /// The mark, setting an unset one to now.
+    pub fn get(&mut self) -> Instant {
+        *self.0.get_or_insert_with(Instant::now)
+    }
+}
 
 /// Appends rows to a file through a shared memory mapping of it, so every row a process has
 /// produced is in the file (the kernel's page cache) even if the process is killed the next
@@ -872,5 +908,21 @@ mod tests {
         );
         assert_eq!(idle_timeout(1000), IDLE_TIMEOUT_PER_VEHICLE * 1000);
         assert!(idle_timeout(256) <= Duration::from_millis(20));
+    }
+
+    #[test]
+    fn a_lazy_instant_starts_at_its_first_use_and_again_after_a_reset() {
+        let mut mark = LazyInstant::default();
+        assert_eq!(mark.elapsed(), Duration::ZERO, "an unset mark starts now");
+        let first = mark.get();
+        let spin = Instant::now();
+        while spin.elapsed() < Duration::from_millis(2) {}
+        assert_eq!(mark.get(), first, "a set mark stays");
+        assert!(mark.elapsed() >= Duration::from_millis(2));
+        mark.reset();
+        assert_eq!(mark.elapsed(), Duration::ZERO, "a reset mark starts again");
+        assert!(mark.get() > first);
+        mark.mark_now();
+        assert!(mark.elapsed() < Duration::from_secs(1));
     }
 }

@@ -32,8 +32,9 @@ pub struct Args {
     /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
     /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
     /// Default: realtime 3 control periods at the time scale (at least 50 ms); lockstep 750
-    /// (longer than the coordinator's 250 ms wait for a hung vehicle). A coordinator whose process
-    /// exits is noticed at once through a pidfd.
+    /// (longer than the coordinator's 250 ms wait for a hung vehicle), counted from the first
+    /// wait without news (at most one idle timeout, 20 ms, after the last command). A
+    /// coordinator whose process exits is noticed at once through a pidfd.
     #[arg(long)]
     pub coordinator_deadline_ms: Option<f64>,
 }
@@ -271,7 +272,9 @@ impl Loop<'_> {
             // Rejoin at the fleet's current tick: the next command tells us which (or SYNC).
             k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
         }
-        let mut last_command_at = Instant::now();
+        // The coordinator deadline's clock: from the first liveness check after the last new
+        // command (reset by each command, so the every-tick path reads no clock).
+        let mut since_command = child::LazyInstant::default();
         let idle = child::idle_timeout(self.sc.n());
         // The order of the last exchange, held until the next control step.
         let mut held = Order::Hold;
@@ -286,9 +289,17 @@ impl Loop<'_> {
             if rendezvous.is_none_or(|r| k >= r) {
                 self.ports.send_state(&self.state_msg(core, k), true)?;
             }
-            let step_started = Instant::now();
-            let mut last_check = step_started;
+            // Pacing (safe mode, rendezvous) from the step's start, or from the moment the
+            // vehicle began pacing within it.
+            let mut step_clock = child::LazyInstant::default();
+            if self.safe || rendezvous.is_some() {
+                step_clock.mark_now();
+            }
+            // Liveness is checked after a wait without news, and at least every `idle`
+            // through wake-ups that bring none of ours (timed from the first of them).
+            let mut last_check = child::LazyInstant::default();
             let mut check_liveness = false;
+            let mut woken = false;
             let order = loop {
                 let mut got: Option<(u64, u32, Order, bool, u32, u32)> = None;
                 self.ports.drain_commands(|m| {
@@ -308,7 +319,7 @@ impl Loop<'_> {
                     last_cmd_seen = Some((inc, seq));
                     if new {
                         self.watch_coordinator(pid);
-                        last_command_at = Instant::now();
+                        since_command.reset();
                         self.set_safe(false, self.sc.time_s(k), "coordinator present");
                     }
                     if sync {
@@ -333,22 +344,22 @@ impl Loop<'_> {
                 }
                 if rendezvous.is_some_and(|r| k < r) {
                     // Step on to the rendezvous at wall-clock pace, holding.
-                    if step_started.elapsed() >= self.period {
+                    if step_clock.elapsed() >= self.period {
                         break Order::Hold;
                     }
                 } else if self.safe {
-                    if step_started.elapsed() >= self.period {
+                    if step_clock.elapsed() >= self.period {
                         break Order::Hold;
                     }
-                } else if check_liveness {
+                } else if check_liveness || (woken && last_check.elapsed() >= idle) {
                     // Only after a wait without news (or a timeout's worth of them): not a
                     // ppoll on every wake-up.
                     if self.coordinator_exited() {
                         self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
-                    } else if last_command_at.elapsed() > self.deadline {
+                    } else if since_command.elapsed() > self.deadline {
                         self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
                     }
-                    last_check = Instant::now();
+                    last_check.mark_now();
                 }
                 if self.control.stop_requested() {
                     stats.stopped_early = true;
@@ -357,12 +368,13 @@ impl Loop<'_> {
                 // Holding at wall-clock pace: wake up in time for the next step.
                 let pacing = self.safe || rendezvous.is_some_and(|r| k < r);
                 let timeout = if pacing {
-                    idle.min(self.period.saturating_sub(step_started.elapsed()))
+                    idle.min(self.period.saturating_sub(step_clock.elapsed()))
                 } else {
                     idle
                 };
                 let woke = self.ports.wait_command(timeout)?;
-                check_liveness = !woke || last_check.elapsed() >= idle;
+                check_liveness = !woke;
+                woken |= woke;
             };
             held = order;
             self.control_log_advance(core, k, order, stats)?;
