@@ -111,6 +111,7 @@ fn quick_bench_writes_every_case() {
         "iceoryx2/uds",
         "iceoryx2/floor (pinned)",
         "iceoryx2/in-process",
+        "iceoryx2/(floor+work)",
         "floor (unpinned)",
     ] {
         assert!(md.contains(column), "bench.md lacks the column {column}");
@@ -184,6 +185,6 @@ fn with_rounds_each_lockstep_case_reports_its_median_round() {
         .lines()
         .find(|l| l.starts_with("| 3 |"))
         .expect("the N = 3 row of the lockstep table");
-    // The three ratio columns carry the range of the per-round ratios.
-    assert_eq!(row.matches(" (").count(), 3, "{row}");
+    // The four ratio columns carry the range of the per-round ratios.
+    assert_eq!(row.matches(" (").count(), 4, "{row}");
 }

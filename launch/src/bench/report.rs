@@ -95,6 +95,29 @@ fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
     }
 }
 
+/// The lockstep rate bound of a multi-process run of the work: the floor's wake-up chain,
+/// then the work itself (in-process), one after the other: 1 / (1/floor + 1/in-process), for
+/// the medians and for each round.
+fn floor_plus_work(floor: Option<&CaseRecord>, work: Option<&CaseRecord>) -> Option<CaseRecord> {
+    let (f, w) = (ok(floor)?, ok(work)?);
+    let both = |a: f64, b: f64| {
+        if a > 0.0 && b > 0.0 {
+            1.0 / (1.0 / a + 1.0 / b)
+        } else {
+            0.0
+        }
+    };
+    let mut r = f.clone();
+    r.ticks_per_s = both(f.ticks_per_s, w.ticks_per_s);
+    r.round_ticks_per_s = f
+        .round_ticks_per_s
+        .iter()
+        .zip(&w.round_ticks_per_s)
+        .map(|(&a, &b)| both(a, b))
+        .collect();
+    Some(r)
+}
+
 /// (smallest, median, largest) of `xs` (the lower middle for an even count); None if empty.
 fn spread(xs: &[f64]) -> Option<(f64, f64, f64)> {
     let mut v = xs.to_vec();
@@ -201,15 +224,16 @@ fn markdown(
     }
     let _ = writeln!(
         s,
-        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/in-process |"
+        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/in-process | iceoryx2/(floor+work) |"
     );
-    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &ns {
         let get = |t| find(records, "lockstep", t, n);
         let iox = get(Transport::Iceoryx2);
+        let bound = floor_plus_work(get(Transport::FloorPinned), get(Transport::InProcess));
         let _ = writeln!(
             s,
-            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             rate(iox),
             rate(get(Transport::Uds)),
             rate(get(Transport::FloorPinned)),
@@ -218,8 +242,13 @@ fn markdown(
             ratio(iox, get(Transport::Uds)),
             ratio(iox, get(Transport::FloorPinned)),
             ratio(iox, get(Transport::InProcess)),
+            ratio(iox, bound.as_ref()),
         );
     }
+    let _ = writeln!(
+        s,
+        "\n`floor+work`: the pinned floor's wake-up chain and the in-process work done one after the other, 1 / (1/floor + 1/in-process): the rate of an exchange that cost nothing beyond them. The rest of a tick is what running in N + 1 processes costs beyond the floor's (their code and data cold after each switch), and the exchange itself."
+    );
     let _ = writeln!(
         s,
         "\n## Lockstep tick latency and CPU time\n\nTick-to-tick wall time at the coordinator (command k-1 sent to command k sent), us; CPU = user + sys of all the case's processes per tick.\n"
@@ -463,5 +492,48 @@ mod tests {
         let below_20 = s.iter().filter(|&&x| x <= 20.0).count();
         assert!((495..=505).contains(&below_20), "{below_20}");
         assert!(s.iter().all(|&x| (10.0..=100.0).contains(&x)));
+    }
+
+    fn case(rounds: &[f64]) -> CaseRecord {
+        let mut r = CaseRecord::lockstep(
+            Transport::Iceoryx2,
+            6,
+            100,
+            &shoal_shared::child::Percentiles::default(),
+        );
+        r.round_ticks_per_s = rounds.to_vec();
+        let mut sorted = rounds.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        r.ticks_per_s = sorted[(sorted.len() - 1) / 2];
+        r
+    }
+
+    #[test]
+    fn ratios_are_the_median_of_the_per_round_ratios_with_their_range() {
+        // Per round: 0.5, 0.8, 0.6 -> median 0.6; the ratio of the medians would be 0.6 too
+        // here, but a slow round on one side only must not decide it.
+        let a = case(&[50.0, 80.0, 60.0]);
+        let b = case(&[100.0, 100.0, 100.0]);
+        assert_eq!(ratio(Some(&a), Some(&b)), "0.60 (0.50-0.80)");
+        let single = case(&[50.0]);
+        assert_eq!(ratio(Some(&single), Some(&case(&[200.0]))), "0.25");
+        assert_eq!(ratio(Some(&a), None), "-");
+    }
+
+    #[test]
+    fn floor_plus_work_adds_the_two_tick_times() {
+        // Round 1: 1/100 s + 1/300 s per tick = 1/75 s; round 2: 1/200 + 1/200 = 1/100.
+        let floor = case(&[100.0, 200.0]);
+        let work = case(&[300.0, 200.0]);
+        let bound = floor_plus_work(Some(&floor), Some(&work)).expect("both cases ok");
+        assert_eq!(bound.round_ticks_per_s.len(), 2);
+        assert!((bound.round_ticks_per_s[0] - 75.0).abs() < 1e-9);
+        assert!((bound.round_ticks_per_s[1] - 100.0).abs() < 1e-9);
+        // The medians (lower middles: 100 and 200) give 1/(1/100 + 1/200).
+        assert!(
+            (bound.ticks_per_s - 200.0 / 3.0).abs() < 1e-9,
+            "{}",
+            bound.ticks_per_s
+        );
     }
 }
