@@ -429,9 +429,12 @@ fn lockstep_steps(n: usize, quick: bool) -> u64 {
     if quick {
         100
     } else {
-        (60_000 / n.max(1) as u64).clamp(600, 30_000)
+        (LOCKSTEP_STEPS.0 / n.max(1) as u64).clamp(LOCKSTEP_STEPS.1, LOCKSTEP_STEPS.2)
     }
 }
+
+/// Lockstep steps per case: (numerator over N, least, most), see [`lockstep_steps`].
+pub const LOCKSTEP_STEPS: (u64, u64, u64) = (60_000, 600, 30_000);
 
 /// Realtime steps of a case: `cycles` control periods for every process when that fits in
 /// `budget_s` of wall time (1 kHz), otherwise as many as fit (100 Hz: 2000 periods in 20 s),

@@ -247,7 +247,7 @@ fn markdown(
     }
     let _ = writeln!(
         s,
-        "\n`floor+work`: the pinned floor's wake-up chain and the in-process work done one after the other, 1 / (1/floor + 1/in-process): the rate of an exchange that cost nothing beyond them. The rest of a tick is what running in N + 1 processes costs beyond the floor's (their code and data cold after each switch), and the exchange itself."
+        "\n`floor+work`: the pinned floor's wake-up chain and the in-process work done one after the other, 1 / (1/floor + 1/in-process): about the rate of an exchange that cost nothing beyond them (about: in-process formats its rows as text, the processes log binary records that are formatted after the run, see Method). The rest of a tick is what running in N + 1 processes costs beyond the floor's (their code and data cold after each switch), and the exchange itself."
     );
     let _ = writeln!(
         s,
@@ -337,13 +337,17 @@ fn markdown(
     let _ = writeln!(s, "\n## Method\n");
     let _ = writeln!(
         s,
-        "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp(100000/N, 1000, 50000)); figures from its `summary.json` (coordinator `ticks / loop_wall_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
-         - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator writes its formation row and each vehicle its trajectory row per tick, formatted by `shoal_shared::record`, one `write` each. Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
+        "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp({}/N, {}, {})); figures from its `summary.json` (coordinator `ticks / loop_wall_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
+         - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator formats and appends its formation row and each vehicle appends its binary trajectory record per tick, to mapped row files (`shoal_shared::child::RowFile`). Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
          - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler.\n\
          - **timer floor** (realtime): N + 1 threads of one process at the realtime processes' scheduling (1 us timer slack, SCHED_FIFO when permitted), each sleeping to the due instants of one of Shoal's processes (vehicles staggered over the first 40 % of the period, coordinator at 50 %) and doing nothing else.\n\
-         - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread.\n\
+         - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread. It formats every row as text where the processes log binary records formatted after the run, so `floor+work` is an estimate, not a strict bound (small fleets can beat it).\n\
+         - **rounds** (`--rounds`, default 3): every lockstep case once per round, round after round; a case's figures are those of its median round (by ticks/s), `round_ticks_per_s` in bench.json lists every round.\n\
          - Baseline ticks/s = measured ticks / wall time between the first and last command send; CPU per tick = RUSAGE_CHILDREN delta around the case / (steps + 1).\n\
          - Latency plots: `plots/lockstep-n*.png` (transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
+        super::LOCKSTEP_STEPS.0,
+        super::LOCKSTEP_STEPS.1,
+        super::LOCKSTEP_STEPS.2,
         super::procs::cpus() - 1
     );
     let failed: Vec<&CaseRecord> = records
