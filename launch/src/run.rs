@@ -594,18 +594,85 @@ impl Progress {
     }
 }
 
-/// (t, shape_error) of the last complete row of a formation CSV, reading only its tail.
+/// (t, shape_error) of the last complete row of a formation CSV being written, reading only
+/// its tail. The writer grows its file a chunk at a time (`child::RowFile`), so the file ends in
+/// up to a chunk of zeros until the writer finishes: they are skipped, reading back a block at a
+/// time from the end.
 fn last_formation_row(path: &std::path::Path) -> Option<(f64, f64)> {
-    use std::io::{Read, Seek, SeekFrom};
-    let mut f = std::fs::File::open(path).ok()?;
+    use std::os::unix::fs::FileExt;
+    const BLOCK: u64 = 64 * 1024;
+    // Blocks of zeros to skip at most: a row file's growth chunk, and one more.
+    const MAX_BLOCKS: u64 = 32;
+    let f = std::fs::File::open(path).ok()?;
     let len = f.metadata().ok()?.len();
-    f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
-    let mut tail = String::new();
-    f.read_to_string(&mut tail).ok()?;
-    let complete = &tail[..tail.rfind('\n')?];
+    let mut end = len;
+    let mut buf = vec![0u8; BLOCK as usize];
+    for _ in 0..MAX_BLOCKS {
+        let start = end.saturating_sub(BLOCK);
+        let block = &mut buf[..(end - start) as usize];
+        f.read_exact_at(block, start).ok()?;
+        if let Some(last) = block.iter().rposition(|&b| b != 0) {
+            // Rows are short: the last complete one lies within this block and the one before.
+            let from = (start + last as u64 + 1).saturating_sub(BLOCK);
+            let mut tail = vec![0u8; (start + last as u64 + 1 - from) as usize];
+            f.read_exact_at(&mut tail, from).ok()?;
+            return last_row_fields(std::str::from_utf8(&tail).ok()?);
+        }
+        if start == 0 {
+            return None;
+        }
+        end = start;
+    }
+    None
+}
+
+/// (t, shape_error) of the last complete line of `text` (a formation CSV's tail).
+fn last_row_fields(text: &str) -> Option<(f64, f64)> {
+    let complete = &text[..text.rfind('\n')?];
     let line = complete.rsplit('\n').next()?;
     let fields: Vec<&str> = line.split(',').collect();
+    // Columns counted from the end, as the header names them (its last columns do not
+    // depend on N).
+    let header = shoal_shared::record::formation_header(1);
+    let names: Vec<&str> = header.trim_end().split(',').collect();
+    let from_end = names.len() - names.iter().position(|&c| c == "shape_error")?;
     let t = fields.first()?.parse().ok()?;
-    let shape = fields.get(fields.len().checked_sub(2)?)?.parse().ok()?;
+    let shape = fields
+        .get(fields.len().checked_sub(from_end)?)?
+        .parse()
+        .ok()?;
     Some((t, shape))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_progress_follows_the_last_complete_row_of_a_file_still_being_written() {
+        let dir = std::env::temp_dir().join(format!(
+            "shoal-run-test-follow-{}-{:?}",
+            std::process::id(),
+            std::time::SystemTime::now()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("formation-0.csv");
+        let n = 3;
+        let mut rows =
+            shoal_shared::child::RowFile::create(&path, &shoal_shared::record::formation_header(n))
+                .unwrap();
+        assert_eq!(last_formation_row(&path), None, "a header is no row");
+        // t, qc, qcd, 2 rho errors, shape_error, center_error, n_active.
+        rows.append("0,1,2,3,4,5,6,7,8,0.5,0.25,3\n").unwrap();
+        rows.append("0.01,1,2,3,4,5,6,7,8,0.4,0.125,3\n").unwrap();
+        // A row cut mid-write is not read.
+        rows.append("0.02,1,2,3").unwrap();
+        assert!(
+            std::fs::metadata(&path).unwrap().len() > 100_000,
+            "the writer's file is padded to its chunk"
+        );
+        assert_eq!(last_formation_row(&path), Some((0.01, 0.4)));
+        drop(rows);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
