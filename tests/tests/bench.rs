@@ -36,20 +36,25 @@ fn check_sane(case: &serde_json::Value) {
     assert!(number(case, "samples") > 0.0, "{case}");
 }
 
+/// Runs `shoal bench --quick ARGS --out DIR/bench` (it must succeed) and returns that
+/// directory (kept alive by `dir`), bench.json's text and its parsed document.
+fn quick_bench(dir: &TempDir, args: &[&str]) -> (std::path::PathBuf, String, serde_json::Value) {
+    let out = dir.join("bench");
+    let out_s = out.to_str().expect("utf-8 temp path");
+    let mut all = vec!["bench", "--quick"];
+    all.extend_from_slice(args);
+    all.extend(["--out", out_s]);
+    shoal(&all, Duration::from_secs(120)).assert_success();
+    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
+    let doc = serde_json::from_str(&text).expect("bench.json is JSON");
+    (out, text, doc)
+}
+
 #[test]
 fn quick_bench_writes_every_case() {
     let _guard = heavy();
     let dir = TempDir::new("bench");
-    let out = dir.join("bench");
-    let out_s = out.to_str().expect("utf-8 temp path");
-    shoal(
-        &["bench", "--quick", "--out", out_s],
-        Duration::from_secs(120),
-    )
-    .assert_success();
-
-    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
-    let doc: serde_json::Value = serde_json::from_str(&text).expect("bench.json is JSON");
+    let (out, _, doc) = quick_bench(&dir, &[]);
     assert!(
         doc["machine"]["nproc"].as_u64().unwrap_or(0) >= 1,
         "{}",
@@ -140,17 +145,7 @@ fn quick_bench_writes_every_case() {
 fn with_rounds_each_lockstep_case_reports_its_median_round() {
     let _guard = heavy();
     let dir = TempDir::new("bench-rounds");
-    let out = dir.join("bench");
-    let out_s = out.to_str().expect("utf-8 temp path");
-    shoal(
-        &[
-            "bench", "--quick", "--rounds", "3", "--n", "3", "--out", out_s,
-        ],
-        Duration::from_secs(120),
-    )
-    .assert_success();
-    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
-    let doc: serde_json::Value = serde_json::from_str(&text).expect("bench.json is JSON");
+    let (out, text, doc) = quick_bench(&dir, &["--rounds", "3", "--n", "3"]);
     let cases = doc["cases"].as_array().expect("cases array");
     let mut lockstep = 0;
     for case in cases {

@@ -697,12 +697,16 @@ fn median_round(mut runs: Vec<CaseRecord>) -> Option<CaseRecord> {
         return Some(r);
     }
     let rates: Vec<f64> = runs.iter().map(|r| r.ticks_per_s).collect();
-    let mut order: Vec<usize> = (0..total).collect();
-    order.sort_by(|&a, &b| rates[a].total_cmp(&rates[b]));
-    let middle = *order.get(total.checked_sub(1)? / 2)?;
-    let mut r = runs.swap_remove(middle);
+    let mut r = runs.swap_remove(median_index(&rates)?);
     r.round_ticks_per_s = rates;
     Some(r)
+}
+
+/// Index of the median of `xs` (the lower middle one of an even count); None if empty.
+fn median_index(xs: &[f64]) -> Option<usize> {
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    order.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
+    order.get(xs.len().checked_sub(1)? / 2).copied()
 }
 
 fn run_case(

@@ -120,9 +120,10 @@ fn floor_plus_work(floor: Option<&CaseRecord>, work: Option<&CaseRecord>) -> Opt
 
 /// (smallest, median, largest) of `xs` (the lower middle for an even count); None if empty.
 fn spread(xs: &[f64]) -> Option<(f64, f64, f64)> {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    Some((*v.first()?, v[(v.len() - 1) / 2], *v.last()?))
+    let median = xs[super::median_index(xs)?];
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Some((lo, median, hi))
 }
 
 /// Physics steps per wall second of a lockstep record (a tick covers `control_steps` steps).
