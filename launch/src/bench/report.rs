@@ -72,17 +72,33 @@ fn rate(r: Option<&CaseRecord>) -> String {
     }
 }
 
+/// A case's lockstep rate: its median round's ticks/s and every round's (empty without
+/// rounds), or a rate derived from cases (see [`floor_plus_work`]).
+#[derive(Debug, Clone, PartialEq)]
+struct Rates {
+    median: f64,
+    rounds: Vec<f64>,
+}
+
+/// The rates of a case that did not fail.
+fn rates(r: Option<&CaseRecord>) -> Option<Rates> {
+    ok(r).map(|r| Rates {
+        median: r.ticks_per_s,
+        rounds: r.round_ticks_per_s.clone(),
+    })
+}
+
 /// `a`'s rate over `b`'s. With rounds (`--rounds`), the median of the ratios within each
 /// round, with their range: cases of one round ran seconds apart, so a slow stretch of the
 /// machine weighs on both sides of a ratio.
-fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
-    let (Some(a), Some(b)) = (ok(a), ok(b)) else {
+fn ratio(a: Option<Rates>, b: Option<Rates>) -> String {
+    let (Some(a), Some(b)) = (a, b) else {
         return "-".into();
     };
     let per_round: Vec<f64> = a
-        .round_ticks_per_s
+        .rounds
         .iter()
-        .zip(&b.round_ticks_per_s)
+        .zip(&b.rounds)
         .filter(|(_, &y)| y > 0.0)
         .map(|(x, y)| x / y)
         .collect();
@@ -90,7 +106,7 @@ fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
         Some((lo, median, hi)) if per_round.len() > 1 => {
             format!("{median:.2} ({lo:.2}-{hi:.2})")
         }
-        _ if b.ticks_per_s > 0.0 => format!("{:.2}", a.ticks_per_s / b.ticks_per_s),
+        _ if b.median > 0.0 => format!("{:.2}", a.median / b.median),
         _ => "-".into(),
     }
 }
@@ -98,8 +114,8 @@ fn ratio(a: Option<&CaseRecord>, b: Option<&CaseRecord>) -> String {
 /// The lockstep rate bound of a multi-process run of the work: the floor's wake-up chain,
 /// then the work itself (in-process), one after the other: 1 / (1/floor + 1/in-process), for
 /// the medians and for each round.
-fn floor_plus_work(floor: Option<&CaseRecord>, work: Option<&CaseRecord>) -> Option<CaseRecord> {
-    let (f, w) = (ok(floor)?, ok(work)?);
+fn floor_plus_work(floor: Option<Rates>, work: Option<Rates>) -> Option<Rates> {
+    let (f, w) = (floor?, work?);
     let both = |a: f64, b: f64| {
         if a > 0.0 && b > 0.0 {
             1.0 / (1.0 / a + 1.0 / b)
@@ -107,15 +123,15 @@ fn floor_plus_work(floor: Option<&CaseRecord>, work: Option<&CaseRecord>) -> Opt
             0.0
         }
     };
-    let mut r = f.clone();
-    r.ticks_per_s = both(f.ticks_per_s, w.ticks_per_s);
-    r.round_ticks_per_s = f
-        .round_ticks_per_s
-        .iter()
-        .zip(&w.round_ticks_per_s)
-        .map(|(&a, &b)| both(a, b))
-        .collect();
-    Some(r)
+    Some(Rates {
+        median: both(f.median, w.median),
+        rounds: f
+            .rounds
+            .iter()
+            .zip(&w.rounds)
+            .map(|(&a, &b)| both(a, b))
+            .collect(),
+    })
 }
 
 /// (smallest, median, largest) of `xs` (the lower middle for an even count); None if empty.
@@ -231,7 +247,10 @@ fn markdown(
     for &n in &ns {
         let get = |t| find(records, "lockstep", t, n);
         let iox = get(Transport::Iceoryx2);
-        let bound = floor_plus_work(get(Transport::FloorPinned), get(Transport::InProcess));
+        let bound = floor_plus_work(
+            rates(get(Transport::FloorPinned)),
+            rates(get(Transport::InProcess)),
+        );
         let _ = writeln!(
             s,
             "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -240,10 +259,10 @@ fn markdown(
             rate(get(Transport::FloorPinned)),
             rate(get(Transport::FloorUnpinned)),
             rate(get(Transport::InProcess)),
-            ratio(iox, get(Transport::Uds)),
-            ratio(iox, get(Transport::FloorPinned)),
-            ratio(iox, get(Transport::InProcess)),
-            ratio(iox, bound.as_ref()),
+            ratio(rates(iox), rates(get(Transport::Uds))),
+            ratio(rates(iox), rates(get(Transport::FloorPinned))),
+            ratio(rates(iox), rates(get(Transport::InProcess))),
+            ratio(rates(iox), bound),
         );
     }
     let _ = writeln!(
@@ -499,7 +518,7 @@ mod tests {
         assert!(s.iter().all(|&x| (10.0..=100.0).contains(&x)));
     }
 
-    fn case(rounds: &[f64]) -> CaseRecord {
+    fn case(rounds: &[f64]) -> Option<Rates> {
         let mut r = CaseRecord::lockstep(
             Transport::Iceoryx2,
             6,
@@ -510,7 +529,7 @@ mod tests {
         let mut sorted = rounds.to_vec();
         sorted.sort_by(f64::total_cmp);
         r.ticks_per_s = sorted[(sorted.len() - 1) / 2];
-        r
+        rates(Some(&r))
     }
 
     #[test]
@@ -519,10 +538,9 @@ mod tests {
         // here, but a slow round on one side only must not decide it.
         let a = case(&[50.0, 80.0, 60.0]);
         let b = case(&[100.0, 100.0, 100.0]);
-        assert_eq!(ratio(Some(&a), Some(&b)), "0.60 (0.50-0.80)");
-        let single = case(&[50.0]);
-        assert_eq!(ratio(Some(&single), Some(&case(&[200.0]))), "0.25");
-        assert_eq!(ratio(Some(&a), None), "-");
+        assert_eq!(ratio(a.clone(), b), "0.60 (0.50-0.80)");
+        assert_eq!(ratio(case(&[50.0]), case(&[200.0])), "0.25");
+        assert_eq!(ratio(a, None), "-");
     }
 
     #[test]
@@ -530,15 +548,15 @@ mod tests {
         // Round 1: 1/100 s + 1/300 s per tick = 1/75 s; round 2: 1/200 + 1/200 = 1/100.
         let floor = case(&[100.0, 200.0]);
         let work = case(&[300.0, 200.0]);
-        let bound = floor_plus_work(Some(&floor), Some(&work)).expect("both cases ok");
-        assert_eq!(bound.round_ticks_per_s.len(), 2);
-        assert!((bound.round_ticks_per_s[0] - 75.0).abs() < 1e-9);
-        assert!((bound.round_ticks_per_s[1] - 100.0).abs() < 1e-9);
+        let bound = floor_plus_work(floor, work).expect("both cases ok");
+        assert_eq!(bound.rounds.len(), 2);
+        assert!((bound.rounds[0] - 75.0).abs() < 1e-9);
+        assert!((bound.rounds[1] - 100.0).abs() < 1e-9);
         // The medians (lower middles: 100 and 200) give 1/(1/100 + 1/200).
         assert!(
-            (bound.ticks_per_s - 200.0 / 3.0).abs() < 1e-9,
+            (bound.median - 200.0 / 3.0).abs() < 1e-9,
             "{}",
-            bound.ticks_per_s
+            bound.median
         );
     }
 }
