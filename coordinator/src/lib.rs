@@ -64,10 +64,18 @@ pub struct Stats {
     pub vehicles_rejoined: u64,
     /// True if the run was stopped before its end.
     pub stopped_early: bool,
-    /// Wall time from the first to the last tick, s.
+    /// Wall time of the whole control loop, s: lockstep, from before the first tick's wait
+    /// for states to after the last tick's commands (with the vehicles' exits, which run on
+    /// the coordinator's CPU time slice when they share a CPU); realtime, from the loop's start
+    /// to its end.
     pub loop_wall_s: f64,
-    /// Lockstep: wall time per tick (command k-1 sent to command k sent); realtime: lateness
-    /// of each tick's wake-up after its due time. Microseconds.
+    /// Lockstep: wall time from the first tick's commands to the last tick's, each read when
+    /// the commands were written, before the wake-up (`ticks - 1` whole ticks: the rate the
+    /// benchmark reports, comparable with its baselines'), s; 0 in realtime.
+    pub tick_span_s: f64,
+    /// Lockstep: wall time per tick (command k-1 written to command k written, each read
+    /// before the wake-up); realtime: lateness of each tick's wake-up after its due time.
+    /// Microseconds.
     pub tick_us: Percentiles,
 }
 
@@ -325,8 +333,11 @@ struct Coordinator<'a> {
 
 impl Coordinator<'_> {
     /// The coordinator step at tick k from the active vehicles' states; logs the row and sends
-    /// the commands.
-    fn step(&mut self, k: u64, wake: bool) -> Result<()> {
+    /// the commands. With `wake` (lockstep) it wakes the vehicles and returns the instant the
+    /// commands were written, read just before the wake-up: a lockstep tick ends there (on one
+    /// CPU the woken vehicles run inside the wake-up call, and after the last tick that is
+    /// their exit, not a tick).
+    fn step(&mut self, k: u64, wake: bool) -> Result<Option<Instant>> {
         let t_s = self.sc.time_s(k);
         let active = self.fleet.active_ids();
         let mut commands: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
@@ -349,8 +360,13 @@ impl Coordinator<'_> {
             }
         }
         self.ports
-            .send_commands(k, t_s, self.args.run.incarnation, &commands, 0, wake)?;
-        Ok(())
+            .write_commands(k, t_s, self.args.run.incarnation, &commands, 0, wake)?;
+        if !wake {
+            return Ok(None);
+        }
+        let written = Instant::now();
+        self.ports.publish_commands();
+        Ok(Some(written))
     }
 
     /// Prints `at T` for every report point reached by tick k; in lockstep waits for `go`.
@@ -389,7 +405,9 @@ impl Coordinator<'_> {
         self.ports.connect()?;
         tracing::debug!("connected to the vehicles' ports");
         let started = Instant::now();
-        let mut last_send = started;
+        // The command of the first tick written (see `step`), and of the last so far.
+        let mut first_written: Option<Instant> = None;
+        let mut last_written = started;
         let mut k: u64 = 0;
         if self.args.run.incarnation > 0 {
             k = self.rendezvous(stats)?;
@@ -493,16 +511,18 @@ impl Coordinator<'_> {
             if changed {
                 self.fleet.reconfigure(self.sc, t_s)?;
             }
-            self.step(k, true)?;
+            let written = self.step(k, true)?.unwrap_or_else(Instant::now);
             stats.ticks += 1;
-            let now = Instant::now();
-            if stats.ticks > 1 {
-                let _ = hist.record((now - last_send).as_nanos().max(1) as u64);
+            if first_written.is_some() {
+                let _ = hist.record((written - last_written).as_nanos().max(1) as u64);
+            } else {
+                first_written = Some(written);
             }
-            last_send = now;
+            last_written = written;
             k += self.sc.control_steps;
         }
         stats.loop_wall_s = started.elapsed().as_secs_f64();
+        stats.tick_span_s = first_written.map_or(0.0, |f| (last_written - f).as_secs_f64());
         stats.tick_us = Percentiles::from_ns(&hist);
         // Stay until every active vehicle has taken its last command (a vanished publisher
         // could take an unread sample with it).

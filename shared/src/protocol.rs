@@ -937,9 +937,8 @@ impl CoordinatorPorts {
         ))
     }
 
-    /// Writes every vehicle's command for tick `seq`; with `wake`, notifies the vehicles.
-    /// `commands[i]` is vehicle i + 1's command, `None` if it is excluded from the formation.
-    /// `flags` are `COMMAND_FLAG_*` bits.
+    /// Writes every vehicle's command for tick `seq`; with `wake`, notifies the vehicles
+    /// ([`Self::write_commands`] then [`Self::publish_commands`]).
     pub fn send_commands(
         &self,
         seq: u64,
@@ -949,7 +948,27 @@ impl CoordinatorPorts {
         flags: u32,
         wake: bool,
     ) -> Result<(), ProtocolError> {
+        self.write_commands(seq, t_s, incarnation, commands, flags, wake)?;
         if wake {
+            self.publish_commands();
+        }
+        Ok(())
+    }
+
+    /// Writes every vehicle's command for tick `seq` without waking anyone; with `arm`, first
+    /// arms the gate for the states these commands ask for (a lockstep tick: follow with
+    /// [`Self::publish_commands`]). `commands[i]` is vehicle i + 1's command, `None` if it is
+    /// excluded from the formation. `flags` are `COMMAND_FLAG_*` bits.
+    pub fn write_commands(
+        &self,
+        seq: u64,
+        t_s: f64,
+        incarnation: u32,
+        commands: &[Option<nalgebra::Vector2<f64>>],
+        flags: u32,
+        arm: bool,
+    ) -> Result<(), ProtocolError> {
+        if arm {
             self.gate
                 .arm(commands.iter().filter(|c| c.is_some()).count() as u32);
         }
@@ -968,10 +987,14 @@ impl CoordinatorPorts {
                 u2_mps2,
             });
         }
-        if wake {
-            self.gate.command_published();
-        }
         Ok(())
+    }
+
+    /// Wakes every vehicle waiting for the commands written by [`Self::write_commands`]. On one
+    /// CPU the woken vehicles run before this returns (wake-up preemption): their whole next
+    /// step is inside the call.
+    pub fn publish_commands(&self) {
+        self.gate.command_published();
     }
 }
 

@@ -63,6 +63,19 @@ fn lockstep_matches_in_process(name: &str) {
         s["processes"].as_array().unwrap().len(),
         s["n_vehicles"].as_u64().unwrap() as usize + 1
     );
+    // The tick span (what the benchmark's rate counts) is the whole loop less its ends: the
+    // wait for the first states and the vehicles' exit after the last command.
+    let stats = &s["processes"][0]["stats"];
+    assert_eq!(s["processes"][0]["process"], "coordinator");
+    let (span_s, loop_s) = (
+        stats["tick_span_s"].as_f64().unwrap(),
+        stats["loop_wall_s"].as_f64().unwrap(),
+    );
+    assert!(span_s > 0.0 && span_s < loop_s, "{stats}");
+    assert_eq!(
+        stats["ticks"].as_u64(),
+        Some(s["steps"].as_u64().unwrap() + 1)
+    );
     let pid = launcher_pid(&ls);
     assert!(
         ipc_leftovers_of(pid).is_empty(),

@@ -112,9 +112,12 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
         if !wait_at_least(arrived, target, timeout) {
             bail!("tick {k}: the vehicles did not all arrive within {timeout:?}");
         }
+        // A tick ends when it is released, read before the wake-up: on one CPU the woken
+        // vehicles run inside the wake-up call (after the last tick, their exit), as in
+        // Shoal's coordinator.
+        let now = Instant::now();
         tick.store(k32, Ordering::Release);
         futex_wake(tick, i32::MAX);
-        let now = Instant::now();
         match first {
             None => first = Some(now),
             Some(_) => {

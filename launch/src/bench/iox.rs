@@ -89,6 +89,7 @@ struct ProcessEntry {
 struct ProcessStats {
     ticks: u64,
     loop_wall_s: f64,
+    tick_span_s: f64,
     tick_us: Option<Percentiles>,
     lateness_us: Option<Percentiles>,
     missed_deadlines: u64,
@@ -160,12 +161,13 @@ pub fn lockstep(spec: &RunSpec, n: usize, steps: u64) -> Result<CaseRecord> {
         .tick_us
         .as_ref()
         .context("summary.json: no coordinator tick_us")?;
-    if c.ticks == 0 || c.loop_wall_s <= 0.0 {
-        bail!("the coordinator reports no ticks");
+    if c.ticks < 2 || c.tick_span_s <= 0.0 {
+        bail!("the coordinator reports no whole ticks");
     }
     let mut r = CaseRecord::lockstep(Transport::Iceoryx2, n, steps, tick);
     r.ticks = c.ticks;
-    r.ticks_per_s = c.ticks as f64 / c.loop_wall_s;
+    // Whole ticks between the first tick's commands and the last's, as the baselines count.
+    r.ticks_per_s = (c.ticks - 1) as f64 / c.tick_span_s;
     r.cpu_us_per_tick = summary.children_cpu_s * 1e6 / c.ticks as f64;
     r.pin = spec.pin.name().to_owned();
     Ok(r)

@@ -127,13 +127,16 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
         line.clear();
         record::push_formation_row(&mut line, t_s, &step, n);
         rows.append(&line).context("writing formation rows")?;
+        // A tick ends when its commands go out, read before the sends (which wake the
+        // vehicles: on one CPU they run inside them; after the last tick, their exit), as in
+        // Shoal's coordinator.
+        let now = Instant::now();
         for (u, to) in step.commands_mps2.iter().zip(&vehicles) {
             let mut cmd = [0u8; 16];
             cmd[..8].copy_from_slice(&u.x.to_le_bytes());
             cmd[8..].copy_from_slice(&u.y.to_le_bytes());
             sock.send_to_addr(&cmd, to).context("sending a command")?;
         }
-        let now = Instant::now();
         match first {
             None => {
                 first = Some(now);
