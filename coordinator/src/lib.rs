@@ -278,6 +278,10 @@ pub fn run(args: &Args) -> Result<Stats> {
         .context("opening the coordinator's iceoryx2 ports")?;
     let mut rows = RowFile::append_to(&args.run.rows, &record::formation_header(sc.n()))
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
+    // Room for the whole run now, not in a tick (see `RowFile::reserve`).
+    let ticks = sc.steps / sc.control_steps + 1;
+    rows.reserve(record::formation_bytes_estimate(ticks, sc.n()))
+        .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,

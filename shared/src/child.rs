@@ -372,13 +372,23 @@ impl LazyInstant {
 /// ([`RowFile::append_record`]): there a record counts once its commit word, written last, is.
 pub struct RowFile {
     file: std::fs::File,
-    /// The file's reserved chunks, mapped (None before the first row and after `finish`).
+    /// The file's reserved chunks, mapped (None after `finish`).
     map: Option<SharedMap>,
     len: usize,
 }
 
-/// Growth step of a [`RowFile`]: about 8,000 trajectory rows.
+/// Growth step of a [`RowFile`]: about 9,000 trajectory rows.
 const ROW_CHUNK_BYTES: usize = 1 << 20;
+
+/// How far a [`RowFile`] faults its pages in ahead of its rows when it grows, bytes (~37,000
+/// trajectory rows).
+const ROW_POPULATE_AHEAD_BYTES: usize = 4 << 20;
+
+const PAGE_BYTES: usize = 4096;
+
+/// Most a [`RowFile::reserve`] reserves ahead, bytes (a long run grows past it a chunk at a
+/// time rather than taking its whole disk space at the start).
+pub const ROW_RESERVE_MAX_BYTES: usize = 256 << 20;
 
 impl RowFile {
     /// Creates (truncates) `path` and writes `header`.
@@ -411,7 +421,7 @@ impl RowFile {
             .create(true)
             .truncate(true)
             .open(path)?;
-        Ok(Self::over(file, 0))
+        Self::over(file, 0)
     }
 
     /// Opens a record file for appending (a restarted process continues its own file): a
@@ -435,7 +445,20 @@ impl RowFile {
             .open(path)?;
         let keep = keep(&std::fs::read(path)?);
         file.set_len(keep as u64)?;
-        Ok(Self::over(file, keep))
+        Self::over(file, keep)
+    }
+
+    /// Reserves room for `bytes` more now (at most [`ROW_RESERVE_MAX_BYTES`] ahead; beyond,
+    /// the file grows a chunk at a time): a process that knows how much it will write reserves
+    /// it before its run, so no row in the run pays for growing the file (an allocation and a
+    /// first write fault: ~1 ms here, once per process per chunk, and in lockstep on one CPU
+    /// all processes cross a chunk in the same tick).
+    pub fn reserve(&mut self, bytes: usize) -> std::io::Result<()> {
+        let bytes = bytes.min(ROW_RESERVE_MAX_BYTES);
+        if self.len + bytes > self.cap() {
+            self.grow(bytes)?;
+        }
+        Ok(())
     }
 
     /// Appends one record: its bytes, then its commit word, so that a reader (after this
@@ -465,12 +488,18 @@ impl RowFile {
         Ok(())
     }
 
-    fn over(file: std::fs::File, len: usize) -> Self {
-        Self {
+    /// A row file over `file` whose first `len` bytes are kept, with its first chunk already
+    /// reserved and mapped: reserving one (`posix_fallocate` of a fresh file on ext4) took
+    /// ~0.5 ms here, which, left to the first row, lands in a lockstep run's first tick once
+    /// per process (32 ms at N = 64 on one CPU) instead of in its start-up.
+    fn over(file: std::fs::File, len: usize) -> std::io::Result<Self> {
+        let mut rows = Self {
             file,
             map: None,
             len,
-        }
+        };
+        rows.grow(0)?;
+        Ok(rows)
     }
 
     fn cap(&self) -> usize {
@@ -490,7 +519,31 @@ impl RowFile {
             return Err(std::io::Error::from_raw_os_error(rc));
         }
         self.map = None;
-        self.map = Some(SharedMap::new(fd, cap)?);
+        let map = SharedMap::new(fd, cap)?;
+        // Fault in the pages the next rows go to now, up to ROW_POPULATE_AHEAD_BYTES, and turn
+        // off read-ahead for the rest. Measured here (ext4, N = 6 lockstep on one CPU): the
+        // first write fault on a freshly reserved file took 0.35-0.6 ms, and crossing a
+        // file's first MiB cost every process another ~0.5 ms in one tick (fault-time
+        // read-ahead of the zero pages); faulted in at start, neither lands in a tick, and the
+        // run's rows take no page fault at all (+6 % ticks/s at N = 6).
+        let from = self.len & !(PAGE_BYTES - 1);
+        let ahead = (cap - from).min(ROW_POPULATE_AHEAD_BYTES);
+        // SAFETY: advice over the mapping just made: [0, cap) and [from, from + ahead), within
+        // it (from <= len < cap). Both are hints; failing them (populate: Linux < 5.14) costs speed
+        // only. The byte at `len`, past every row written, is zero and written with zero.
+        unsafe {
+            libc::madvise(map.as_ptr().cast(), cap, libc::MADV_RANDOM);
+            if libc::madvise(
+                map.as_ptr().add(from).cast(),
+                ahead,
+                libc::MADV_POPULATE_WRITE,
+            ) != 0
+                && self.len < cap
+            {
+                std::ptr::write_volatile(map.as_ptr().add(self.len), 0u8);
+            }
+        }
+        self.map = Some(map);
         Ok(())
     }
 
@@ -780,6 +833,33 @@ mod tests {
         assert_eq!(text.len(), 2 + n * row.len());
         assert_eq!(text.lines().count(), n + 1);
         assert!(!text.contains('\0'));
+    }
+
+    #[test]
+    fn a_row_file_reserved_for_its_run_takes_every_row_without_growing() {
+        use crate::record::{trajectory_bytes, TrajectoryRecord};
+        let path = scratch("reserve");
+        let mut rows = RowFile::create_records(&path).unwrap();
+        // Three chunks' worth: without the reservation the file grows twice on the way.
+        let n = 3 * ROW_CHUNK_BYTES / TrajectoryRecord::BYTES;
+        rows.reserve(trajectory_bytes(n as u64)).unwrap();
+        let reserved = rows.cap();
+        assert!(reserved >= n * TrajectoryRecord::BYTES);
+        let mapped_at = rows.map.as_ref().unwrap().as_ptr();
+        for i in 0..n {
+            rows.append_record(&record(i as f64)).unwrap();
+        }
+        assert_eq!(rows.cap(), reserved, "the file grew after its reservation");
+        assert_eq!(rows.map.as_ref().unwrap().as_ptr(), mapped_at);
+        // A reservation never shrinks or moves what is there.
+        rows.reserve(0).unwrap();
+        assert_eq!(rows.cap(), reserved);
+        rows.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes.len(), n * TrajectoryRecord::BYTES);
+        let read: Vec<_> = TrajectoryRecord::read_all(&bytes).collect();
+        assert_eq!(read.len(), n);
+        assert_eq!(read[n - 1], record((n - 1) as f64));
     }
 
     #[test]

@@ -153,6 +153,23 @@ pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord) {
     let _ = writeln!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
 }
 
+/// Bytes of the trajectory records of a vehicle that logs `rows` rows.
+pub fn trajectory_bytes(rows: u64) -> usize {
+    usize::try_from(rows)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(TrajectoryRecord::BYTES)
+}
+
+/// An upper estimate of the bytes of `rows` `formation.csv` rows for a fleet of `n`: every
+/// number at its longest shortest-round-trip text (24 bytes, `-1.2345678901234567e-100`) and
+/// its separator.
+pub fn formation_bytes_estimate(rows: u64, n: usize) -> usize {
+    let numbers_per_row = 2 * n.max(1) + 6;
+    usize::try_from(rows)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(numbers_per_row * 25)
+}
+
 /// Appends one `formation.csv` row for a fleet of `n`: when fewer vehicles fly, the shape
 /// columns hold the survivors' Jacobi vectors first and NaN for the rest.
 pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usize) {
@@ -182,6 +199,37 @@ pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usiz
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_formation_estimate_bounds_its_longest_rows() {
+        for n in [1usize, 2, 3, 6, 64, 256] {
+            // The longest numbers there are: 17 significant digits and a 3-digit exponent.
+            for v in [-1.234_567_890_123_456_7e-100, -f64::MAX, f64::NAN, -0.1] {
+                let step = FormationStep {
+                    center_m: Vector2::new(v, v),
+                    reference: crate::trajectory::CenterReference {
+                        position_m: Vector2::new(v, v),
+                        velocity_mps: Vector2::zeros(),
+                        acceleration_mps2: Vector2::zeros(),
+                    },
+                    rho_error_m: vec![Vector2::new(v, v); n.saturating_sub(1)],
+                    shape_error_m: v,
+                    center_error_m: v,
+                    commands_mps2: vec![Vector2::new(v, v); n],
+                };
+                let mut line = String::new();
+                push_formation_row(&mut line, v, &step, n);
+                push_formation_row(&mut line, v, &step, n);
+                assert!(
+                    line.len() <= formation_bytes_estimate(2, n),
+                    "n = {n}, {v}: {} bytes > {}",
+                    line.len(),
+                    formation_bytes_estimate(2, n)
+                );
+            }
+        }
+        assert_eq!(trajectory_bytes(3), 3 * TrajectoryRecord::BYTES);
+    }
 
     #[test]
     fn numbers_round_trip_exactly() {

@@ -108,6 +108,9 @@ pub fn run(args: &Args) -> Result<Stats> {
         RowFile::create_records(&args.run.rows)
     }
     .with_context(|| format!("opening {}", args.run.rows.display()))?;
+    // Room for the whole run now, not in a tick (see `RowFile::reserve`).
+    rows.reserve(record::trajectory_bytes(sc.steps + 1))
+        .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,

@@ -80,6 +80,9 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
     let rows_path = args.rows.as_deref().context("--rows is required")?;
     let mut rows = RowFile::create(rows_path, &record::formation_header(n))
         .with_context(|| format!("creating {}", rows_path.display()))?;
+    // As the real coordinator: room for the whole run before it.
+    rows.reserve(record::formation_bytes_estimate(sc.steps + 1, n))
+        .with_context(|| format!("reserving room in {}", rows_path.display()))?;
     shoal_shared::child::announce_ready();
 
     let mut hist = histogram().context("creating a latency histogram")?;
@@ -176,6 +179,8 @@ pub fn vehicle(args: &ChildArgs) -> Result<()> {
     let rows_path = args.rows.as_deref().context("--rows is required")?;
     let mut rows = RowFile::create_records(rows_path)
         .with_context(|| format!("creating {}", rows_path.display()))?;
+    rows.reserve(record::trajectory_bytes(sc.steps + 1))
+        .with_context(|| format!("reserving room in {}", rows_path.display()))?;
     let mut buf = [0u8; 64];
     for k in 0..=sc.steps {
         let t_s = sc.time_s(k);
