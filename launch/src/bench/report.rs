@@ -271,7 +271,7 @@ fn markdown(
     );
     let _ = writeln!(
         s,
-        "\n## Lockstep tick latency and CPU time\n\nTick-to-tick wall time at the coordinator (command k-1 sent to command k sent), us; CPU = user + sys of all the case's processes per tick.\n"
+        "\n## Lockstep tick latency and CPU time\n\nTick-to-tick wall time at the coordinator (commands of tick k-1 ready to those of tick k ready, each read before the wake-up), us; CPU = user + sys of all the case's processes per tick.\n"
     );
     let _ = writeln!(
         s,
