@@ -276,12 +276,18 @@ pub fn run(args: &Args) -> Result<Stats> {
     };
     let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation)
         .context("opening the coordinator's iceoryx2 ports")?;
-    let mut rows = RowFile::append_to(&args.run.rows, &record::formation_header(sc.n()))
+    // The values, not their text: the launcher formats them when it merges the parts.
+    let layout = record::FormationRecord::new(sc.n());
+    let mut rows = RowFile::append_formation_records_to(&args.run.rows, layout)
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
     // Room for the whole run now, not in a tick (see `RowFile::reserve`).
     let ticks = sc.steps / sc.control_steps + 1;
-    rows.reserve(record::formation_bytes_estimate(ticks, sc.n()))
-        .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
+    rows.reserve(
+        usize::try_from(ticks)
+            .unwrap_or(usize::MAX)
+            .saturating_mul(layout.bytes()),
+    )
+    .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
     child::announce_ready();
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
@@ -308,7 +314,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         ports: &ports,
         control: &control,
         rows: &mut rows,
-        line: String::new(),
+        layout,
+        record: Vec::with_capacity(layout.bytes()),
         fleet: Membership::new(&sc, hang, args.run.incarnation == 0),
         report_at,
         period_s,
@@ -328,7 +335,9 @@ struct Coordinator<'a> {
     ports: &'a CoordinatorPorts,
     control: &'a Control,
     rows: &'a mut RowFile,
-    line: String,
+    /// Layout of the formation records, and the one being written.
+    layout: record::FormationRecord,
+    record: Vec<u8>,
     fleet: Membership,
     report_at: Vec<f64>,
     /// Wall seconds per simulation step.
@@ -354,10 +363,10 @@ impl Coordinator<'_> {
             let velocities: Vec<Vector2<f64>> =
                 states.iter().map(|s| s.world_velocity_mps()).collect();
             let step = self.fleet.controller.step(t_s, &positions, &velocities);
-            self.line.clear();
-            record::push_formation_row(&mut self.line, t_s, &step, self.sc.n());
+            self.record.clear();
+            self.layout.push(&mut self.record, t_s, &step);
             self.rows
-                .append(&self.line)
+                .append_committed(&self.record)
                 .context("writing formation rows")?;
             for (&i, u) in active.iter().zip(&step.commands_mps2) {
                 commands[i] = Some(*u);

@@ -1,20 +1,15 @@
 //! Gathering the rows that each process wrote into the user's CSV files. The vehicles' binary
 //! records are merged by (t, vehicle id), which reproduces the in-process order exactly, and
-//! formatted with the same function as in-process rows; a record or line cut by its writer's
-//! death is dropped, never passed on half-written.
+//! formatted with the same function as in-process rows; the coordinator's formation records
+//! are formatted to the text the in-process run writes of the same step. A record cut by its
+//! writer's death is dropped, never passed on half-written.
 
 use crate::output::OutputDir;
 use anyhow::{Context, Result};
-use shoal_shared::record::{push_trajectory_row, TrajectoryRecord};
+use shoal_shared::record::{push_trajectory_row, FormationRecord, TrajectoryRecord};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::path::Path;
-
-/// Complete lines of a part file after its header.
-fn complete_rows(text: &str) -> impl Iterator<Item = &str> {
-    let end = text.rfind('\n').map_or(0, |i| i + 1);
-    text[..end].lines().skip(1)
-}
 
 struct Key(f64, u32, usize);
 impl PartialEq for Key {
@@ -92,27 +87,28 @@ pub fn merge_trajectory(
     Ok(rows)
 }
 
-/// Copies a formation part (complete rows only) to `DIR/name`; several parts (coordinator
-/// restarts) are concatenated in order.
+/// Formats the coordinator's formation records (complete ones only) into `DIR/name` under
+/// `header`; several parts (coordinator restarts) are concatenated in order.
 pub fn merge_formation(
     out: &OutputDir,
     name: &str,
     header: &str,
+    layout: FormationRecord,
     parts: &[impl AsRef<Path>],
 ) -> Result<u64> {
     let mut file = out.create(name)?;
     file.write_all(header.as_bytes())?;
     let mut rows = 0;
+    let mut buf = String::new();
     for p in parts {
-        let text = match std::fs::read_to_string(p.as_ref()) {
-            Ok(t) => t,
+        let bytes = match std::fs::read(p.as_ref()) {
+            Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
             Err(e) => return Err(e).with_context(|| format!("reading {}", p.as_ref().display())),
         };
-        let mut buf = String::with_capacity(text.len());
-        for l in complete_rows(&text) {
-            buf.push_str(l);
-            buf.push('\n');
+        buf.clear();
+        for rec in layout.read_all(&bytes) {
+            layout.push_row(&mut buf, rec);
             rows += 1;
         }
         file.write_all(buf.as_bytes())?;

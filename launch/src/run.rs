@@ -258,7 +258,7 @@ fn run_multi(
     let mut fleet = Fleet::new()?;
     let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
     let vehicle_part = |id: u32| parts.join(format!("vehicle-{id}.rows"));
-    let formation_part = |inc: u32| parts.join(format!("formation-{inc}.csv"));
+    let formation_part = |inc: u32| parts.join(format!("formation-{inc}.rows"));
     let log_name = |base: String, inc: u32| {
         if inc == 0 {
             logs.join(format!("{base}.log"))
@@ -397,6 +397,7 @@ fn run_multi(
         out,
         "formation.csv",
         &shoal_shared::record::formation_header(sc.n()),
+        shoal_shared::record::FormationRecord::new(sc.n()),
         &formation_parts,
     )?;
     log.finish();
@@ -544,6 +545,8 @@ struct Progress {
     bar: Option<indicatif::ProgressBar>,
     every: u64,
     dt_s: f64,
+    /// Layout of the coordinator's formation records.
+    layout: shoal_shared::record::FormationRecord,
 }
 
 impl Progress {
@@ -561,6 +564,7 @@ impl Progress {
             // A multiple of the control period: only control steps report.
             every: sc.next_control_step((sc.steps / 200).max(1)),
             dt_s: sc.dt_s,
+            layout: shoal_shared::record::FormationRecord::new(sc.n()),
         }
     }
 
@@ -577,10 +581,11 @@ impl Progress {
         }
     }
 
-    /// Progress from the last complete row of a formation.csv being written by another process.
+    /// Progress from the last complete record of a formation part being written by another
+    /// process.
     fn follow_rows_file(&self, path: &std::path::Path) {
         let Some(bar) = &self.bar else { return };
-        let Some((t_s, shape)) = last_formation_row(path) else {
+        let Some((t_s, shape)) = last_formation_row(path, self.layout) else {
             return;
         };
         bar.set_position((t_s / self.dt_s).round() as u64);
@@ -594,54 +599,33 @@ impl Progress {
     }
 }
 
-/// (t, shape_error) of the last complete row of a formation CSV being written, reading only
-/// its tail. The writer grows its file a chunk at a time (`child::RowFile`), so the file ends in
-/// up to a chunk of zeros until the writer finishes: they are skipped, reading back a block at a
-/// time from the end.
-fn last_formation_row(path: &std::path::Path) -> Option<(f64, f64)> {
+/// (t, shape_error) of the last complete record of a coordinator's formation part being
+/// written, reading a few records only: committed records are a prefix of the file (the rest,
+/// up to the writer's reservation, is zeros), so the last one is found by bisection.
+fn last_formation_row(
+    path: &std::path::Path,
+    layout: shoal_shared::record::FormationRecord,
+) -> Option<(f64, f64)> {
     use std::os::unix::fs::FileExt;
-    const BLOCK: u64 = 64 * 1024;
-    // Blocks of zeros to skip at most: a row file's growth chunk, and one more.
-    const MAX_BLOCKS: u64 = 32;
     let f = std::fs::File::open(path).ok()?;
-    let len = f.metadata().ok()?.len();
-    let mut end = len;
-    let mut buf = vec![0u8; BLOCK as usize];
-    for _ in 0..MAX_BLOCKS {
-        let start = end.saturating_sub(BLOCK);
-        let block = &mut buf[..(end - start) as usize];
-        f.read_exact_at(block, start).ok()?;
-        if let Some(last) = block.iter().rposition(|&b| b != 0) {
-            // Rows are short: the last complete one lies within this block and the one before.
-            let from = (start + last as u64 + 1).saturating_sub(BLOCK);
-            let mut tail = vec![0u8; (start + last as u64 + 1 - from) as usize];
-            f.read_exact_at(&mut tail, from).ok()?;
-            return last_row_fields(std::str::from_utf8(&tail).ok()?);
+    let size = layout.bytes() as u64;
+    let mut rec = vec![0u8; layout.bytes()];
+    let committed = |k: u64, rec: &mut Vec<u8>| -> bool {
+        f.read_exact_at(rec, k * size).is_ok() && layout.is_committed(rec)
+    };
+    // Records [0, lo) are committed, [hi, ..) are not.
+    let (mut lo, mut hi) = (0u64, f.metadata().ok()?.len() / size);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if committed(mid, &mut rec) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
         }
-        if start == 0 {
-            return None;
-        }
-        end = start;
     }
-    None
-}
-
-/// (t, shape_error) of the last complete line of `text` (a formation CSV's tail).
-fn last_row_fields(text: &str) -> Option<(f64, f64)> {
-    let complete = &text[..text.rfind('\n')?];
-    let line = complete.rsplit('\n').next()?;
-    let fields: Vec<&str> = line.split(',').collect();
-    // Columns counted from the end, as the header names them (its last columns do not
-    // depend on N).
-    let header = shoal_shared::record::formation_header(1);
-    let names: Vec<&str> = header.trim_end().split(',').collect();
-    let from_end = names.len() - names.iter().position(|&c| c == "shape_error")?;
-    let t = fields.first()?.parse().ok()?;
-    let shape = fields
-        .get(fields.len().checked_sub(from_end)?)?
-        .parse()
-        .ok()?;
-    Some((t, shape))
+    let last = lo.checked_sub(1)?;
+    f.read_exact_at(&mut rec, last * size).ok()?;
+    layout.time_and_shape_error(&rec)
 }
 
 #[cfg(test)]
@@ -649,29 +633,57 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_progress_follows_the_last_complete_row_of_a_file_still_being_written() {
+    fn the_progress_follows_the_last_complete_record_of_a_file_still_being_written() {
+        use shoal_shared::formation::FormationStep;
+        use shoal_shared::record::FormationRecord;
         let dir = std::env::temp_dir().join(format!(
             "shoal-run-test-follow-{}-{:?}",
             std::process::id(),
             std::time::SystemTime::now()
         ));
         std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("formation-0.csv");
-        let n = 3;
-        let mut rows =
-            shoal_shared::child::RowFile::create(&path, &shoal_shared::record::formation_header(n))
-                .unwrap();
-        assert_eq!(last_formation_row(&path), None, "a header is no row");
-        // t, qc, qcd, 2 rho errors, shape_error, center_error, n_active.
-        rows.append("0,1,2,3,4,5,6,7,8,0.5,0.25,3\n").unwrap();
-        rows.append("0.01,1,2,3,4,5,6,7,8,0.4,0.125,3\n").unwrap();
-        // A row cut mid-write is not read.
-        rows.append("0.02,1,2,3").unwrap();
+        let path = dir.join("formation-0.rows");
+        let layout = FormationRecord::new(3);
+        let mut rows = shoal_shared::child::RowFile::create_records(&path).unwrap();
+        assert_eq!(last_formation_row(&path, layout), None, "no record yet");
+        let step = |shape_error_m: f64| FormationStep {
+            commands_mps2: vec![nalgebra::Vector2::zeros(); 3],
+            center_m: nalgebra::Vector2::new(1.0, 2.0),
+            reference: shoal_shared::trajectory::CenterReference {
+                position_m: nalgebra::Vector2::new(3.0, 4.0),
+                velocity_mps: nalgebra::Vector2::zeros(),
+                acceleration_mps2: nalgebra::Vector2::zeros(),
+            },
+            rho_error_m: vec![nalgebra::Vector2::new(5.0, 6.0); 2],
+            shape_error_m,
+            center_error_m: 0.125,
+        };
+        // Enough records for the bisection to take several steps.
+        let mut rec = Vec::new();
+        for k in 0..1000 {
+            rec.clear();
+            layout.push(&mut rec, k as f64 * 0.01, &step(1.0 / (k + 1) as f64));
+            rows.append_committed(&rec).unwrap();
+        }
+        // A record cut mid-write (no commit word yet) is not read.
+        rec.clear();
+        layout.push(&mut rec, 10.0, &step(9.0));
+        let cut = rec.len() - 4;
+        let mut raw = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        std::io::Seek::seek(
+            &mut raw,
+            std::io::SeekFrom::Start((1000 * rec.len()) as u64),
+        )
+        .unwrap();
+        std::io::Write::write_all(&mut raw, &rec[..cut]).unwrap();
         assert!(
             std::fs::metadata(&path).unwrap().len() > 100_000,
             "the writer's file is padded to its chunk"
         );
-        assert_eq!(last_formation_row(&path), Some((0.01, 0.4)));
+        assert_eq!(
+            last_formation_row(&path, layout),
+            Some((9.99, 1.0 / 1000.0))
+        );
         drop(rows);
         std::fs::remove_dir_all(&dir).unwrap();
     }

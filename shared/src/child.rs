@@ -434,6 +434,18 @@ impl RowFile {
         })
     }
 
+    /// Opens (or creates) a coordinator's formation record file for appending (a restarted
+    /// process continues its own file): a record cut by the previous incarnation's death,
+    /// and the zeroed tail of its last chunk, are dropped.
+    pub fn append_formation_records_to(
+        path: &std::path::Path,
+        layout: crate::record::FormationRecord,
+    ) -> std::io::Result<Self> {
+        Self::reopen(path, |bytes| {
+            layout.read_all(bytes).count() * layout.bytes()
+        })
+    }
+
     /// Opens (or creates) `path` and cuts it to the first `keep(contents)` bytes, to append
     /// after them.
     fn reopen(path: &std::path::Path, keep: impl Fn(&[u8]) -> usize) -> std::io::Result<Self> {
@@ -492,6 +504,38 @@ impl RowFile {
     /// reserved and mapped: reserving one (`posix_fallocate` of a fresh file on ext4) took
     /// ~0.5 ms here, which, left to the first row, lands in a lockstep run's first tick once
     /// per process (32 ms at N = 64 on one CPU) instead of in its start-up.
+    /// Appends one record whose last 4 bytes are its commit word, 4-byte aligned in the file
+    /// (records of a size that is a multiple of 8, from the file's start): its other bytes
+    /// first, then the commit word, so that a reader (after this process's death, even
+    /// mid-append) sees either the whole record or none of it.
+    pub fn append_committed(&mut self, rec: &[u8]) -> std::io::Result<()> {
+        let n = rec.len();
+        if n < 4 || !n.is_multiple_of(4) || !self.len.is_multiple_of(4) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "a committed record must be 4-byte aligned and hold its commit word",
+            ));
+        }
+        if self.len + n > self.cap() {
+            self.grow(n)?;
+        }
+        if let Some(map) = &self.map {
+            let mut commit = [0u8; 4];
+            commit.copy_from_slice(&rec[n - 4..]);
+            // SAFETY: `len + n <= cap`, the mapped length; the source is a distinct buffer.
+            // The commit word's offset, `len + n - 4`, is a multiple of 4 (both checked) in a
+            // page-aligned mapping, aligned for the atomic store.
+            unsafe {
+                let at = map.as_ptr().add(self.len);
+                std::ptr::copy_nonoverlapping(rec.as_ptr(), at, n - 4);
+                let word = &*at.add(n - 4).cast::<std::sync::atomic::AtomicU32>();
+                word.store(u32::from_le_bytes(commit), Ordering::Release);
+            }
+            self.len += n;
+        }
+        Ok(())
+    }
+
     fn over(file: std::fs::File, len: usize) -> std::io::Result<Self> {
         let mut rows = Self {
             file,

@@ -153,21 +153,124 @@ pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord) {
     let _ = writeln!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
 }
 
+/// One `formation.csv` row as the coordinator logs it: its values, little-endian, for a fleet
+/// of `n` ([`FormationRecord::bytes`] long): `t_s`, q_c, q_cd, `shape_error_m`,
+/// `center_error_m` (7 f64), the n - 1 rho errors (2 f64 each), the number of commands and the
+/// commit word (2 u32, the commit word last). The launcher formats them
+/// ([`FormationRecord::push_row`]) when it merges the parts, as for the vehicles' records:
+/// formatting the ~2N numbers of a row was half the coordinator's instructions per tick (N = 6,
+/// callgrind: ~7,000 of ~14,000).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FormationRecord {
+    /// Fleet size the layout is for.
+    pub n: usize,
+}
+
+impl FormationRecord {
+    /// Values before the rho errors.
+    const HEAD: usize = 7;
+    /// Index of `shape_error_m` among the values.
+    const SHAPE_ERROR: usize = 5;
+
+    /// The layout of a fleet of `n`.
+    pub fn new(n: usize) -> Self {
+        Self { n }
+    }
+
+    fn shape_vectors(&self) -> usize {
+        self.n.saturating_sub(1)
+    }
+
+    fn values(&self) -> usize {
+        Self::HEAD + 2 * self.shape_vectors()
+    }
+
+    /// Size of one record, bytes (a multiple of 8, so records stay 4-byte aligned in a file).
+    pub fn bytes(&self) -> usize {
+        8 * self.values() + 8
+    }
+
+    /// Appends the record of the coordinator step `f` at `t_s` (committed) to `out`.
+    pub fn push(&self, out: &mut Vec<u8>, t_s: f64, f: &FormationStep) {
+        let head = [
+            t_s,
+            f.center_m.x,
+            f.center_m.y,
+            f.reference.position_m.x,
+            f.reference.position_m.y,
+            f.shape_error_m,
+            f.center_error_m,
+        ];
+        for v in head {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for k in 0..self.shape_vectors() {
+            let e = f
+                .rho_error_m
+                .get(k)
+                .copied()
+                .unwrap_or(Vector2::new(f64::NAN, f64::NAN));
+            out.extend_from_slice(&e.x.to_le_bytes());
+            out.extend_from_slice(&e.y.to_le_bytes());
+        }
+        let commands = u32::try_from(f.commands_mps2.len()).unwrap_or(u32::MAX);
+        out.extend_from_slice(&commands.to_le_bytes());
+        out.extend_from_slice(&TrajectoryRecord::COMMITTED.to_le_bytes());
+    }
+
+    fn value(rec: &[u8], i: usize) -> f64 {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&rec[8 * i..8 * i + 8]);
+        f64::from_le_bytes(b)
+    }
+
+    fn word(rec: &[u8], at: usize) -> u32 {
+        let mut b = [0u8; 4];
+        b.copy_from_slice(&rec[at..at + 4]);
+        u32::from_le_bytes(b)
+    }
+
+    /// True if `rec` (at least [`Self::bytes`] long) is a complete, committed record.
+    pub fn is_committed(&self, rec: &[u8]) -> bool {
+        rec.len() >= self.bytes()
+            && Self::word(rec, self.bytes() - 4) == TrajectoryRecord::COMMITTED
+    }
+
+    /// The complete records at the start of a part file's bytes, up to the first that is not.
+    pub fn read_all<'a>(&self, bytes: &'a [u8]) -> impl Iterator<Item = &'a [u8]> + 'a {
+        let this = *self;
+        bytes
+            .chunks(self.bytes())
+            .take_while(move |r| this.is_committed(r))
+    }
+
+    /// (t_s, shape_error_m) of a committed record.
+    pub fn time_and_shape_error(&self, rec: &[u8]) -> Option<(f64, f64)> {
+        self.is_committed(rec)
+            .then(|| (Self::value(rec, 0), Self::value(rec, Self::SHAPE_ERROR)))
+    }
+
+    /// Appends the `formation.csv` row of a committed record `rec`: the text
+    /// [`push_formation_row`] makes of the same step.
+    pub fn push_row(&self, out: &mut String, rec: &[u8]) {
+        num(out, Self::value(rec, 0));
+        for i in 1..5 {
+            sep_num(out, Self::value(rec, i));
+        }
+        for i in Self::HEAD..self.values() {
+            sep_num(out, Self::value(rec, i));
+        }
+        sep_num(out, Self::value(rec, Self::SHAPE_ERROR));
+        sep_num(out, Self::value(rec, Self::SHAPE_ERROR + 1));
+        let _ = writeln!(out, ",{}", Self::word(rec, 8 * self.values()));
+    }
+}
+
 /// Bytes of the trajectory records of a vehicle that logs `rows` rows.
 pub fn trajectory_bytes(rows: u64) -> usize {
     usize::try_from(rows)
         .unwrap_or(usize::MAX)
         .saturating_mul(TrajectoryRecord::BYTES)
-}
-
-/// An upper estimate of the bytes of `rows` `formation.csv` rows for a fleet of `n`: every
-/// number at its longest shortest-round-trip text (24 bytes, `-1.2345678901234567e-100`) and
-/// its separator.
-pub fn formation_bytes_estimate(rows: u64, n: usize) -> usize {
-    let numbers_per_row = 2 * n.max(1) + 6;
-    usize::try_from(rows)
-        .unwrap_or(usize::MAX)
-        .saturating_mul(numbers_per_row * 25)
 }
 
 /// Appends one `formation.csv` row for a fleet of `n`: when fewer vehicles fly, the shape
@@ -201,31 +304,53 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_formation_estimate_bounds_its_longest_rows() {
-        for n in [1usize, 2, 3, 6, 64, 256] {
-            // The longest numbers there are: 17 significant digits and a 3-digit exponent.
-            for v in [-1.234_567_890_123_456_7e-100, -f64::MAX, f64::NAN, -0.1] {
+    fn a_formation_record_formats_as_the_row_of_its_step() {
+        for n in [1usize, 2, 3, 6, 64] {
+            let layout = FormationRecord::new(n);
+            for (k, v) in [
+                -1.234_567_890_123_456_7e-100,
+                -f64::MAX,
+                f64::NAN,
+                -0.1,
+                0.0,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                // Fewer survivors than slots: the missing shape vectors are NaN in both.
+                let survivors = n.saturating_sub(k % 2).max(1);
                 let step = FormationStep {
-                    center_m: Vector2::new(v, v),
+                    center_m: Vector2::new(v, 1.5),
                     reference: crate::trajectory::CenterReference {
-                        position_m: Vector2::new(v, v),
+                        position_m: Vector2::new(2.5, v),
                         velocity_mps: Vector2::zeros(),
                         acceleration_mps2: Vector2::zeros(),
                     },
-                    rho_error_m: vec![Vector2::new(v, v); n.saturating_sub(1)],
-                    shape_error_m: v,
+                    rho_error_m: (0..survivors.saturating_sub(1))
+                        .map(|i| Vector2::new(v * i as f64, 0.25 + i as f64))
+                        .collect(),
+                    shape_error_m: 0.75,
                     center_error_m: v,
-                    commands_mps2: vec![Vector2::new(v, v); n],
+                    commands_mps2: vec![Vector2::new(v, v); survivors],
                 };
-                let mut line = String::new();
-                push_formation_row(&mut line, v, &step, n);
-                push_formation_row(&mut line, v, &step, n);
-                assert!(
-                    line.len() <= formation_bytes_estimate(2, n),
-                    "n = {n}, {v}: {} bytes > {}",
-                    line.len(),
-                    formation_bytes_estimate(2, n)
+                let mut text = String::new();
+                push_formation_row(&mut text, 0.01 * k as f64, &step, n);
+                let mut rec = Vec::new();
+                layout.push(&mut rec, 0.01 * k as f64, &step);
+                assert_eq!(rec.len(), layout.bytes());
+                assert!(layout.is_committed(&rec));
+                let mut from_rec = String::new();
+                layout.push_row(&mut from_rec, &rec);
+                assert_eq!(from_rec, text, "n = {n}, {v}");
+                assert_eq!(
+                    layout.time_and_shape_error(&rec),
+                    Some((0.01 * k as f64, 0.75))
                 );
+                // Cut before its commit word, it is no record.
+                assert!(!layout.is_committed(&rec[..rec.len() - 1]));
+                let mut cut = rec.clone();
+                cut[layout.bytes() - 1] = 0;
+                assert_eq!(layout.read_all(&cut).count(), 0);
             }
         }
         assert_eq!(trajectory_bytes(3), 3 * TrajectoryRecord::BYTES);

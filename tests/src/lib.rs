@@ -208,6 +208,13 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("summary.json is JSON")
 }
 
+/// Complete formation records in a coordinator's part file (`.parts/formation-I.rows`) of a
+/// fleet of `n` being written; 0 if there is no such file yet.
+pub fn formation_records(part: &Path, n: usize) -> usize {
+    let layout = shoal_shared::record::FormationRecord::new(n);
+    std::fs::read(part).map_or(0, |b| layout.read_all(&b).count())
+}
+
 /// Reads a CSV into (header, rows of f64 fields).
 pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

@@ -335,9 +335,9 @@ fn a_kill_9_from_outside_is_handled_like_an_injected_one() {
     ])
     .current_dir(repo_root());
     let guard = ChildGuard::spawn(&mut cmd);
-    let part = out.join(".parts/formation-0.csv");
+    let part = out.join(".parts/formation-0.rows");
     wait_until("the run to be under way", Duration::from_secs(30), || {
-        std::fs::read_to_string(&part).is_ok_and(|t| t.lines().count() > 200)
+        formation_records(&part, 6) > 200
     });
     let victim = processes_mentioning(out.to_str().unwrap())
         .into_iter()

@@ -184,11 +184,11 @@ fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
     .current_dir(repo_root());
     let guard = ChildGuard::spawn(&mut cmd);
     let pid = guard.pid();
-    let part = out.join(".parts/formation-0.csv");
+    let part = out.join(".parts/formation-0.rows");
     wait_until(
         "the coordinator to write rows",
         Duration::from_secs(30),
-        || std::fs::read_to_string(&part).is_ok_and(|t| t.lines().count() > 5),
+        || formation_records(&part, 3) > 5,
     );
     let children: Vec<i32> = processes_mentioning(out.to_str().unwrap())
         .into_iter()

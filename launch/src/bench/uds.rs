@@ -78,10 +78,12 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
         .map(|i| addr(base, &format!("v{i}")))
         .collect::<Result<_>>()?;
     let rows_path = args.rows.as_deref().context("--rows is required")?;
-    let mut rows = RowFile::create(rows_path, &record::formation_header(n))
+    // As the real coordinator: binary formation records, room for the whole run before it.
+    let layout = record::FormationRecord::new(n);
+    let mut rows = RowFile::create_records(rows_path)
         .with_context(|| format!("creating {}", rows_path.display()))?;
-    // As the real coordinator: room for the whole run before it.
-    rows.reserve(record::formation_bytes_estimate(sc.steps + 1, n))
+    let ticks = usize::try_from(sc.steps + 1).unwrap_or(usize::MAX);
+    rows.reserve(ticks.saturating_mul(layout.bytes()))
         .with_context(|| format!("reserving room in {}", rows_path.display()))?;
     shoal_shared::child::announce_ready();
 
@@ -89,7 +91,7 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
     let mut held: Vec<Option<VehicleStateMsg>> = vec![None; n];
     let mut positions = Vec::with_capacity(n);
     let mut velocities = Vec::with_capacity(n);
-    let mut line = String::with_capacity(1024);
+    let mut rec = Vec::with_capacity(layout.bytes());
     let mut buf = [0u8; 256];
     let mut first: Option<Instant> = None;
     let mut last = Instant::now();
@@ -127,9 +129,10 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
         }
         let t_s = sc.time_s(k);
         let step = sc.formation.step(t_s, &positions, &velocities);
-        line.clear();
-        record::push_formation_row(&mut line, t_s, &step, n);
-        rows.append(&line).context("writing formation rows")?;
+        rec.clear();
+        layout.push(&mut rec, t_s, &step);
+        rows.append_committed(&rec)
+            .context("writing formation rows")?;
         // A tick ends when its commands go out, read before the sends (which wake the
         // vehicles: on one CPU they run inside them; after the last tick, their exit), as in
         // Shoal's coordinator.
