@@ -364,12 +364,14 @@ impl LazyInstant {
 /// instant, without a `write` system call per row: at N = 64 the per-row `write` was one of the
 /// costs the lockstep tick paid per vehicle (see `shoal bench`).
 ///
-/// The file grows in reserved chunks (`fallocate`, so a full disk is an error here and not a
-/// SIGBUS later); dropping the `RowFile` cuts it to the rows written. A killed process leaves
-/// its last chunk's unwritten tail as NUL bytes after the last end of line; every reader takes
-/// the complete lines only (up to the last `\n`), and [`RowFile::append_to`] cuts that tail.
-/// Vehicles append binary [`crate::record::TrajectoryRecord`]s instead
-/// ([`RowFile::append_record`]): there a record counts once its commit word, written last, is.
+/// Rows are binary records whose commit word is written last: vehicles append
+/// [`crate::record::TrajectoryRecord`]s ([`RowFile::append_record`]), the coordinator
+/// [`crate::record::FormationRecord`]s ([`RowFile::append_committed`]); the launcher formats
+/// them when it merges the parts. The file grows in reserved chunks (`fallocate`, so a full
+/// disk is an error here and not a SIGBUS later); dropping the `RowFile` cuts it to the rows
+/// written. A killed process leaves its last chunk's unwritten tail as zeros and perhaps a
+/// record without its commit word: readers take the committed records only, and a restarted
+/// process's reopen cuts the rest.
 pub struct RowFile {
     file: std::fs::File,
     /// The file's reserved chunks, mapped (None after `finish`).
@@ -391,27 +393,6 @@ const PAGE_BYTES: usize = 4096;
 pub const ROW_RESERVE_MAX_BYTES: usize = 256 << 20;
 
 impl RowFile {
-    /// Creates (truncates) `path` and writes `header`.
-    pub fn create(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        let mut rows = Self::create_records(path)?;
-        rows.append(header)?;
-        Ok(rows)
-    }
-
-    /// Opens `path` for appending (a restarted process continues its own file); writes
-    /// `header` if the file is new or empty.
-    pub fn append_to(path: &std::path::Path, header: &str) -> std::io::Result<Self> {
-        // A row cut by the previous incarnation's death, and the unwritten tail of its last
-        // chunk, are dropped, so appended rows start on a line of their own.
-        let mut rows = Self::reopen(path, |text| {
-            text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
-        })?;
-        if rows.len == 0 {
-            rows.append(header)?;
-        }
-        Ok(rows)
-    }
-
     /// Creates (truncates) `path` for binary trajectory records
     /// ([`crate::record::TrajectoryRecord`]; no header).
     pub fn create_records(path: &std::path::Path) -> std::io::Result<Self> {
@@ -588,23 +569,6 @@ impl RowFile {
             }
         }
         self.map = Some(map);
-        Ok(())
-    }
-
-    /// Appends `text` (whole rows).
-    pub fn append(&mut self, text: &str) -> std::io::Result<()> {
-        let b = text.as_bytes();
-        if self.len + b.len() > self.cap() {
-            self.grow(b.len())?;
-        }
-        if let Some(map) = &self.map {
-            // SAFETY: `len + b.len() <= cap`, the mapped length; the source is a distinct
-            // buffer.
-            unsafe {
-                std::ptr::copy_nonoverlapping(b.as_ptr(), map.as_ptr().add(self.len), b.len());
-            }
-            self.len += b.len();
-        }
         Ok(())
     }
 
@@ -863,20 +827,30 @@ mod tests {
         dir.join("rows.csv")
     }
 
+    /// A 24-byte committed record holding `i`.
+    fn committed(i: u64) -> [u8; 24] {
+        let mut r = [0u8; 24];
+        r[..8].copy_from_slice(&i.to_le_bytes());
+        r[20..].copy_from_slice(&crate::record::TrajectoryRecord::COMMITTED.to_le_bytes());
+        r
+    }
+
     #[test]
-    fn row_file_is_cut_to_its_rows_across_chunk_growth() {
+    fn committed_records_are_cut_to_their_count_across_chunk_growth() {
         let path = scratch("grow");
-        let mut rows = RowFile::create(&path, "h\n").unwrap();
-        let row = "x".repeat(99) + "\n";
-        let n = 3 * ROW_CHUNK_BYTES / row.len();
-        for _ in 0..n {
-            rows.append(&row).unwrap();
+        let mut rows = RowFile::create_records(&path).unwrap();
+        let n = 3 * ROW_CHUNK_BYTES / 24;
+        for i in 0..n {
+            rows.append_committed(&committed(i as u64)).unwrap();
         }
+        // A record that would leave the commit word unaligned is refused, not written.
+        rows.append_committed(&[0u8; 6]).unwrap_err();
         rows.finish().unwrap();
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert_eq!(text.len(), 2 + n * row.len());
-        assert_eq!(text.lines().count(), n + 1);
-        assert!(!text.contains('\0'));
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes.len(), n * 24);
+        for (i, r) in bytes.chunks(24).enumerate() {
+            assert_eq!(r, committed(i as u64));
+        }
     }
 
     #[test]
@@ -907,23 +881,50 @@ mod tests {
     }
 
     #[test]
-    fn rows_of_a_killed_writer_survive_and_a_restart_continues_after_them() {
+    fn formation_records_of_a_killed_writer_survive_a_cut_one_is_dropped_and_a_restart_resumes() {
+        use crate::record::FormationRecord;
+        let layout = FormationRecord::new(1);
+        let rec = |t_s: f64| {
+            let step = crate::formation::FormationStep {
+                commands_mps2: vec![nalgebra::Vector2::zeros()],
+                center_m: nalgebra::Vector2::zeros(),
+                reference: crate::trajectory::CenterReference {
+                    position_m: nalgebra::Vector2::zeros(),
+                    velocity_mps: nalgebra::Vector2::zeros(),
+                    acceleration_mps2: nalgebra::Vector2::zeros(),
+                },
+                rho_error_m: Vec::new(),
+                shape_error_m: t_s,
+                center_error_m: 0.0,
+            };
+            let mut b = Vec::new();
+            layout.push(&mut b, t_s, &step);
+            b
+        };
         let path = scratch("killed");
-        let mut rows = RowFile::create(&path, "h\n").unwrap();
-        rows.append("1,a\n").unwrap();
-        rows.append("2,b\n2,partial").unwrap();
+        let mut rows = RowFile::append_formation_records_to(&path, layout).unwrap();
+        rows.append_committed(&rec(0.0)).unwrap();
+        rows.append_committed(&rec(0.01)).unwrap();
+        // Killed mid-append: the next record's bytes are there, its commit word is not.
+        let mut cut = rec(0.02);
+        let at = cut.len() - 4;
+        cut[at..].fill(0);
+        rows.append_committed(&cut).unwrap();
         // A killed process runs no destructor: the file keeps its reserved, unwritten tail.
         std::mem::forget(rows);
         let raw = std::fs::read(&path).unwrap();
         assert_eq!(raw.len(), ROW_CHUNK_BYTES);
-        assert!(raw.starts_with(b"h\n1,a\n2,b\n2,partial\0"));
-        let mut again = RowFile::append_to(&path, "h\n").unwrap();
-        again.append("3,c\n").unwrap();
+        assert_eq!(layout.read_all(&raw).count(), 2);
+        let mut again = RowFile::append_formation_records_to(&path, layout).unwrap();
+        again.append_committed(&rec(0.03)).unwrap();
         again.finish().unwrap();
-        assert_eq!(
-            std::fs::read_to_string(&path).unwrap(),
-            "h\n1,a\n2,b\n3,c\n"
-        );
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes.len(), 3 * layout.bytes());
+        let times: Vec<_> = layout
+            .read_all(&bytes)
+            .map(|r| layout.time_and_shape_error(r).unwrap().0)
+            .collect();
+        assert_eq!(times, [0.0, 0.01, 0.03]);
     }
 
     fn record(t_s: f64) -> crate::record::TrajectoryRecord {
