@@ -399,7 +399,7 @@ impl Coordinator<'_> {
 
     fn sync(&self, k: u64) -> Result<()> {
         let none = vec![None; self.sc.n()];
-        self.ports.send_commands(
+        self.ports.write_commands(
             k,
             self.sc.time_s(k),
             self.args.run.incarnation,
@@ -407,6 +407,7 @@ impl Coordinator<'_> {
             COMMAND_FLAG_SYNC,
             true,
         )?;
+        self.ports.publish_commands();
         Ok(())
     }
 

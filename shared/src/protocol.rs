@@ -937,24 +937,6 @@ impl CoordinatorPorts {
         ))
     }
 
-    /// Writes every vehicle's command for tick `seq`; with `wake`, notifies the vehicles
-    /// ([`Self::write_commands`] then [`Self::publish_commands`]).
-    pub fn send_commands(
-        &self,
-        seq: u64,
-        t_s: f64,
-        incarnation: u32,
-        commands: &[Option<nalgebra::Vector2<f64>>],
-        flags: u32,
-        wake: bool,
-    ) -> Result<(), ProtocolError> {
-        self.write_commands(seq, t_s, incarnation, commands, flags, wake)?;
-        if wake {
-            self.publish_commands();
-        }
-        Ok(())
-    }
-
     /// Writes every vehicle's command for tick `seq` without waking anyone; with `arm`, first
     /// arms the gate for the states these commands ask for (a lockstep tick: follow with
     /// [`Self::publish_commands`]). `commands[i]` is vehicle i + 1's command, `None` if it is
@@ -1001,6 +983,19 @@ impl CoordinatorPorts {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A lockstep tick's commands: written (gate armed), then published.
+    fn send(
+        c: &CoordinatorPorts,
+        seq: u64,
+        t_s: f64,
+        incarnation: u32,
+        commands: &[Option<nalgebra::Vector2<f64>>],
+    ) -> Result<(), ProtocolError> {
+        c.write_commands(seq, t_s, incarnation, commands, 0, true)?;
+        c.publish_commands();
+        Ok(())
+    }
     use nalgebra::Vector2;
     use std::sync::atomic::AtomicUsize;
 
@@ -1066,7 +1061,7 @@ mod tests {
         v1.connect().unwrap();
         assert!(drain_commands(&v1).is_empty(), "nothing written yet");
         let u = [Some(Vector2::new(0.5, -0.25)), None];
-        c.send_commands(7, 0.07, 0, &u, 0, true).unwrap();
+        send(&c, 7, 0.07, 0, &u).unwrap();
         let got1 = drain_commands(&v1);
         assert_eq!(got1.len(), 1);
         assert_eq!((got1[0].vehicle_id, got1[0].seq, got1[0].active), (1, 7, 1));
@@ -1074,7 +1069,7 @@ mod tests {
         let got2 = drain_commands(&v2);
         assert_eq!((got2[0].vehicle_id, got2[0].active), (2, 0), "excluded");
         assert!(drain_commands(&v1).is_empty(), "handed on once");
-        c.send_commands(8, 0.08, 0, &u, 0, true).unwrap();
+        send(&c, 8, 0.08, 0, &u).unwrap();
         assert_eq!(drain_commands(&v1)[0].seq, 8);
     }
 
@@ -1122,15 +1117,11 @@ mod tests {
         let ns = TestNs::new();
         let first = CoordinatorPorts::open(&ns.0, 1, 0).unwrap();
         let v = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
-        first
-            .send_commands(1, 0.01, 0, &[Some(Vector2::new(1.0, 0.0))], 0, true)
-            .unwrap();
+        send(&first, 1, 0.01, 0, &[Some(Vector2::new(1.0, 0.0))]).unwrap();
         assert_eq!(drain_commands(&v)[0].incarnation, 0);
         std::mem::forget(first);
         let second = CoordinatorPorts::open(&ns.0, 1, 1).unwrap();
-        second
-            .send_commands(9, 0.09, 1, &[Some(Vector2::new(2.0, 0.0))], 0, true)
-            .unwrap();
+        send(&second, 9, 0.09, 1, &[Some(Vector2::new(2.0, 0.0))]).unwrap();
         let got = drain_commands(&v);
         assert_eq!(
             (got[0].incarnation, got[0].seq, got[0].u1_mps2),
@@ -1162,8 +1153,7 @@ mod tests {
         });
         // News still reads as news.
         let v = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
-        c.send_commands(0, 0.0, 0, &[Some(Vector2::zeros())], 0, true)
-            .unwrap();
+        send(&c, 0, 0.0, 0, &[Some(Vector2::zeros())]).unwrap();
         v.send_state(&state(1, 0, 0), true).unwrap();
         assert!(c.wait_state(long).unwrap());
     }
