@@ -7,77 +7,29 @@
 //! state messages) within a millisecond: the launcher rings the lockstep gate when a child
 //! exits, which wakes the coordinator to poll; one that stops publishing (hung, SIGSTOP) is noticed
 //! by a deadline on its messages. Lost vehicles are excluded and the survivors keep their slots
-//! ([`shoal_shared::formation::FormationController::for_survivors`]); a vehicle that publishes
+//! ([`shoal_core::formation::FormationController::for_survivors`]); a vehicle that publishes
 //! fresh states again (restarted, or continued after SIGSTOP) rejoins. A restarted coordinator
 //! picks up the fleet where it is (lockstep: a SYNC rendezvous at a tick ahead of every vehicle).
 
 use anyhow::{Context, Result};
-use clap::Parser;
 use nalgebra::Vector2;
-use shoal_shared::child::{
-    self, histogram, ChildArgs, Control, Percentiles, Pidfd, RowFile, Timing,
-};
-use shoal_shared::formation::FormationController;
-use shoal_shared::protocol::{
+use shoal_core::event::{Event, EventKind, LossCause, Source};
+use shoal_core::formation::FormationController;
+use shoal_core::record;
+use shoal_core::scenario::Scenario;
+use shoal_ipc::clock::{monotonic_ns, LazyInstant};
+use shoal_ipc::control::{announce, Control, FromChild, StartError, Timing};
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use shoal_ipc::pidfd::{wait_exits, Pidfd};
+use shoal_ipc::protocol::{
     CoordinatorPorts, IpcNamespace, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
 };
-use shoal_shared::record;
-use shoal_shared::scenario::Scenario;
+use shoal_ipc::rowfile::RowFile;
+use shoal_ipc::sched;
 use std::time::{Duration, Instant};
 
-/// Command line of `shoal-coordinator` (started by `shoal run`, not by hand).
-#[derive(Debug, Clone, Parser)]
-#[command(
-    name = "shoal-coordinator",
-    about = "The Shoal formation coordinator process (started by `shoal run`)"
-)]
-pub struct Args {
-    /// The arguments every child takes.
-    #[command(flatten)]
-    pub run: ChildArgs,
-    /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
-    /// at the time scale (at least 50 ms, the scheduling noise of a shared VM); lockstep 250
-    /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
-    #[arg(long)]
-    pub hang_deadline_ms: Option<f64>,
-    /// Simulated times (s, comma-separated) at which to print `at T` for the launcher's fault
-    /// injection; in lockstep the coordinator then waits for `go`.
-    #[arg(long, value_delimiter = ',')]
-    pub report_at: Vec<f64>,
-}
-
-/// Counters reported to the launcher at the end.
-#[derive(Debug, Default, Clone, serde::Serialize)]
-pub struct Stats {
-    /// Control ticks computed.
-    pub ticks: u64,
-    /// Realtime: how late the ticks started after their due times.
-    #[serde(flatten)]
-    pub wake_ups: child::WakeUps,
-    /// Realtime: vehicle states older than 3 control periods when used.
-    pub stale_states: u64,
-    /// Samples discarded (not of the tick being collected, or out of order).
-    pub discarded_samples: u64,
-    /// Vehicles lost (exits and deadlines).
-    pub vehicles_lost: u64,
-    /// Vehicles that rejoined.
-    pub vehicles_rejoined: u64,
-    /// True if the run was stopped before its end.
-    pub stopped_early: bool,
-    /// Wall time of the whole control loop, s: lockstep, from before the first tick's wait
-    /// for states to after the last tick's commands (with the vehicles' exits, which run on
-    /// the coordinator's CPU time slice when they share a CPU); realtime, from the loop's start
-    /// to its end.
-    pub loop_wall_s: f64,
-    /// Lockstep: wall time from the first tick's commands to the last tick's, each read when
-    /// the commands were written, before the wake-up (`ticks - 1` whole ticks: the rate the
-    /// benchmark reports, comparable with its baselines'), s; 0 in realtime.
-    pub tick_span_s: f64,
-    /// Lockstep: wall time per tick (command k-1 written to command k written, each read
-    /// before the wake-up); realtime: lateness of each tick's wake-up after its due time.
-    /// Microseconds.
-    pub tick_us: Percentiles,
-}
+pub use shoal_ipc::control::CoordinatorArgs as Args;
+pub use shoal_ipc::stats::CoordinatorStats as Stats;
 
 /// Bad arguments (exit code 2).
 #[derive(Debug, thiserror::Error)]
@@ -100,12 +52,6 @@ struct Membership {
     members: Vec<Member>,
     controller: FormationController,
     hang: Duration,
-}
-
-#[derive(Debug, Clone, Copy)]
-enum Lost {
-    Exited,
-    Deadline,
 }
 
 impl Membership {
@@ -137,7 +83,7 @@ impl Membership {
     /// Takes in one message; true if it is fresh (newer than what we had from that vehicle).
     /// `now`: the instant of the drain that found it (one clock read per drain, not per
     /// message).
-    fn observe(&mut self, m: &VehicleStateMsg, now: &mut child::LazyInstant) -> bool {
+    fn observe(&mut self, m: &VehicleStateMsg, now: &mut LazyInstant) -> bool {
         let member = &mut self.members[m.vehicle_id as usize - 1];
         let new_incarnation = member.incarnation != Some(m.incarnation);
         let fresh = new_incarnation || member.last_seq.is_none_or(|s| m.seq > s);
@@ -161,11 +107,11 @@ impl Membership {
         sc: &Scenario,
         skip: &dyn Fn(usize) -> bool,
         waiting_since: Option<Instant>,
-    ) -> Vec<(usize, Lost)> {
+    ) -> Vec<(usize, LossCause)> {
         let watched = self.watched_active();
-        let mut lost: Vec<(usize, Lost)> = child::wait_exits(&watched, None)
+        let mut lost: Vec<(usize, LossCause)> = wait_exits(&watched, None)
             .into_iter()
-            .map(|i| (i, Lost::Exited))
+            .map(|i| (i, LossCause::Exited))
             .collect();
         // A vehicle leaving after its last step has finished, not failed.
         lost.retain(|(i, _)| !self.finished(sc, *i));
@@ -177,24 +123,22 @@ impl Membership {
                 && since.elapsed() > self.hang
                 && !lost.iter().any(|(j, _)| *j == i)
             {
-                lost.push((i, Lost::Deadline));
+                lost.push((i, LossCause::Deadline));
             }
         }
         lost
     }
 
-    fn lose(&mut self, i: usize, why: Lost, t_s: f64, stats: &mut Stats) {
+    fn lose(&mut self, i: usize, why: LossCause, t_s: f64, stats: &mut Stats) {
         let m = &mut self.members[i];
         m.active = false;
         m.pidfd = None;
         stats.vehicles_lost += 1;
-        let cause = match why {
-            Lost::Exited => "exited",
-            Lost::Deadline => "deadline",
-        };
-        tracing::warn!(vehicle_id = i + 1, cause, t_s, "vehicle lost");
+        tracing::warn!(vehicle_id = i + 1, cause = ?why, t_s, "vehicle lost");
         event(
-            serde_json::json!({ "kind": "fault_detected", "vehicle_id": i + 1, "cause": cause, "t_s": t_s }),
+            EventKind::FaultDetected { cause: why },
+            t_s,
+            Some(i as u32 + 1),
         );
     }
 
@@ -218,7 +162,7 @@ impl Membership {
     /// sent just before a death must not bring the dead vehicle back).
     fn can_rejoin(&self, i: usize) -> bool {
         self.members[i].latest.is_some_and(|m| {
-            Pidfd::open(m.pid).is_ok_and(|p| child::wait_exits(&[((), &p)], None).is_empty())
+            Pidfd::open(m.pid).is_ok_and(|p| wait_exits(&[((), &p)], None).is_empty())
         })
     }
 
@@ -228,7 +172,11 @@ impl Membership {
         stats.vehicles_rejoined += 1;
         tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");
         event(
-            serde_json::json!({ "kind": "rejoined", "vehicle_id": i + 1, "t_s": t_s, "incarnation": m.incarnation }),
+            EventKind::Rejoined {
+                incarnation: m.incarnation,
+            },
+            t_s,
+            Some(i as u32 + 1),
         );
     }
 
@@ -245,22 +193,25 @@ impl Membership {
                 .for_survivors(&sc.slots_m, &active)
                 .context("re-deriving the formation for the survivors")?
         };
-        let ids: Vec<usize> = active.iter().map(|i| i + 1).collect();
+        let ids: Vec<u32> = active.iter().map(|&i| i as u32 + 1).collect();
         tracing::info!(?ids, t_s, "formation reconfigured");
         event(
-            serde_json::json!({ "kind": "reconfigured", "n_active": ids.len(), "active": ids, "t_s": t_s }),
+            EventKind::Reconfigured {
+                n_active: ids.len(),
+                active: ids,
+            },
+            t_s,
+            None,
         );
         Ok(())
     }
 }
 
-/// Reports an event to the launcher, stamped with CLOCK_MONOTONIC (shared by all processes).
-fn event(mut v: serde_json::Value) {
-    if let Some(o) = v.as_object_mut() {
-        o.insert("wall_ns".into(), child::monotonic_ns().into());
-        o.insert("source".into(), "coordinator".into());
-    }
-    child::announce_event(&v.to_string());
+/// Reports an event at simulation time `t_s` to the launcher, stamped with CLOCK_MONOTONIC
+/// (shared by all processes).
+fn event(kind: EventKind, t_s: f64, vehicle_id: Option<u32>) {
+    let e = Event::new(kind, Source::Coordinator, t_s, monotonic_ns(), vehicle_id);
+    announce(&FromChild::Event(Box::new(e)));
 }
 
 /// Runs the coordinator to the end of the scenario (or a stop).
@@ -269,7 +220,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
         return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
-    let control = Control::from_stdin();
+    let control = Control::from_stdin()?;
     let ns = IpcNamespace {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
@@ -288,10 +239,10 @@ pub fn run(args: &Args) -> Result<Stats> {
             .saturating_mul(layout.bytes()),
     )
     .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
-    child::announce_ready();
+    announce(&FromChild::Ready);
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
-        Err(child::StartError::Stopped) => {
+        Err(StartError::Stopped) => {
             return Ok(Stats {
                 stopped_early: true,
                 ..Default::default()
@@ -387,7 +338,7 @@ impl Coordinator<'_> {
         let t_s = self.sc.time_s(k);
         while self.report_at.first().is_some_and(|&t| t <= t_s + 1e-9) {
             let t = self.report_at.remove(0);
-            child::announce_at(t);
+            announce(&FromChild::At { t_s: t });
             if pause
                 && !self.control.wait_go(Duration::from_secs(5))
                 && !self.control.stop_requested()
@@ -428,7 +379,7 @@ impl Coordinator<'_> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
-        let idle = child::idle_timeout(n);
+        let idle = sched::idle_timeout(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
             if reported_to != Some(k) {
@@ -440,12 +391,12 @@ impl Coordinator<'_> {
             // timeout's worth of time passed since the last check, not on every wake-up.
             held.clear();
             held.resize(n, false);
-            // Clocks read only off the every-tick path (see `child::LazyInstant`): the wait's
+            // Clocks read only off the every-tick path (see `LazyInstant`): the wait's
             // start as of its first liveness check (at most one idle timeout late), the
             // last liveness check and the last SYNC, each from its first use in this tick.
-            let mut collect_started = child::LazyInstant::default();
-            let mut last_sync = child::LazyInstant::default();
-            let mut last_check = child::LazyInstant::default();
+            let mut collect_started = LazyInstant::default();
+            let mut last_sync = LazyInstant::default();
+            let mut last_check = LazyInstant::default();
             let mut check_liveness = false;
             let mut woken = false;
             let mut jump_to = None;
@@ -453,7 +404,7 @@ impl Coordinator<'_> {
             loop {
                 let fleet = &mut self.fleet;
                 let mut discarded = 0;
-                let mut now = child::LazyInstant::default();
+                let mut now = LazyInstant::default();
                 self.ports.drain_states(|m| {
                     let i = m.vehicle_id as usize - 1;
                     if m.flags & STATE_FLAG_DONE != 0 {
@@ -564,7 +515,7 @@ impl Coordinator<'_> {
         let mut max_seq = 0;
         while Instant::now() < until && !self.control.stop_requested() {
             let fleet = &mut self.fleet;
-            let mut now = child::LazyInstant::default();
+            let mut now = LazyInstant::default();
             self.ports.drain_states(|m| {
                 if m.flags & STATE_FLAG_DONE == 0 && fleet.observe(m, &mut now) {
                     max_seq = max_seq.max(m.seq);
@@ -590,27 +541,26 @@ impl Coordinator<'_> {
         let mut hist = histogram().context("creating a latency histogram")?;
         // Same scheduling as the vehicles: a SCHED_FIFO fleet would otherwise starve a
         // normally scheduled coordinator on a shared CPU.
-        child::prepare_periodic();
+        sched::prepare_periodic();
         // Map the peers' segments now, in the lead before t0, not in the first periods.
         self.ports.connect()?;
         let started = Instant::now();
         // A restarted coordinator joins the schedule where the clock is.
-        let first =
-            ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64;
+        let first = ((monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64;
         let first = if self.args.run.incarnation == 0 {
             0
         } else {
             self.sc.next_control_step(first)
         };
         for k in (first..=self.sc.steps).step_by(self.sc.control_steps as usize) {
-            // Half a period in: the states of tick k are in (child::due_ns).
-            let due = child::due_ns(child::Periodic::Coordinator, t0_ns, period_ns, k);
+            // Half a period in: the states of tick k are in (`sched::due_ns`).
+            let due = sched::due_ns(sched::Periodic::Coordinator, t0_ns, period_ns, k);
             let t_s = self.sc.time_s(k);
             let mut changed = false;
             // Sleep until due, waking at once if a vehicle process dies.
             loop {
                 let watched = self.fleet.watched_active();
-                let exited: Vec<usize> = child::wait_exits(&watched, Some(due))
+                let exited: Vec<usize> = wait_exits(&watched, Some(due))
                     .into_iter()
                     .filter(|&i| !self.fleet.finished(self.sc, i))
                     .collect();
@@ -618,11 +568,11 @@ impl Coordinator<'_> {
                     break;
                 }
                 for i in exited {
-                    self.fleet.lose(i, Lost::Exited, t_s, stats);
+                    self.fleet.lose(i, LossCause::Exited, t_s, stats);
                     changed = true;
                 }
             }
-            let late_ns = child::monotonic_ns().saturating_sub(due);
+            let late_ns = monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
             stats.wake_ups.record(late_ns, t_s, period_ns);
             if self.control.stop_requested() {
@@ -632,7 +582,7 @@ impl Coordinator<'_> {
             let fleet = &mut self.fleet;
             let mut discarded = 0;
             let mut fresh_from = vec![false; self.sc.n()];
-            let mut now = child::LazyInstant::default();
+            let mut now = LazyInstant::default();
             self.ports.drain_states(|m| {
                 if m.flags & STATE_FLAG_DONE != 0 {
                     return;

@@ -2,16 +2,20 @@
 //! an exit code (0 done or stopped, 2 bad arguments or scenario, 1 anything else).
 
 use clap::Parser;
+use shoal_ipc::control::{announce, FromChild};
+use shoal_ipc::stats::ProcessStats;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = shoal_coordinator::Args::parse();
-    shoal_shared::logging::init("coordinator", args.run.log_json);
+    shoal_ipc::logging::init("coordinator", args.run.log_json);
     let span = tracing::info_span!("coordinator", incarnation = args.run.incarnation);
     let _enter = span.enter();
     match shoal_coordinator::run(&args) {
         Ok(stats) => {
-            shoal_shared::child::announce_stats(&serde_json::to_string(&stats).unwrap_or_default());
+            announce(&FromChild::Stats(Box::new(ProcessStats::Coordinator(
+                stats,
+            ))));
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -19,7 +23,7 @@ fn main() -> ExitCode {
             eprintln!("error: coordinator: {e:#}");
             let bad = e.chain().any(|c| {
                 c.is::<shoal_coordinator::BadArgs>()
-                    || c.is::<shoal_shared::scenario::ScenarioError>()
+                    || c.is::<shoal_core::scenario::ScenarioError>()
             });
             ExitCode::from(if bad { 2 } else { 1 })
         }

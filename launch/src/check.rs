@@ -1,7 +1,7 @@
 //! `shoal check`: validate a scenario and show the formation it asks for.
 
 use anyhow::Result;
-use shoal_shared::scenario::Scenario;
+use shoal_core::scenario::Scenario;
 use std::fmt::Write as _;
 
 /// Prints the derived formation of a scenario (slots, pairwise distances) to stdout.
@@ -25,8 +25,8 @@ pub fn describe(sc: &Scenario) -> String {
         sc.steps,
         format!("{:?}", sc.config.formation.jacobi).to_lowercase(),
         match sc.formation.trajectory {
-            shoal_shared::trajectory::Trajectory::Line { .. } => "line",
-            shoal_shared::trajectory::Trajectory::Sinusoid { .. } => "sinusoid",
+            shoal_core::trajectory::Trajectory::Line { .. } => "line",
+            shoal_core::trajectory::Trajectory::Sinusoid { .. } => "sinusoid",
         }
     );
     let _ = writeln!(s, "  desired Jacobi vectors rho_d (m):");

@@ -56,7 +56,7 @@ pub enum Command {
     Run {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Results directory; refused if not empty unless --force. Default: out/<scenario name>.
+        /// Results directory; refused if not empty unless --force. Default: out/NAME (the scenario name).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Execution mode.

@@ -31,7 +31,7 @@ pub fn exit_code_for(e: &anyhow::Error) -> u8 {
     }
     let bad = e
         .chain()
-        .any(|c| c.is::<BadInput>() || c.is::<shoal_shared::scenario::ScenarioError>());
+        .any(|c| c.is::<BadInput>() || c.is::<shoal_core::scenario::ScenarioError>());
     if bad {
         2
     } else {

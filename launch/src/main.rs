@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = shoal_launch::cli::Cli::parse();
-    shoal_shared::logging::init(
+    shoal_ipc::logging::init(
         "shoal",
         cli.log_format == shoal_launch::cli::LogFormat::Json,
     );

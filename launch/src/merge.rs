@@ -6,7 +6,7 @@
 
 use crate::output::OutputDir;
 use anyhow::{Context, Result};
-use shoal_shared::record::{push_trajectory_row, FormationRecord, TrajectoryRecord};
+use shoal_core::record::{push_trajectory_row, FormationRecord, TrajectoryRecord};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::path::Path;

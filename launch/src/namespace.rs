@@ -6,7 +6,7 @@
 //! start of every run and by `shoal clean`.
 
 use anyhow::{Context, Result};
-use shoal_shared::protocol::IpcNamespace;
+use shoal_ipc::protocol::IpcNamespace;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 

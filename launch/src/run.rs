@@ -7,9 +7,9 @@ use crate::summary::{self, FormationSummary, VehicleSummary};
 use crate::BadInput;
 use anyhow::{Context, Result};
 use serde::Serialize;
-use shoal_shared::formation::FormationStep;
-use shoal_shared::scenario::Scenario;
-use shoal_shared::sim::{self, RowSink};
+use shoal_core::formation::FormationStep;
+use shoal_core::scenario::Scenario;
+use shoal_core::sim::{self, RowSink};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 pub struct RunOptions {
     /// Scenario file.
     pub scenario: PathBuf,
-    /// Results directory (default out/<name>).
+    /// Results directory (default `out/<name>`).
     pub out: Option<PathBuf>,
     /// Execution mode.
     pub mode: Mode,
@@ -30,7 +30,7 @@ pub struct RunOptions {
     /// Where the child binaries are (default: next to shoal).
     pub bin_dir: Option<PathBuf>,
     /// Faults to inject (scenario and command line), in time order.
-    pub faults: Vec<shoal_shared::faults::Fault>,
+    pub faults: Vec<shoal_core::faults::Fault>,
     /// Fault specifications from the command line (parsed against the scenario in `run`).
     pub fault_specs: Vec<String>,
     /// Vehicles' restart settings.
@@ -143,7 +143,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     opts.faults = sc.faults.clone();
     for spec in &opts.fault_specs {
         opts.faults.extend(
-            shoal_shared::faults::parse(spec, sc.n(), sc.duration_s)
+            shoal_core::faults::parse(spec, sc.n(), sc.duration_s)
                 .map_err(|e| BadInput(format!("--fault: {e}")))?,
         );
     }
@@ -344,7 +344,7 @@ fn run_multi(
     fleet.wait_ready(connect_deadline)?;
     let startup_s = spawn_started.elapsed().as_secs_f64();
     tracing::debug!(startup_s, n = sc.n(), "every process connected");
-    let t0_ns = shoal_shared::child::monotonic_ns() + shoal_shared::child::start_lead_ns(sc.n());
+    let t0_ns = shoal_ipc::clock::monotonic_ns() + shoal_ipc::sched::start_lead_ns(sc.n());
     fleet.broadcast(&format!("start {t0_ns}"));
     let mut log = EventLog::new(t0_ns);
     let mut plan = Plan::new(
@@ -390,14 +390,14 @@ fn run_multi(
     crate::merge::merge_trajectory(
         out,
         "trajectory.csv",
-        shoal_shared::record::TRAJECTORY_HEADER,
+        shoal_core::record::TRAJECTORY_HEADER,
         &vehicle_parts,
     )?;
     crate::merge::merge_formation(
         out,
         "formation.csv",
-        &shoal_shared::record::formation_header(sc.n()),
-        shoal_shared::record::FormationRecord::new(sc.n()),
+        &shoal_core::record::formation_header(sc.n()),
+        shoal_core::record::FormationRecord::new(sc.n()),
         &formation_parts,
     )?;
     log.finish();
@@ -546,7 +546,7 @@ struct Progress {
     every: u64,
     dt_s: f64,
     /// Layout of the coordinator's formation records.
-    layout: shoal_shared::record::FormationRecord,
+    layout: shoal_core::record::FormationRecord,
 }
 
 impl Progress {
@@ -564,7 +564,7 @@ impl Progress {
             // A multiple of the control period: only control steps report.
             every: sc.next_control_step((sc.steps / 200).max(1)),
             dt_s: sc.dt_s,
-            layout: shoal_shared::record::FormationRecord::new(sc.n()),
+            layout: shoal_core::record::FormationRecord::new(sc.n()),
         }
     }
 
@@ -604,7 +604,7 @@ impl Progress {
 /// up to the writer's reservation, is zeros), so the last one is found by bisection.
 fn last_formation_row(
     path: &std::path::Path,
-    layout: shoal_shared::record::FormationRecord,
+    layout: shoal_core::record::FormationRecord,
 ) -> Option<(f64, f64)> {
     use std::os::unix::fs::FileExt;
     let f = std::fs::File::open(path).ok()?;
@@ -634,8 +634,8 @@ mod tests {
 
     #[test]
     fn the_progress_follows_the_last_complete_record_of_a_file_still_being_written() {
-        use shoal_shared::formation::FormationStep;
-        use shoal_shared::record::FormationRecord;
+        use shoal_core::formation::FormationStep;
+        use shoal_core::record::FormationRecord;
         let dir = std::env::temp_dir().join(format!(
             "shoal-run-test-follow-{}-{:?}",
             std::process::id(),
@@ -644,12 +644,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("formation-0.rows");
         let layout = FormationRecord::new(3);
-        let mut rows = shoal_shared::child::RowFile::create_records(&path).unwrap();
+        let mut rows = shoal_ipc::rowfile::RowFile::create_records(&path).unwrap();
         assert_eq!(last_formation_row(&path, layout), None, "no record yet");
         let step = |shape_error_m: f64| FormationStep {
             commands_mps2: vec![nalgebra::Vector2::zeros(); 3],
             center_m: nalgebra::Vector2::new(1.0, 2.0),
-            reference: shoal_shared::trajectory::CenterReference {
+            reference: shoal_core::trajectory::CenterReference {
                 position_m: nalgebra::Vector2::new(3.0, 4.0),
                 velocity_mps: nalgebra::Vector2::zeros(),
                 acceleration_mps2: nalgebra::Vector2::zeros(),

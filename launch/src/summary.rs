@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use shoal_shared::scenario::Scenario;
+use shoal_core::scenario::Scenario;
 use std::io::BufRead;
 use std::path::Path;
 
@@ -75,34 +75,30 @@ pub fn vehicles_from_csv(
         })
         .collect();
     let mut last_xy = vec![[f64::NAN; 2]; n];
-    for_each_row(
-        path,
-        shoal_shared::record::TRAJECTORY_HEADER,
-        |line_no, f| {
-            let num = |i: usize| parse(f[i], path, line_no);
-            let id: usize = f[1]
-                .parse()
-                .with_context(|| format!("{}:{line_no}: bad id `{}`", path.display(), f[1]))?;
-            if id == 0 || id > n {
-                bail!(
-                    "{}:{line_no}: vehicle id {id} outside 1..={n}",
-                    path.display()
-                );
-            }
-            let v = &mut out[id - 1];
-            v.rows += 1;
-            v.final_t_s = num(0)?;
-            last_xy[id - 1] = [num(2)?, num(3)?];
-            v.final_u_mps = num(5)?;
-            v.final_v_mps = num(6)?;
-            v.final_r_radps = num(7)?;
-            v.peak_abs_tau_x_n = v.peak_abs_tau_x_n.max(num(8)?.abs());
-            v.peak_abs_tau_psi_nm = v.peak_abs_tau_psi_nm.max(num(9)?.abs());
-            v.saturation_count_tau_x += u64::from(f[13] == "1");
-            v.saturation_count_tau_psi += u64::from(f[14] == "1");
-            Ok(())
-        },
-    )?;
+    for_each_row(path, shoal_core::record::TRAJECTORY_HEADER, |line_no, f| {
+        let num = |i: usize| parse(f[i], path, line_no);
+        let id: usize = f[1]
+            .parse()
+            .with_context(|| format!("{}:{line_no}: bad id `{}`", path.display(), f[1]))?;
+        if id == 0 || id > n {
+            bail!(
+                "{}:{line_no}: vehicle id {id} outside 1..={n}",
+                path.display()
+            );
+        }
+        let v = &mut out[id - 1];
+        v.rows += 1;
+        v.final_t_s = num(0)?;
+        last_xy[id - 1] = [num(2)?, num(3)?];
+        v.final_u_mps = num(5)?;
+        v.final_v_mps = num(6)?;
+        v.final_r_radps = num(7)?;
+        v.peak_abs_tau_x_n = v.peak_abs_tau_x_n.max(num(8)?.abs());
+        v.peak_abs_tau_psi_nm = v.peak_abs_tau_psi_nm.max(num(9)?.abs());
+        v.saturation_count_tau_x += u64::from(f[13] == "1");
+        v.saturation_count_tau_psi += u64::from(f[14] == "1");
+        Ok(())
+    })?;
     for (i, v) in out.iter_mut().enumerate() {
         if v.rows > 0 {
             let c = desired_center_at(v.final_t_s);
@@ -117,7 +113,7 @@ pub fn vehicles_from_csv(
 
 /// Reads `formation.csv`.
 pub fn formation_from_csv(path: &Path, n: usize) -> Result<FormationSummary> {
-    let header = shoal_shared::record::formation_header(n);
+    let header = shoal_core::record::formation_header(n);
     let names: Vec<&str> = header.trim_end().split(',').collect();
     let col = |name: &str| names.iter().position(|c| *c == name).unwrap_or(0);
     let (shape_col, center_col) = (col("shape_error"), col("center_error"));

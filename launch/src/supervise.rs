@@ -9,7 +9,7 @@
 
 use crate::namespace;
 use anyhow::{bail, Context, Result};
-use shoal_shared::protocol::{GateBell, IpcNamespace};
+use shoal_ipc::protocol::{GateBell, IpcNamespace};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -165,7 +165,7 @@ impl Fleet {
                 // Die with the launcher even if it is SIGKILLed.
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
                 if let Some(cpu) = cpu {
-                    let _ = shoal_shared::child::pin_thread(0, cpu);
+                    let _ = shoal_ipc::sched::pin_thread(0, cpu);
                 }
                 Ok(())
             });
@@ -193,11 +193,7 @@ impl Fleet {
             let status = child.wait();
             // First, before anything else: the peers waiting for this child learn of it now.
             bell.ring();
-            let _ = tx.send(Event::Exited(
-                idx,
-                status,
-                shoal_shared::child::monotonic_ns(),
-            ));
+            let _ = tx.send(Event::Exited(idx, status, shoal_ipc::clock::monotonic_ns()));
         });
         self.procs.push(Proc {
             spec,
@@ -444,7 +440,7 @@ impl Fleet {
     }
 
     fn inject_due(&mut self, t: f64, plan: &mut Plan, log: &mut EventLog) {
-        use shoal_shared::faults::{Action, Target};
+        use shoal_core::faults::{Action, Target};
         while plan.faults.first().is_some_and(|f| f.t_s <= t + 1e-9) {
             let f = plan.faults.remove(0);
             let role = match f.target {
@@ -644,7 +640,7 @@ fn pin_process(pid: i32, cpu: usize) {
         })
         .unwrap_or_else(|_| vec![pid]);
     for tid in tids {
-        if let Err(e) = shoal_shared::child::pin_thread(tid, cpu) {
+        if let Err(e) = shoal_ipc::sched::pin_thread(tid, cpu) {
             tracing::debug!(pid, tid, cpu, "sched_setaffinity refused: {e}");
         }
     }
@@ -688,7 +684,7 @@ pub type SpecFactory<'a> = Box<dyn Fn(Role, u32, &[f64]) -> ChildSpec + 'a>;
 /// Faults still to inject, restart policies, and how to build a child of a role.
 pub struct Plan<'a> {
     /// Faults, in time order.
-    pub faults: Vec<shoal_shared::faults::Fault>,
+    pub faults: Vec<shoal_core::faults::Fault>,
     /// Vehicles' restart settings.
     pub vehicles: Restart,
     /// The coordinator's restart settings.
@@ -703,7 +699,7 @@ pub struct Plan<'a> {
 impl<'a> Plan<'a> {
     /// A plan.
     pub fn new(
-        faults: Vec<shoal_shared::faults::Fault>,
+        faults: Vec<shoal_core::faults::Fault>,
         vehicles: Restart,
         coordinator: Restart,
         make_spec: SpecFactory<'a>,
@@ -804,7 +800,7 @@ impl EventLog {
 
     /// Records a launcher-side event happening now.
     pub fn record(&mut self, kind: &str, role: Option<&Role>, detail: serde_json::Value) {
-        self.record_at(kind, role, detail, shoal_shared::child::monotonic_ns());
+        self.record_at(kind, role, detail, shoal_ipc::clock::monotonic_ns());
     }
 
     /// Records a launcher-side event that happened at CLOCK_MONOTONIC `now` ns.
@@ -833,7 +829,7 @@ impl EventLog {
         let wall_ns = v
             .get("wall_ns")
             .and_then(serde_json::Value::as_u64)
-            .unwrap_or_else(shoal_shared::child::monotonic_ns);
+            .unwrap_or_else(shoal_ipc::clock::monotonic_ns);
         if let Some(o) = v.as_object_mut() {
             o.insert("reported_by".into(), from.to_string().into());
         }

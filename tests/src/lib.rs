@@ -3,6 +3,7 @@
 //! prefixes, waits with deadlines (never sleeps as synchronisation), and an RAII guard that
 //! kills a child's whole process group if a test panics.
 
+pub use rustix::process::{Pid, Signal};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -19,7 +20,7 @@ pub fn scenario(name: &str) -> PathBuf {
     repo_root().join("scenarios").join(name)
 }
 
-/// A workspace binary, built next to the test executable (target/<profile>/NAME).
+/// A workspace binary, built next to the test executable (`target/<profile>/NAME`).
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     let dir = exe
@@ -45,31 +46,28 @@ pub fn unique(tag: &str) -> String {
     )
 }
 
-/// A directory under the system temp dir, removed on drop.
-pub struct TempDir(PathBuf);
+/// A directory under the system temp dir, removed on drop (a `tempfile::TempDir` named after
+/// its test, so a leftover says whose it is).
+pub struct TempDir(tempfile::TempDir);
 
 impl TempDir {
     /// Creates a fresh directory.
     pub fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("shoal-test-{}", unique(tag)));
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
+        let dir = tempfile::Builder::new()
+            .prefix(&format!("shoal-test-{tag}-"))
+            .tempdir()
+            .expect("create temp dir");
+        Self(dir)
     }
 
     /// Its path.
     pub fn path(&self) -> &Path {
-        &self.0
+        self.0.path()
     }
 
     /// A path inside it.
     pub fn join(&self, p: &str) -> PathBuf {
-        self.0.join(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        self.0.path().join(p)
     }
 }
 
@@ -104,9 +102,9 @@ impl ChildGuard {
     }
 
     /// Sends a signal to the child process only.
-    pub fn signal(&self, sig: i32) {
-        unsafe {
-            libc::kill(self.pgid, sig);
+    pub fn signal(&self, sig: Signal) {
+        if let Some(pid) = Pid::from_raw(self.pgid) {
+            let _ = rustix::process::kill_process(pid, sig);
         }
     }
 
@@ -156,8 +154,8 @@ impl Drop for ChildGuard {
 }
 
 fn kill_group(pgid: i32) {
-    unsafe {
-        libc::kill(-pgid, libc::SIGKILL);
+    if let Some(pgid) = Pid::from_raw(pgid) {
+        let _ = rustix::process::kill_process_group(pgid, Signal::KILL);
     }
 }
 
@@ -211,7 +209,7 @@ pub fn summary(dir: &Path) -> serde_json::Value {
 /// Complete formation records in a coordinator's part file (`.parts/formation-I.rows`) of a
 /// fleet of `n` being written; 0 if there is no such file yet.
 pub fn formation_records(part: &Path, n: usize) -> usize {
-    let layout = shoal_shared::record::FormationRecord::new(n);
+    let layout = shoal_core::record::FormationRecord::new(n);
     std::fs::read(part).map_or(0, |b| layout.read_all(&b).count())
 }
 

@@ -346,9 +346,8 @@ fn a_kill_9_from_outside_is_handled_like_an_injected_one() {
                 .is_ok_and(|c| String::from_utf8_lossy(&c).contains("\0--id\u{0}4\0"))
         })
         .expect("vehicle 4's process");
-    unsafe {
-        libc::kill(victim, libc::SIGKILL);
-    }
+    rustix::process::kill_process(Pid::from_raw(victim).expect("a pid"), Signal::KILL)
+        .expect("kill -9 of vehicle 4");
     guard.wait_with_deadline(DEADLINE).assert_success();
     let ev = events(&out);
     let exited = of_kind(&ev, "process_exited");

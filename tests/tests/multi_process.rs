@@ -195,7 +195,7 @@ fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
         .filter(|p| *p != pid)
         .collect();
     assert_eq!(children.len(), 4, "coordinator + 3 vehicles: {children:?}");
-    guard.signal(libc::SIGINT);
+    guard.signal(Signal::INT);
     let f = guard.wait_with_deadline(Duration::from_secs(10));
     assert!(
         f.elapsed < Duration::from_secs(2),

@@ -4,64 +4,25 @@
 //! part of `trajectory.csv`.
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 use nalgebra::Vector2;
-use shoal_shared::child::{self, ChildArgs, Control, Pidfd, RowFile, Timing};
-use shoal_shared::protocol::{
+use shoal_core::event::{Event, EventKind, Source};
+use shoal_core::record;
+use shoal_core::scenario::Scenario;
+use shoal_core::vehicle::VehicleCore;
+use shoal_ipc::clock::{monotonic_ns, sleep_until_ns, LazyInstant};
+use shoal_ipc::control::{announce, Control, FromChild, StartError, Timing};
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use shoal_ipc::pidfd::{wait_exits, Pidfd};
+use shoal_ipc::protocol::{
     IpcNamespace, VehiclePorts, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
     STATE_FLAG_SAFE_MODE,
 };
-use shoal_shared::record;
-use shoal_shared::scenario::Scenario;
-use shoal_shared::vehicle::VehicleCore;
+use shoal_ipc::rowfile::RowFile;
+use shoal_ipc::sched;
 use std::time::{Duration, Instant};
 
-/// Command line of `shoal-vehicle` (started by `shoal run`, not by hand).
-#[derive(Debug, Clone, Parser)]
-#[command(
-    name = "shoal-vehicle",
-    about = "One Shoal AUV process (started by `shoal run`)"
-)]
-pub struct Args {
-    /// The arguments every child takes.
-    #[command(flatten)]
-    pub run: ChildArgs,
-    /// This vehicle's id, 1..N.
-    #[arg(long)]
-    pub id: u32,
-    /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
-    /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
-    /// Default: realtime 3 control periods at the time scale (at least 50 ms); lockstep 750
-    /// (longer than the coordinator's 250 ms wait for a hung vehicle), counted from the first
-    /// wait without news (at most one idle timeout, 20 ms, after the last command). A
-    /// coordinator whose process exits is noticed at once through a pidfd.
-    #[arg(long)]
-    pub coordinator_deadline_ms: Option<f64>,
-}
-
-/// Counters reported to the launcher at the end.
-#[derive(Debug, Default, Clone, serde::Serialize)]
-pub struct Stats {
-    /// Vehicle id.
-    pub vehicle_id: u32,
-    /// Rows written.
-    pub rows: u64,
-    /// Realtime: how late the steps started after their due times.
-    #[serde(flatten)]
-    pub wake_ups: child::WakeUps,
-    /// Realtime: steps that used a command older than 3 control periods.
-    pub stale_commands: u64,
-    /// Realtime: steps before any command arrived (inputs: zero surge, hold heading).
-    pub steps_without_command: u64,
-    /// True if the run was stopped before its end.
-    pub stopped_early: bool,
-    /// Steps spent in safe mode (coordinator lost) or excluded from the formation.
-    pub safe_steps: u64,
-    /// Lockstep ticks skipped to catch up with the coordinator (after a stop or restart).
-    pub skipped_ticks: u64,
-    /// Realtime: lateness of each step's wake-up after its due time, us.
-    pub lateness_us: child::Percentiles,
-}
+pub use shoal_ipc::control::VehicleArgs as Args;
+pub use shoal_ipc::stats::VehicleStats as Stats;
 
 /// Bad arguments (exit code 2).
 #[derive(Debug, thiserror::Error)]
@@ -84,7 +45,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
         return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
-    let control = Control::from_stdin();
+    let control = Control::from_stdin()?;
     let ns = IpcNamespace {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
@@ -95,7 +56,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     // A restarted vehicle continues its own file and resumes from its last logged state: its
     // body stayed where it was while its process was down.
     let resumed = if args.run.incarnation > 0 {
-        child::last_trajectory_row(&args.run.rows)
+        shoal_ipc::rowfile::last_trajectory_row(&args.run.rows)
     } else {
         None
     };
@@ -111,10 +72,10 @@ pub fn run(args: &Args) -> Result<Stats> {
     // Room for the whole run now, not in a tick (see `RowFile::reserve`).
     rows.reserve(record::trajectory_bytes(sc.steps + 1))
         .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
-    child::announce_ready();
+    announce(&FromChild::Ready);
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
-        Err(child::StartError::Stopped) => {
+        Err(StartError::Stopped) => {
             return Ok(Stats {
                 vehicle_id: args.id,
                 stopped_early: true,
@@ -206,18 +167,24 @@ impl Loop<'_> {
     fn coordinator_exited(&self) -> bool {
         self.coordinator
             .as_ref()
-            .is_some_and(|p| !child::wait_exits(&[((), p)], None).is_empty())
+            .is_some_and(|p| !wait_exits(&[((), p)], None).is_empty())
     }
 
     fn set_safe(&mut self, safe: bool, t_s: f64, why: &str) {
         if self.safe != safe {
             self.safe = safe;
             tracing::warn!(safe, why, t_s, "safe mode");
-            let v = serde_json::json!({
-                "kind": "safe_mode", "on": safe, "vehicle_id": self.args.id, "t_s": t_s, "detail": why,
-                "wall_ns": child::monotonic_ns(), "source": "vehicle",
-            });
-            child::announce_event(&v.to_string());
+            let event = Event::new(
+                EventKind::SafeMode {
+                    on: safe,
+                    detail: why.to_owned(),
+                },
+                Source::Vehicle,
+                t_s,
+                monotonic_ns(),
+                Some(self.args.id),
+            );
+            announce(&FromChild::Event(Box::new(event)));
             if safe {
                 self.coordinator = None;
             }
@@ -277,8 +244,8 @@ impl Loop<'_> {
         }
         // The coordinator deadline's clock: from the first liveness check after the last new
         // command (reset by each command, so the every-tick path reads no clock).
-        let mut since_command = child::LazyInstant::default();
-        let idle = child::idle_timeout(self.sc.n());
+        let mut since_command = LazyInstant::default();
+        let idle = sched::idle_timeout(self.sc.n());
         // The order of the last exchange, held until the next control step.
         let mut held = Order::Hold;
         while k <= self.sc.steps {
@@ -294,13 +261,13 @@ impl Loop<'_> {
             }
             // Pacing (safe mode, rendezvous) from the step's start, or from the moment the
             // vehicle began pacing within it.
-            let mut step_clock = child::LazyInstant::default();
+            let mut step_clock = LazyInstant::default();
             if self.safe || rendezvous.is_some() {
                 step_clock.mark_now();
             }
             // Liveness is checked after a wait without news, and at least every `idle`
             // through wake-ups that bring none of ours (timed from the first of them).
-            let mut last_check = child::LazyInstant::default();
+            let mut last_check = LazyInstant::default();
             let mut check_liveness = false;
             let mut woken = false;
             let order = loop {
@@ -401,28 +368,28 @@ impl Loop<'_> {
         let stale_after_s = 3.0 * self.sc.control_period_s();
         // (seq, incarnation, t_s, order, wall instant received)
         let mut latest: Option<(u64, u32, f64, Order, Instant)> = None;
-        let mut hist = child::histogram().context("creating a latency histogram")?;
-        child::prepare_periodic();
+        let mut hist = histogram().context("creating a latency histogram")?;
+        sched::prepare_periodic();
         // Map the peers' segments now, in the lead before t0, not in the first periods.
         self.ports.connect()?;
         // A restarted vehicle joins the schedule where the clock is.
         let first = if self.args.run.incarnation > 0 {
-            ((child::monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64
+            ((monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64
         } else {
             0
         };
-        let who = child::Periodic::Vehicle {
+        let who = sched::Periodic::Vehicle {
             index,
             n: self.sc.n(),
         };
-        let due_ns = |k: u64| child::due_ns(who, t0_ns, period_ns, k);
+        let due_ns = |k: u64| sched::due_ns(who, t0_ns, period_ns, k);
         for k in first..=self.sc.steps {
             let due = due_ns(k);
             // Sleep until due, waking at once if the coordinator process dies.
             let exited = match self.coordinator.as_ref() {
-                Some(p) => !child::wait_exits(&[((), p)], Some(due)).is_empty(),
+                Some(p) => !wait_exits(&[((), p)], Some(due)).is_empty(),
                 None => {
-                    child::sleep_until_ns(due);
+                    sleep_until_ns(due);
                     false
                 }
             };
@@ -433,9 +400,9 @@ impl Loop<'_> {
             }
             if exited {
                 self.coordinator = None;
-                child::sleep_until_ns(due);
+                sleep_until_ns(due);
             }
-            let late_ns = child::monotonic_ns().saturating_sub(due);
+            let late_ns = monotonic_ns().saturating_sub(due);
             let _ = hist.record(late_ns.max(1));
             stats.wake_ups.record(late_ns, self.sc.time_s(k), period_ns);
             if self.control.stop_requested() {
@@ -487,11 +454,11 @@ impl Loop<'_> {
             };
             self.control_log_advance(core, k, order, stats)?;
         }
-        stats.lateness_us = child::Percentiles::from_ns(&hist);
+        stats.lateness_us = Percentiles::from_ns(&hist);
         // Exit after the fleet's last period, not during it: a process's exit (unmapping its
         // segments) costs milliseconds of CPU, and it made the last step of the vehicles still
         // due, and the coordinator's, 3-7 ms late at N = 32.
-        child::sleep_until_ns(due_ns(self.sc.steps + 1));
+        sleep_until_ns(due_ns(self.sc.steps + 1));
         Ok(())
     }
 }

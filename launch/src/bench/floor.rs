@@ -13,8 +13,8 @@
 use super::ChildArgs;
 use super::CoordinatorResult;
 use anyhow::{bail, Context, Result};
-use shoal_shared::child::{histogram, Percentiles};
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use std::os::fd::OwnedFd;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
@@ -31,26 +31,24 @@ const TICK_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// A zeroed shared page as an anonymous memory file, inheritable by children.
 pub fn create_page() -> Result<OwnedFd> {
-    let fd = unsafe { libc::memfd_create(c"shoal-bench-floor".as_ptr(), 0) };
-    if fd < 0 {
-        bail!("memfd_create: {}", std::io::Error::last_os_error());
-    }
-    // SAFETY: fd was just returned by memfd_create and is owned by nobody else.
-    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
-    if unsafe { libc::ftruncate(fd.as_raw_fd(), PAGE_BYTES as libc::off_t) } != 0 {
-        bail!("ftruncate memfd: {}", std::io::Error::last_os_error());
-    }
+    // Not close-on-exec: the children inherit it (its number travels as `--shm-fd`).
+    let fd = rustix::fs::memfd_create("shoal-bench-floor", rustix::fs::MemfdFlags::empty())
+        .context("memfd_create")?;
+    rustix::fs::ftruncate(&fd, PAGE_BYTES as u64).context("ftruncate memfd")?;
     Ok(fd)
 }
 
 /// The shared page mapped into this process.
 struct Page {
-    map: shoal_shared::child::SharedMap,
+    map: shoal_ipc::shm::SharedMap,
 }
 
 impl Page {
     fn map(fd: i32) -> Result<Self> {
-        let map = shoal_shared::child::SharedMap::new(fd, PAGE_BYTES)
+        // SAFETY: `fd` is the page's memfd, inherited from the launcher and open for this
+        // process's whole life (nothing here closes it); it is only borrowed for the mapping.
+        let borrowed = unsafe { std::os::fd::BorrowedFd::borrow_raw(fd) };
+        let map = shoal_ipc::shm::SharedMap::new(borrowed, PAGE_BYTES)
             .with_context(|| format!("mmap of fd {fd}"))?;
         Ok(Self { map })
     }
@@ -62,7 +60,7 @@ impl Page {
     }
 }
 
-use shoal_shared::child::{futex_wait, futex_wake};
+use shoal_ipc::futex::{futex_wait, futex_wake};
 
 /// Blocks until `word >= target` or `timeout` passes; false on timeout.
 fn wait_at_least(word: &AtomicU32, target: u32, timeout: Duration) -> bool {
@@ -97,7 +95,7 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
     let n = fleet(args)?;
     let tick = page.word(TICK_OFFSET);
     let arrived = page.word(ARRIVED_OFFSET);
-    shoal_shared::child::announce_ready();
+    shoal_ipc::control::announce(&shoal_ipc::control::FromChild::Ready);
     let mut hist = histogram().context("creating a latency histogram")?;
     let mut first: Option<Instant> = None;
     let mut last = Instant::now();
@@ -117,7 +115,7 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
         // Shoal's coordinator.
         let now = Instant::now();
         tick.store(k32, Ordering::Release);
-        futex_wake(tick, i32::MAX);
+        futex_wake(tick, shoal_ipc::futex::WAKE_ALL);
         match first {
             None => first = Some(now),
             Some(_) => {

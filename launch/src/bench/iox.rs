@@ -8,7 +8,7 @@ use super::procs::{self, ChildSet};
 use super::{CaseRecord, Transport};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
-use shoal_shared::child::Percentiles;
+use shoal_ipc::percentiles::Percentiles;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Duration;

@@ -2,15 +2,15 @@
 //! measured side by side in one run (issue "Latency and timing benchmarks").
 //!
 //! Lockstep, for each N: Shoal's real iceoryx2 path (`shoal run --mode lockstep`), a
-//! Unix-domain-socket baseline of the same exchange ([`uds`]), the futex floor ([`floor`]) pinned
+//! Unix-domain-socket baseline of the same exchange (`uds`), the futex floor (`floor`) pinned
 //! to one CPU and unpinned, and in-process (`sim::run_in_process`, no IPC). The N = 1 cases are
 //! the 1:1 round trip. Realtime: wake-up lateness (jitter) and missed deadlines of
-//! `shoal run --mode realtime` at 100 Hz and 1 kHz, beside the timer floor ([`timer`]: the same
+//! `shoal run --mode realtime` at 100 Hz and 1 kHz, beside the timer floor (`timer`: the same
 //! schedules with no work and no IPC). Results: `bench.json`, `bench.md` and CDF
-//! plots in `--out` ([`report`]).
+//! plots in `--out` (`report`).
 //!
 //! The baselines' processes are `shoal bench-child ROLE ...` of the running executable
-//! ([`child_main`]); every process is killed and reaped on every path ([`procs::ChildSet`]).
+//! ([`child_main`]); every process is killed and reaped on every path (`procs::ChildSet`).
 
 mod floor;
 mod iox;
@@ -21,8 +21,8 @@ mod uds;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use shoal_shared::child::{histogram, Percentiles};
-use shoal_shared::scenario::Scenario;
+use shoal_core::scenario::Scenario;
+use shoal_ipc::percentiles::{histogram, Percentiles};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -234,7 +234,7 @@ impl CaseRecord {
         }
     }
 
-    /// A realtime record from each process's wake-up lateness (pooled with [`pool_max`]) and
+    /// A realtime record from each process's wake-up lateness (pooled with `pool_max`) and
     /// the missed deadlines summed over them (rates and placement filled by the caller).
     pub fn realtime(
         t: Transport,
@@ -433,7 +433,7 @@ fn lockstep_steps(n: usize, quick: bool) -> u64 {
     }
 }
 
-/// Lockstep steps per case: (numerator over N, least, most), see [`lockstep_steps`].
+/// Lockstep steps per case: (numerator over N, least, most), see `lockstep_steps`.
 pub const LOCKSTEP_STEPS: (u64, u64, u64) = (60_000, 600, 30_000);
 
 /// Realtime steps of a case: `cycles` control periods for every process when that fits in
@@ -456,11 +456,11 @@ fn plan(args: &BenchArgs) -> Result<(Vec<usize>, Vec<Case>)> {
     }
     if let Some(bad) = ns
         .iter()
-        .find(|&&n| n == 0 || n > shoal_shared::protocol::MAX_VEHICLES)
+        .find(|&&n| n == 0 || n > shoal_ipc::protocol::MAX_VEHICLES)
     {
         return Err(crate::BadInput(format!(
             "--n {bad}: fleet sizes are 1..={}",
-            shoal_shared::protocol::MAX_VEHICLES
+            shoal_ipc::protocol::MAX_VEHICLES
         ))
         .into());
     }
@@ -897,7 +897,7 @@ fn baseline(
     Ok(r)
 }
 
-/// The timer floor of a realtime case ([`timer`]), at the priority `shoal run` asks for.
+/// The timer floor of a realtime case (`timer`), at the priority `shoal run` asks for.
 fn timer_floor(
     n: usize,
     steps: u64,
@@ -966,7 +966,7 @@ fn timer_floor(
 /// Discards rows.
 struct Discard;
 
-impl shoal_shared::sim::RowSink for Discard {
+impl shoal_core::sim::RowSink for Discard {
     fn trajectory(&mut self, _: &str) -> std::io::Result<()> {
         Ok(())
     }
@@ -992,7 +992,7 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     let mut first: Option<Instant> = None;
     let mut last = Instant::now();
     let cpu_before_s = procs::thread_cpu_s();
-    shoal_shared::sim::run_in_process(&sc, &mut Discard, &mut |_, _| {
+    shoal_core::sim::run_in_process(&sc, &mut Discard, &mut |_, _| {
         let now = Instant::now();
         match first {
             None => first = Some(now),

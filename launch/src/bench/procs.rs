@@ -252,8 +252,7 @@ impl Drop for ScratchDir {
 
 /// Pins the calling process (all its future threads) to one CPU.
 pub fn pin_to_cpu(cpu: usize) -> Result<()> {
-    shoal_shared::child::pin_thread(0, cpu)
-        .with_context(|| format!("sched_setaffinity to CPU {cpu}"))
+    shoal_ipc::sched::pin_thread(0, cpu).with_context(|| format!("sched_setaffinity to CPU {cpu}"))
 }
 
 /// User + system CPU seconds of the calling thread.

@@ -358,7 +358,7 @@ fn markdown(
     let _ = writeln!(
         s,
         "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp({}/N, {}, {})); figures from its `summary.json` (coordinator `(ticks - 1) / tick_span_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
-         - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator appends its binary formation record and each vehicle its binary trajectory record per tick, to mapped row files (`shoal_shared::child::RowFile`). Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
+         - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 80-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator appends its binary formation record and each vehicle its binary trajectory record per tick, to mapped row files (`shoal_ipc::rowfile::RowFile`). Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
          - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler.\n\
          - **timer floor** (realtime): N + 1 threads of one process at the realtime processes' scheduling (1 us timer slack, SCHED_FIFO when permitted), each sleeping to the due instants of one of Shoal's processes (vehicles staggered over the first 40 % of the period, coordinator at 50 %) and doing nothing else.\n\
          - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread. It formats every row as text where the processes log binary records formatted after the run, so `floor+work` is an estimate, not a strict bound (small fleets can beat it).\n\
@@ -523,7 +523,7 @@ mod tests {
             Transport::Iceoryx2,
             6,
             100,
-            &shoal_shared::child::Percentiles::default(),
+            &shoal_ipc::percentiles::Percentiles::default(),
         );
         r.round_ticks_per_s = rounds.to_vec();
         let mut sorted = rounds.to_vec();

@@ -1,15 +1,17 @@
 //! The timer floor of the realtime cases: what this machine's timers and scheduler give with no
 //! work and no IPC. N + 1 threads of one `bench-child timer-floor` process, at the scheduling
-//! Shoal's realtime processes get (`child::prepare_periodic`: 1 us timer slack, SCHED_FIFO at
+//! Shoal's realtime processes get (`sched::prepare_periodic`: 1 us timer slack, SCHED_FIFO at
 //! `SHOAL_RT_PRIORITY` when permitted), each sleeps to the due instants of one of Shoal's
-//! processes (`child::due_ns`: the coordinator and N staggered vehicles) and only records how late
+//! processes (`sched::due_ns`: the coordinator and N staggered vehicles) and only records how late
 //! it woke. Threads, not processes: a timer wake-up schedules a thread the same way either way,
 //! and one process keeps the floor's own start-up out of the measurement.
 
 use super::ChildArgs;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use shoal_shared::child::{self, histogram, Percentiles, Periodic};
+use shoal_ipc::clock::{monotonic_ns, sleep_until_ns};
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use shoal_ipc::sched::{self, Periodic};
 
 /// What the timer floor reports on stdout (`result {json}`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -31,7 +33,7 @@ pub fn run(args: &ChildArgs) -> Result<TimerResult> {
     let (n, steps) = (args.n, args.steps);
     let period_ns = 1e9 / rate_hz;
     // The same lead as `shoal run`: every thread is asleep before the first period.
-    let t0_ns = child::monotonic_ns() + child::start_lead_ns(n);
+    let t0_ns = monotonic_ns() + sched::start_lead_ns(n);
     let threads: Vec<_> = (0..=n)
         .map(|i| {
             let who = match i {
@@ -39,13 +41,13 @@ pub fn run(args: &ChildArgs) -> Result<TimerResult> {
                 _ => Periodic::Vehicle { index: i - 1, n },
             };
             std::thread::spawn(move || -> Result<(Percentiles, u64)> {
-                child::prepare_periodic();
+                sched::prepare_periodic();
                 let mut hist = histogram().context("creating a latency histogram")?;
-                let mut wake_ups = child::WakeUps::default();
+                let mut wake_ups = sched::WakeUps::default();
                 for k in 0..=steps {
-                    let due = child::due_ns(who, t0_ns, period_ns, k);
-                    child::sleep_until_ns(due);
-                    let late_ns = child::monotonic_ns().saturating_sub(due);
+                    let due = sched::due_ns(who, t0_ns, period_ns, k);
+                    sleep_until_ns(due);
+                    let late_ns = monotonic_ns().saturating_sub(due);
                     let _ = hist.record(late_ns.max(1));
                     wake_ups.record(late_ns, k as f64 / rate_hz, period_ns);
                 }

@@ -13,11 +13,12 @@ use super::ChildArgs;
 use super::CoordinatorResult;
 use anyhow::{bail, Context, Result};
 use nalgebra::Vector2;
-use shoal_shared::child::{histogram, Percentiles, RowFile};
-use shoal_shared::protocol::{VehicleStateMsg, PROTOCOL_VERSION};
-use shoal_shared::record;
-use shoal_shared::scenario::Scenario;
-use shoal_shared::vehicle::VehicleCore;
+use shoal_core::record;
+use shoal_core::scenario::Scenario;
+use shoal_core::vehicle::VehicleCore;
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use shoal_ipc::protocol::{VehicleStateMsg, PROTOCOL_VERSION};
+use shoal_ipc::rowfile::RowFile;
 use std::os::linux::net::SocketAddrExt;
 use std::os::unix::net::{SocketAddr, UnixDatagram};
 use std::time::{Duration, Instant};
@@ -85,7 +86,7 @@ pub fn coordinator(args: &ChildArgs) -> Result<CoordinatorResult> {
     let ticks = usize::try_from(sc.steps + 1).unwrap_or(usize::MAX);
     rows.reserve(ticks.saturating_mul(layout.bytes()))
         .with_context(|| format!("reserving room in {}", rows_path.display()))?;
-    shoal_shared::child::announce_ready();
+    shoal_ipc::control::announce(&shoal_ipc::control::FromChild::Ready);
 
     let mut hist = histogram().context("creating a latency histogram")?;
     let mut held: Vec<Option<VehicleStateMsg>> = vec![None; n];

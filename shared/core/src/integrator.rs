@@ -6,7 +6,7 @@
 /// ```
 /// use approx::assert_relative_eq;
 /// // x_dot = -x from x = 1 over 0.1 s: exact value exp(-0.1).
-/// let x = shoal_shared::integrator::rk4_step(|x: &[f64; 1]| [-x[0]], &[1.0], 0.1);
+/// let x = shoal_core::integrator::rk4_step(|x: &[f64; 1]| [-x[0]], &[1.0], 0.1);
 /// assert_relative_eq!(x[0], (-0.1f64).exp(), epsilon = 1e-7);
 /// ```
 pub fn rk4_step<const N: usize>(

@@ -102,7 +102,7 @@ impl VehicleParams {
     ///
     /// ```
     /// use approx::assert_relative_eq;
-    /// let odin = shoal_shared::model::VehicleParams::odin();
+    /// let odin = shoal_core::model::VehicleParams::odin();
     /// // a X_u = -100 / 187.5 (ERRATA item 8).
     /// assert_relative_eq!(odin.surge_drag_rate_per_s(), -0.533_333_333, epsilon = 1e-9);
     /// ```

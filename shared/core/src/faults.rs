@@ -1,8 +1,10 @@
 //! Fault-injection specifications, as written on the command line (`--fault kill:3@60`) or in
-//! a scenario (`faults = ["stop:2@40-45"]`). Times are simulation times.
+//! a scenario (`faults = ["stop:2@40-45"]`). Times are simulation times. [`Target`] is also how
+//! the rest of Shoal names a process of a run (the launcher's children, the subject of an
+//! event): `coordinator` or `vehicle N`.
 
-/// Who a fault hits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A process of a run: who a fault hits, which child the launcher supervises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Target {
     /// The coordinator process.
     Coordinator,
@@ -10,8 +12,47 @@ pub enum Target {
     Vehicle(u32),
 }
 
+impl std::fmt::Display for Target {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Target::Coordinator => write!(f, "coordinator"),
+            Target::Vehicle(id) => write!(f, "vehicle {id}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Target {
+    type Err = String;
+
+    /// The [`Display`](std::fmt::Display) form: `coordinator` or `vehicle N`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.strip_prefix("vehicle ") {
+            _ if s == "coordinator" => Ok(Target::Coordinator),
+            Some(id) => id
+                .parse()
+                .map(Target::Vehicle)
+                .map_err(|_| format!("`{s}`: not a vehicle id")),
+            None => Err(format!("`{s}` is neither `coordinator` nor `vehicle N`")),
+        }
+    }
+}
+
+impl serde::Serialize for Target {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Target {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// What is done to the target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Action {
     /// SIGKILL (kill -9).
     Kill,
@@ -48,7 +89,7 @@ pub struct FaultError {
 /// yields two faults (stop and continue).
 ///
 /// ```
-/// use shoal_shared::faults::*;
+/// use shoal_core::faults::*;
 /// let f = parse("stop:2@40-45", 6, 200.0).unwrap();
 /// assert_eq!(f[0], Fault { t_s: 40.0, action: Action::Stop, target: Target::Vehicle(2) });
 /// assert_eq!(f[1].action, Action::Continue);
@@ -123,6 +164,26 @@ pub fn parse(spec: &str, n: usize, duration_s: f64) -> Result<Vec<Fault>, FaultE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_target_reads_back_what_it_prints_in_text_and_json() {
+        for t in [
+            Target::Coordinator,
+            Target::Vehicle(1),
+            Target::Vehicle(256),
+        ] {
+            assert_eq!(t.to_string().parse::<Target>(), Ok(t));
+            let json = serde_json::to_string(&t).unwrap();
+            assert_eq!(serde_json::from_str::<Target>(&json).unwrap(), t);
+        }
+        assert_eq!(Target::Vehicle(3).to_string(), "vehicle 3");
+        assert!("vehicle x".parse::<Target>().is_err());
+        assert!("3".parse::<Target>().is_err());
+        assert_eq!(
+            serde_json::to_string(&Action::Continue).unwrap(),
+            "\"continue\""
+        );
+    }
 
     #[test]
     fn every_form_parses_and_bad_ones_say_why() {

@@ -49,7 +49,7 @@ impl Trajectory {
     ///
     /// ```
     /// use approx::assert_relative_eq;
-    /// use shoal_shared::trajectory::Trajectory;
+    /// use shoal_core::trajectory::Trajectory;
     /// let line = Trajectory::Line { start_m: [10.0, 10.0], velocity_mps: [1.0, 0.0] };
     /// assert_relative_eq!(line.at(5.0).position_m.x, 15.0);
     /// ```

@@ -119,7 +119,7 @@ impl FormationController {
     /// ```
     /// use approx::assert_relative_eq;
     /// use nalgebra::Vector2;
-    /// use shoal_shared::{formation::*, jacobi::JacobiTransform, trajectory::Trajectory};
+    /// use shoal_core::{formation::*, jacobi::JacobiTransform, trajectory::Trajectory};
     /// let c = FormationController {
     ///     jacobi: JacobiTransform::paper3().unwrap(),
     ///     rho_d_m: vec![Vector2::new(0.0, 10.0), Vector2::new(30.0, 0.0)],

@@ -11,7 +11,7 @@ use std::f64::consts::PI;
 ///
 /// ```
 /// use approx::assert_relative_eq;
-/// use shoal_shared::orientation::wrap_angle_rad;
+/// use shoal_core::orientation::wrap_angle_rad;
 /// assert_relative_eq!(wrap_angle_rad(3.0 * std::f64::consts::PI), std::f64::consts::PI);
 /// assert_relative_eq!(wrap_angle_rad(-0.5), -0.5);
 /// ```
@@ -70,7 +70,7 @@ impl ObserverGains {
     ///
     /// ```
     /// use approx::assert_relative_eq;
-    /// let g = shoal_shared::orientation::ObserverGains::from_poles([-10.0, -10.0], 0.01);
+    /// let g = shoal_core::orientation::ObserverGains::from_poles([-10.0, -10.0], 0.01);
     /// // Zero correction for poles at z = 1 would give l1 = l2 = 0; these are positive.
     /// assert!(g.l1 > 0.0 && g.l2 > 0.0);
     /// assert_relative_eq!(g.dt_s, 0.01);

@@ -701,7 +701,7 @@ mod tests {
     use super::*;
 
     fn triangle_with(extra: &str) -> Result<Scenario, ScenarioError> {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/triangle.toml");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
         let text = std::fs::read_to_string(&path).unwrap();
         let text = text.replace("dt_s = 0.01\n", &format!("dt_s = 0.01\n{extra}\n"));
         Scenario::from_toml_str(&text, &path)

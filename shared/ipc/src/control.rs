@@ -1,0 +1,516 @@
+//! The launcher's control channel with its children, one line at a time, as typed messages
+//! parsed and printed in one place ([`ToChild`], [`FromChild`]), and the arguments every child
+//! takes ([`ChildArgs`], [`VehicleArgs`], [`CoordinatorArgs`]), which the launcher builds as
+//! these structs and turns into an argument list with their `to_args`.
+//!
+//! The launcher writes to each child's stdin: `start <t0_ns>` (the CLOCK_MONOTONIC instant at
+//! which simulated time 0 begins, shared by every process on the machine), `go` (after acting
+//! on an `at` report) and `stop`. End of file on stdin means the launcher is gone, which is
+//! treated as `stop`, so a killed launcher never leaves orphans; SIGTERM and SIGINT also
+//! request a stop. The child answers on stdout: `ready` once its ports are open, `at <t_s>`
+//! when simulated time reaches a report point, `event {json}` (an [`Event`]) and, at the end,
+//! `stats {json}` (its [`ProcessStats`]).
+
+use crate::stats::ProcessStats;
+use shoal_core::event::Event;
+use std::ffi::OsString;
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::{Duration, Instant};
+
+/// Timing mode of a run (see `shoal run --help`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Timing {
+    /// Tick by tick: vehicles and coordinator exchange every step; deterministic.
+    Lockstep,
+    /// Every process on its own wall-clock timer, using the latest samples.
+    Realtime,
+}
+
+impl Timing {
+    /// The `--timing` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Timing::Lockstep => "lockstep",
+            Timing::Realtime => "realtime",
+        }
+    }
+}
+
+/// The arguments every child process (vehicle or coordinator) takes from `shoal run`.
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct ChildArgs {
+    /// Scenario file.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// iceoryx2 prefix of the run.
+    #[arg(long)]
+    pub prefix: String,
+    /// iceoryx2 root directory of the run.
+    #[arg(long)]
+    pub root: String,
+    /// File for this process's rows (trajectory or formation records).
+    #[arg(long)]
+    pub rows: PathBuf,
+    /// Timing mode.
+    #[arg(long, value_enum, default_value_t = Timing::Lockstep)]
+    pub timing: Timing,
+    /// Realtime: simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Restart count of this process (0 for the first start).
+    #[arg(long, default_value_t = 0)]
+    pub incarnation: u32,
+    /// Log JSON lines on stderr.
+    #[arg(long)]
+    pub log_json: bool,
+}
+
+impl ChildArgs {
+    /// The argument list that parses back into these arguments.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut a: Vec<OsString> = vec![
+            "--scenario".into(),
+            self.scenario.clone().into(),
+            "--prefix".into(),
+            self.prefix.clone().into(),
+            "--root".into(),
+            self.root.clone().into(),
+            "--rows".into(),
+            self.rows.clone().into(),
+            "--timing".into(),
+            self.timing.name().into(),
+            "--time-scale".into(),
+            self.time_scale.to_string().into(),
+            "--incarnation".into(),
+            self.incarnation.to_string().into(),
+        ];
+        if self.log_json {
+            a.push("--log-json".into());
+        }
+        a
+    }
+}
+
+/// Command line of `shoal-vehicle` (started by `shoal run`, not by hand).
+#[derive(Debug, Clone, PartialEq, clap::Parser)]
+#[command(
+    name = "shoal-vehicle",
+    about = "One Shoal AUV process (started by `shoal run`)"
+)]
+pub struct VehicleArgs {
+    /// The arguments every child takes.
+    #[command(flatten)]
+    pub run: ChildArgs,
+    /// This vehicle's id, 1..N.
+    #[arg(long)]
+    pub id: u32,
+    /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
+    /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
+    /// Default: realtime 3 control periods at the time scale (at least 50 ms); lockstep 750
+    /// (longer than the coordinator's 250 ms wait for a hung vehicle), counted from the first
+    /// wait without news (at most one idle timeout, 20 ms, after the last command). A
+    /// coordinator whose process exits is noticed at once through a pidfd.
+    #[arg(long)]
+    pub coordinator_deadline_ms: Option<f64>,
+}
+
+impl VehicleArgs {
+    /// The argument list (without the program name) that parses back into these arguments.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut a = self.run.to_args();
+        a.extend(["--id".into(), self.id.to_string().into()]);
+        if let Some(ms) = self.coordinator_deadline_ms {
+            a.extend(["--coordinator-deadline-ms".into(), ms.to_string().into()]);
+        }
+        a
+    }
+}
+
+/// Command line of `shoal-coordinator` (started by `shoal run`, not by hand).
+#[derive(Debug, Clone, PartialEq, clap::Parser)]
+#[command(
+    name = "shoal-coordinator",
+    about = "The Shoal formation coordinator process (started by `shoal run`)"
+)]
+pub struct CoordinatorArgs {
+    /// The arguments every child takes.
+    #[command(flatten)]
+    pub run: ChildArgs,
+    /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
+    /// at the time scale (at least 50 ms, the scheduling noise of a shared VM); lockstep 250
+    /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
+    #[arg(long)]
+    pub hang_deadline_ms: Option<f64>,
+    /// Simulated times (s, comma-separated) at which to print `at T` for the launcher's fault
+    /// injection; in lockstep the coordinator then waits for `go`.
+    #[arg(long, value_delimiter = ',')]
+    pub report_at: Vec<f64>,
+}
+
+impl CoordinatorArgs {
+    /// The argument list (without the program name) that parses back into these arguments.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut a = self.run.to_args();
+        if let Some(ms) = self.hang_deadline_ms {
+            a.extend(["--hang-deadline-ms".into(), ms.to_string().into()]);
+        }
+        if !self.report_at.is_empty() {
+            let times: Vec<String> = self.report_at.iter().map(f64::to_string).collect();
+            a.extend(["--report-at".into(), times.join(",").into()]);
+        }
+        a
+    }
+}
+
+/// Why a control line could not be understood.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("control line `{line}`: {reason}")]
+pub struct ControlError {
+    /// The line as received.
+    pub line: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+fn bad(line: &str, reason: impl std::fmt::Display) -> ControlError {
+    ControlError {
+        line: line.chars().take(200).collect(),
+        reason: reason.to_string(),
+    }
+}
+
+/// A line from the launcher to a child.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToChild {
+    /// Simulated time 0 begins at CLOCK_MONOTONIC `t0_ns`.
+    Start {
+        /// The instant, ns.
+        t0_ns: u64,
+    },
+    /// Go on after an `at` report (the launcher has injected its faults).
+    Go,
+    /// Stop cooperatively.
+    Stop,
+}
+
+impl std::fmt::Display for ToChild {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ToChild::Start { t0_ns } => write!(f, "start {t0_ns}"),
+            ToChild::Go => write!(f, "go"),
+            ToChild::Stop => write!(f, "stop"),
+        }
+    }
+}
+
+impl std::str::FromStr for ToChild {
+    type Err = ControlError;
+
+    fn from_str(line: &str) -> Result<Self, ControlError> {
+        let mut words = line.split_whitespace();
+        let msg = match (words.next(), words.next()) {
+            (Some("start"), Some(t0)) => ToChild::Start {
+                t0_ns: t0.parse().map_err(|e| bad(line, e))?,
+            },
+            (Some("go"), None) => ToChild::Go,
+            (Some("stop"), None) => ToChild::Stop,
+            _ => return Err(bad(line, "expected `start T0_NS`, `go` or `stop`")),
+        };
+        match words.next() {
+            None => Ok(msg),
+            Some(_) => Err(bad(line, "trailing words")),
+        }
+    }
+}
+
+/// A line from a child to the launcher.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FromChild {
+    /// Its ports are open.
+    Ready,
+    /// Simulated time reached the report point `t_s` (lockstep: it waits for `go`).
+    At {
+        /// The report point, s.
+        t_s: f64,
+    },
+    /// Something happened (a detection, a reconfiguration, a safe-mode change...).
+    Event(Box<Event>),
+    /// Its final counters.
+    Stats(Box<ProcessStats>),
+}
+
+impl std::fmt::Display for FromChild {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FromChild::Ready => write!(f, "ready"),
+            FromChild::At { t_s } => write!(f, "at {t_s}"),
+            FromChild::Event(e) => {
+                let json = serde_json::to_string(e).map_err(|_| std::fmt::Error)?;
+                write!(f, "event {json}")
+            }
+            FromChild::Stats(s) => {
+                let json = serde_json::to_string(s).map_err(|_| std::fmt::Error)?;
+                write!(f, "stats {json}")
+            }
+        }
+    }
+}
+
+impl std::str::FromStr for FromChild {
+    type Err = ControlError;
+
+    fn from_str(line: &str) -> Result<Self, ControlError> {
+        let (word, rest) = line.split_once(' ').unwrap_or((line, ""));
+        match word {
+            "ready" if rest.is_empty() => Ok(FromChild::Ready),
+            "at" => {
+                let t_s: f64 = rest.trim().parse().map_err(|e| bad(line, e))?;
+                if !t_s.is_finite() {
+                    return Err(bad(line, "the time is not finite"));
+                }
+                Ok(FromChild::At { t_s })
+            }
+            "event" => serde_json::from_str(rest)
+                .map(|e| FromChild::Event(Box::new(e)))
+                .map_err(|e| bad(line, e)),
+            "stats" => serde_json::from_str(rest)
+                .map(|s| FromChild::Stats(Box::new(s)))
+                .map_err(|e| bad(line, e)),
+            _ => Err(bad(
+                line,
+                "expected `ready`, `at T`, `event {..}` or `stats {..}`",
+            )),
+        }
+    }
+}
+
+/// Tells the launcher `msg` (one line on stdout). A launcher that is gone is not an error
+/// here: the child notices it on its stdin.
+pub fn announce(msg: &FromChild) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{msg}");
+    let _ = out.flush();
+}
+
+/// Set by SIGTERM, SIGINT, a `stop` line or the end of stdin.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// The launcher's control channel as seen by a child process.
+pub struct Control {
+    start: Receiver<u64>,
+    go: Receiver<()>,
+}
+
+/// Why waiting for `start` ended without one.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// A stop arrived (or the launcher went away) first.
+    #[error("stopped before the run started")]
+    Stopped,
+    /// No start within the deadline.
+    #[error("no start from the launcher within {0:?}")]
+    Timeout(Duration),
+    /// The signal handlers could not be installed.
+    #[error("installing the SIGTERM/SIGINT handlers: {0}")]
+    Signals(std::io::Error),
+}
+
+impl Control {
+    /// Installs the SIGTERM/SIGINT handlers and starts reading stdin.
+    pub fn from_stdin() -> Result<Self, StartError> {
+        for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+            signal_hook::flag::register(sig, &STOP).map_err(StartError::Signals)?;
+        }
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (go_tx, go_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let stdin = std::io::stdin();
+            for line in stdin.lock().lines() {
+                let Ok(line) = line else { break };
+                match line.parse::<ToChild>() {
+                    Ok(ToChild::Start { t0_ns }) => {
+                        let _ = tx.send(t0_ns);
+                    }
+                    Ok(ToChild::Go) => {
+                        let _ = go_tx.send(());
+                    }
+                    Ok(ToChild::Stop) => break,
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            }
+            STOP.store(true, Ordering::SeqCst);
+        });
+        Ok(Self {
+            start: rx,
+            go: go_rx,
+        })
+    }
+
+    /// Blocks until the launcher answers `go` (after acting on an `at` report), a stop, or
+    /// the timeout. True if `go` came.
+    pub fn wait_go(&self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        while !self.stop_requested() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return false;
+            }
+            if self
+                .go
+                .recv_timeout(left.min(Duration::from_millis(20)))
+                .is_ok()
+            {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// True once a stop was requested (stop line, EOF on stdin, SIGTERM or SIGINT).
+    pub fn stop_requested(&self) -> bool {
+        STOP.load(Ordering::SeqCst)
+    }
+
+    /// Blocks until `start <t0_ns>` arrives.
+    pub fn wait_start(&self, timeout: Duration) -> Result<u64, StartError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if self.stop_requested() {
+                return Err(StartError::Stopped);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(StartError::Timeout(timeout));
+            }
+            match self.start.recv_timeout(left.min(Duration::from_millis(50))) {
+                Ok(t0) => return Ok(t0),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Err(StartError::Stopped),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use proptest::prelude::*;
+    use shoal_core::event::{EventKind, LossCause, Source};
+
+    fn child_args() -> impl Strategy<Value = ChildArgs> {
+        (
+            "[a-z/._ -]{1,30}",
+            "[a-z0-9_]{1,12}",
+            any::<bool>(),
+            0.001..1000.0f64,
+            any::<u32>(),
+            any::<bool>(),
+        )
+            .prop_map(
+                |(path, prefix, rt, time_scale, incarnation, log_json)| ChildArgs {
+                    scenario: PathBuf::from(format!("/{path}/s.toml")),
+                    prefix: prefix.clone(),
+                    root: format!("/dev/shm/shoal/{prefix}/"),
+                    rows: PathBuf::from(format!("/{path}/rows")),
+                    timing: if rt {
+                        Timing::Realtime
+                    } else {
+                        Timing::Lockstep
+                    },
+                    time_scale,
+                    incarnation,
+                    log_json,
+                },
+            )
+    }
+
+    fn with_program(program: &str, args: Vec<OsString>) -> Vec<OsString> {
+        std::iter::once(program.into()).chain(args).collect()
+    }
+
+    proptest! {
+        #[test]
+        fn a_childs_argument_list_parses_back_into_its_arguments(
+            run in child_args(),
+            id in 1u32..=256,
+            deadline in proptest::option::of(0.0..1e6f64),
+            report_at in proptest::collection::vec(0.0..1e4f64, 0..4),
+        ) {
+            let v = VehicleArgs { run: run.clone(), id, coordinator_deadline_ms: deadline };
+            let parsed = VehicleArgs::try_parse_from(with_program("shoal-vehicle", v.to_args()));
+            prop_assert_eq!(parsed.unwrap(), v);
+            let c = CoordinatorArgs { run, hang_deadline_ms: deadline, report_at };
+            let parsed =
+                CoordinatorArgs::try_parse_from(with_program("shoal-coordinator", c.to_args()));
+            prop_assert_eq!(parsed.unwrap(), c);
+        }
+    }
+
+    #[test]
+    fn every_control_line_reads_back_what_it_prints() {
+        for m in [
+            ToChild::Start { t0_ns: 123_456_789 },
+            ToChild::Go,
+            ToChild::Stop,
+        ] {
+            assert_eq!(m.to_string().parse::<ToChild>(), Ok(m));
+        }
+        let event = Event::new(
+            EventKind::FaultDetected {
+                cause: LossCause::Exited,
+            },
+            Source::Coordinator,
+            60.01,
+            42,
+            Some(3),
+        );
+        let stats = ProcessStats::Coordinator(crate::stats::CoordinatorStats {
+            ticks: 7,
+            ..Default::default()
+        });
+        for m in [
+            FromChild::Ready,
+            FromChild::At { t_s: 60.0 },
+            FromChild::Event(Box::new(event)),
+            FromChild::Stats(Box::new(stats)),
+        ] {
+            let line = m.to_string();
+            assert!(!line.contains('\n'), "{line}");
+            assert_eq!(line.parse::<FromChild>(), Ok(m), "{line}");
+        }
+    }
+
+    #[test]
+    fn a_malformed_control_line_is_refused_saying_why() {
+        for bad in [
+            "start",
+            "start x",
+            "start 1 2",
+            "go now",
+            "",
+            "launch",
+            "stop!",
+        ] {
+            let e = bad.parse::<ToChild>().unwrap_err();
+            assert!(e.to_string().contains("control line"), "{bad}: {e}");
+        }
+        for bad in [
+            "at",
+            "at NaN",
+            "at inf",
+            "event {",
+            "event {\"kind\":\"x\"}",
+            "stats 3",
+            "ready now",
+        ] {
+            let e = bad.parse::<FromChild>().unwrap_err();
+            assert!(e.to_string().starts_with("control line"), "{bad}: {e}");
+        }
+        let long = "x".repeat(10_000);
+        assert!(long.parse::<ToChild>().unwrap_err().line.len() <= 200);
+    }
+}

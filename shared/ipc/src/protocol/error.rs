@@ -1,0 +1,47 @@
+//! [`ProtocolError`]: why the protocol could not be set up or a message was refused.
+
+use super::messages::{MAX_VEHICLES, PROTOCOL_VERSION};
+
+/// Why the protocol could not be set up or a message was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ProtocolError {
+    /// A peer speaks another protocol version.
+    #[error("{peer} speaks protocol version {got}, this process speaks {PROTOCOL_VERSION}")]
+    VersionMismatch {
+        /// Who sent it.
+        peer: String,
+        /// Its version.
+        got: u32,
+    },
+    /// A message names a vehicle outside the fleet.
+    #[error("a state message names vehicle {vehicle_id}, the fleet is 1..={n}")]
+    UnknownVehicle {
+        /// The id in the message.
+        vehicle_id: u32,
+        /// Fleet size.
+        n: usize,
+    },
+    /// The fleet is larger than the messages carry.
+    #[error("{n} vehicles: the protocol carries at most {MAX_VEHICLES}")]
+    FleetTooLarge {
+        /// Requested N.
+        n: usize,
+    },
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2: {what}: {detail}")]
+    Ipc {
+        /// What was being done.
+        what: String,
+        /// The iceoryx2 error.
+        detail: String,
+    },
+}
+
+/// Maps an iceoryx2 error; `what` becomes a `String` only on the error path (the per-tick
+/// calls pass a `&'static str`, so the hot path does not allocate).
+pub(crate) fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> ProtocolError {
+    move |e| ProtocolError::Ipc {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}

@@ -1,0 +1,228 @@
+//! The wire types (fixed-size, `#[repr(C)]`, `Copy`, `ZeroCopySend`, explicit `#[type_name]`
+//! carrying the protocol version), their flag bits, and the checks every received message
+//! passes before use.
+
+use super::error::ProtocolError;
+use iceoryx2::prelude::*;
+
+/// Version of the message layouts below; a peer with another version is refused.
+pub const PROTOCOL_VERSION: u32 = 2;
+
+/// Largest fleet the fixed-size messages carry.
+pub const MAX_VEHICLES: usize = 256;
+
+/// `flags` bit of [`VehicleStateMsg`]: the vehicle is in safe mode (coordinator lost).
+pub const STATE_FLAG_SAFE_MODE: u32 = 1;
+/// `flags` bit of [`VehicleStateMsg`]: the vehicle logged its last row and is leaving.
+pub const STATE_FLAG_DONE: u32 = 2;
+
+/// `flags` bit of [`VehicleCommandMsg`]: no commands, a rendezvous. Lockstep vehicles behind
+/// `seq` step on (holding safe inputs, at wall-clock pace) until they reach it, then wait for
+/// the command of tick `seq`. Sent by a coordinator that (re)joins a fleet whose vehicles kept
+/// integrating in safe mode.
+pub const COMMAND_FLAG_SYNC: u32 = 1;
+
+/// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ShoalVehicleStateV2")]
+pub struct VehicleStateMsg {
+    /// [`PROTOCOL_VERSION`] of the sender.
+    pub protocol_version: u32,
+    /// Sender's vehicle id, 1..N.
+    pub vehicle_id: u32,
+    /// Step index k of this state (t = k dt).
+    pub seq: u64,
+    /// 0 for the first start of this vehicle id, +1 at each restart.
+    pub incarnation: u32,
+    /// `STATE_FLAG_*` bits.
+    pub flags: u32,
+    /// Sender's process id (the coordinator watches it with a pidfd to detect a death).
+    pub pid: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// Simulation time of the state, s.
+    pub t_s: f64,
+    /// World x, m.
+    pub x_m: f64,
+    /// World y, m.
+    pub y_m: f64,
+    /// Yaw (continuous), rad.
+    pub psi_rad: f64,
+    /// Surge velocity, m/s.
+    pub u_mps: f64,
+    /// Sway velocity, m/s.
+    pub v_mps: f64,
+    /// Yaw rate, rad/s.
+    pub r_radps: f64,
+}
+
+/// One vehicle's command for one tick (coordinator -> vehicle i): its entry of the fleet's
+/// command board. The coordinator writes every vehicle's entry, then wakes the fleet once.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("ShoalVehicleCommandV2")]
+pub struct VehicleCommandMsg {
+    /// [`PROTOCOL_VERSION`] of the sender; 0 in an entry nobody has written yet.
+    pub protocol_version: u32,
+    /// The addressed vehicle's id, 1..N.
+    pub vehicle_id: u32,
+    /// Tick k whose states this answers.
+    pub seq: u64,
+    /// Simulation time of tick k, s.
+    pub t_s: f64,
+    /// Coordinator incarnation (0, then +1 per restart).
+    pub incarnation: u32,
+    /// Coordinator's process id (vehicles watch it with a pidfd).
+    pub pid: u32,
+    /// `COMMAND_FLAG_*` bits.
+    pub flags: u32,
+    /// 1 if the vehicle is part of the formation, 0 if it is excluded (lost, not yet
+    /// rejoined): an excluded vehicle holds safe inputs.
+    pub active: u32,
+    /// u_i1, m/s^2 (eq. (45)).
+    pub u1_mps2: f64,
+    /// u_i2, m/s^2.
+    pub u2_mps2: f64,
+}
+
+impl VehicleCommandMsg {
+    /// The value of an entry before the coordinator's first write.
+    pub(crate) const UNWRITTEN: Self = Self {
+        protocol_version: 0,
+        vehicle_id: 0,
+        seq: 0,
+        t_s: 0.0,
+        incarnation: 0,
+        pid: 0,
+        flags: 0,
+        active: 0,
+        u1_mps2: 0.0,
+        u2_mps2: 0.0,
+    };
+
+    /// Bit-for-bit equality (a NaN command equals itself): "nothing new on the board".
+    pub(crate) fn same_as(&self, o: &Self) -> bool {
+        (
+            self.protocol_version,
+            self.vehicle_id,
+            self.seq,
+            self.t_s.to_bits(),
+        ) == (o.protocol_version, o.vehicle_id, o.seq, o.t_s.to_bits())
+            && (self.incarnation, self.pid, self.flags, self.active)
+                == (o.incarnation, o.pid, o.flags, o.active)
+            && (self.u1_mps2.to_bits(), self.u2_mps2.to_bits())
+                == (o.u1_mps2.to_bits(), o.u2_mps2.to_bits())
+    }
+}
+
+impl VehicleStateMsg {
+    /// Wraps a state for sending.
+    pub fn new(
+        vehicle_id: u32,
+        seq: u64,
+        t_s: f64,
+        incarnation: u32,
+        s: &shoal_core::model::VehicleState,
+    ) -> Self {
+        Self {
+            protocol_version: PROTOCOL_VERSION,
+            vehicle_id,
+            seq,
+            incarnation,
+            flags: 0,
+            pid: own_pid(),
+            reserved: 0,
+            t_s,
+            x_m: s.x_m,
+            y_m: s.y_m,
+            psi_rad: s.psi_rad,
+            u_mps: s.u_mps,
+            v_mps: s.v_mps,
+            r_radps: s.r_radps,
+        }
+    }
+
+    /// The value of a state board before the vehicle's first write.
+    pub(crate) const UNWRITTEN: Self = Self {
+        protocol_version: 0,
+        vehicle_id: 0,
+        seq: 0,
+        incarnation: 0,
+        flags: 0,
+        pid: 0,
+        reserved: 0,
+        t_s: 0.0,
+        x_m: 0.0,
+        y_m: 0.0,
+        psi_rad: 0.0,
+        u_mps: 0.0,
+        v_mps: 0.0,
+        r_radps: 0.0,
+    };
+
+    /// Bit-for-bit equality (a NaN state equals itself): "nothing new on the board".
+    pub(crate) fn same_as(&self, o: &Self) -> bool {
+        let ints = |m: &Self| {
+            (
+                m.protocol_version,
+                m.vehicle_id,
+                m.seq,
+                m.incarnation,
+                m.flags,
+                m.pid,
+                m.reserved,
+            )
+        };
+        let floats = |m: &Self| {
+            [m.t_s, m.x_m, m.y_m, m.psi_rad, m.u_mps, m.v_mps, m.r_radps].map(f64::to_bits)
+        };
+        ints(self) == ints(o) && floats(self) == floats(o)
+    }
+
+    /// The state it carries (bit-exact).
+    pub fn state(&self) -> shoal_core::model::VehicleState {
+        shoal_core::model::VehicleState {
+            x_m: self.x_m,
+            y_m: self.y_m,
+            psi_rad: self.psi_rad,
+            u_mps: self.u_mps,
+            v_mps: self.v_mps,
+            r_radps: self.r_radps,
+        }
+    }
+}
+
+/// This process's id, asked of the kernel once (it is stamped on every message).
+pub(crate) fn own_pid() -> u32 {
+    static PID: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+    *PID.get_or_init(std::process::id)
+}
+
+/// Checks a received state: version and vehicle id.
+pub fn check_state(msg: &VehicleStateMsg, n: usize) -> Result<(), ProtocolError> {
+    if msg.protocol_version != PROTOCOL_VERSION {
+        return Err(ProtocolError::VersionMismatch {
+            peer: format!("vehicle {}", msg.vehicle_id),
+            got: msg.protocol_version,
+        });
+    }
+    if msg.vehicle_id == 0 || msg.vehicle_id as usize > n {
+        return Err(ProtocolError::UnknownVehicle {
+            vehicle_id: msg.vehicle_id,
+            n,
+        });
+    }
+    Ok(())
+}
+
+/// Checks a received command's version.
+pub fn check_command(msg: &VehicleCommandMsg) -> Result<(), ProtocolError> {
+    if msg.protocol_version != PROTOCOL_VERSION {
+        return Err(ProtocolError::VersionMismatch {
+            peer: "the coordinator".into(),
+            got: msg.protocol_version,
+        });
+    }
+    Ok(())
+}
