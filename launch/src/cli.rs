@@ -33,7 +33,7 @@ pub enum LogFormat {
 pub const DEFAULT_RT_PRIORITY: u32 = 10;
 
 /// How the closed loop is executed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// One process per vehicle plus a coordinator over iceoryx2, tick by tick; deterministic,
@@ -44,6 +44,17 @@ pub enum Mode {
     Realtime,
     /// Everything in this process, tick by tick (the reference).
     InProcess,
+}
+
+impl Mode {
+    /// The `--mode` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Lockstep => "lockstep",
+            Mode::Realtime => "realtime",
+            Mode::InProcess => "in-process",
+        }
+    }
 }
 
 /// Subcommands.

@@ -3,10 +3,11 @@
 
 use crate::cli::Mode;
 use crate::output::{AtomicFile, OutputDir};
-use crate::summary::{self, FormationSummary, VehicleSummary};
+use crate::summary::{self, FormationSpec, Limits, ProcessEntry, Status, Summary};
 use crate::BadInput;
 use anyhow::{Context, Result};
-use serde::Serialize;
+use shoal_core::event::Event;
+use shoal_core::faults::{Fault, Target};
 use shoal_core::formation::FormationStep;
 use shoal_core::scenario::Scenario;
 use shoal_core::sim::{self, RowSink};
@@ -30,7 +31,7 @@ pub struct RunOptions {
     /// Where the child binaries are (default: next to shoal).
     pub bin_dir: Option<PathBuf>,
     /// Faults to inject (scenario and command line), in time order.
-    pub faults: Vec<shoal_core::faults::Fault>,
+    pub faults: Vec<Fault>,
     /// Fault specifications from the command line (parsed against the scenario in `run`).
     pub fault_specs: Vec<String>,
     /// Vehicles' restart settings.
@@ -51,81 +52,6 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Draw plots after the run.
     pub plots: bool,
-}
-
-/// The desired formation, for `summary.json` (and the shape plot).
-#[derive(Debug, Serialize)]
-pub struct FormationSpec {
-    /// Transform name.
-    pub jacobi: String,
-    /// Phi, N rows of N (the last the centroid).
-    pub phi: Vec<Vec<f64>>,
-    /// rho_d, m.
-    pub rho_d_m: Vec<[f64; 2]>,
-    /// Slots relative to the center, m.
-    pub slots_m: Vec<[f64; 2]>,
-}
-
-/// Fleet actuator limits.
-#[derive(Debug, Serialize)]
-pub struct Limits {
-    /// |tau_x| limit, N.
-    pub max_surge_force_n: Option<f64>,
-    /// |tau_psi| limit, N m.
-    pub max_yaw_moment_nm: Option<f64>,
-}
-
-/// `summary.json`.
-#[derive(Debug, Serialize)]
-pub struct RunSummary {
-    /// "ok" or "failed".
-    pub status: &'static str,
-    /// Why it failed.
-    pub error: Option<String>,
-    /// Scenario name.
-    pub scenario: String,
-    /// Scenario file.
-    pub scenario_file: String,
-    /// N.
-    pub n_vehicles: usize,
-    /// Mode.
-    pub mode: Mode,
-    /// Simulated duration, s.
-    pub duration_s: f64,
-    /// Step, s.
-    pub dt_s: f64,
-    /// Formation control period (coordinator ticks, exchanges), s.
-    pub control_period_s: f64,
-    /// Steps.
-    pub steps: u64,
-    /// Formation figures (flattened: final_shape_error_m, ...).
-    #[serde(flatten)]
-    pub formation_result: FormationSummary,
-    /// Desired formation.
-    pub formation: FormationSpec,
-    /// Actuator limits.
-    pub limits: Limits,
-    /// Per vehicle.
-    pub vehicles: Vec<VehicleSummary>,
-    /// Fault and reconfiguration events.
-    pub events: Vec<serde_json::Value>,
-    /// Realtime: simulated seconds per wall second.
-    pub time_scale: Option<f64>,
-    /// Each process's final counters (multi-process modes).
-    pub processes: Vec<serde_json::Value>,
-    /// User + system CPU time of all child processes, s (multi-process modes).
-    pub children_cpu_s: Option<f64>,
-    /// CPU placement.
-    pub pin: crate::supervise::Pin,
-    /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<pid>x<n>_`).
-    pub launcher_pid: u32,
-    /// Wall time of the simulation itself, s.
-    pub wall_time_s: f64,
-    /// Multi-process modes: wall time from spawning the first process until every process
-    /// had connected (announced `ready`), s.
-    pub startup_s: Option<f64>,
-    /// Coordinator ticks (formation rows, one per control period) per wall second.
-    pub ticks_per_s: f64,
 }
 
 /// Runs a scenario end to end.
@@ -181,7 +107,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             .context("drawing plots (redraw with `shoal plot DIR`)")?;
     }
     if !opts.quiet {
-        print!("{}", summary_table(&summary, &out));
+        print!("{}", summary.table(out.path()));
     }
     Ok(())
 }
@@ -220,9 +146,9 @@ fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &Progress) -> Result
 /// How the execution part of a run ended, and what the processes reported.
 struct MultiEnd {
     outcome: Result<()>,
-    processes: Vec<serde_json::Value>,
+    processes: Vec<ProcessEntry>,
     children_cpu_s: Option<f64>,
-    events: Vec<serde_json::Value>,
+    events: Vec<Event>,
     /// Spawn of the first process to every process ready, s (None: never all ready).
     startup_s: Option<f64>,
 }
@@ -236,12 +162,13 @@ fn run_multi(
     opts: &RunOptions,
     progress: &Progress,
 ) -> Result<MultiEnd> {
-    use crate::supervise::{self, ChildSpec, EventLog, Fleet, Outcome, Plan, Role};
-    supervise::install_signal_handlers();
+    use crate::supervise::{self, ChildSpec, EventLog, Fleet, Outcome, Plan};
+    use shoal_ipc::control::{ChildArgs, CoordinatorArgs, ToChild, VehicleArgs};
+    supervise::install_signal_handlers()?;
     let timing = if opts.mode == Mode::Realtime {
-        "realtime"
+        shoal_ipc::control::Timing::Realtime
     } else {
-        "lockstep"
+        shoal_ipc::control::Timing::Lockstep
     };
     let parts = out.join(".parts");
     let logs = out.join("logs");
@@ -251,7 +178,7 @@ fn run_multi(
     let source =
         std::fs::read(&sc.source).with_context(|| format!("reading {}", sc.source.display()))?;
     out.write("scenario.toml", &source)?;
-    let scenario_copy = out.join("scenario.toml").display().to_string();
+    let scenario_copy = out.join("scenario.toml");
     let coordinator_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-coordinator")?;
     let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;
     let cpu_before = supervise::children_cpu_s();
@@ -266,56 +193,43 @@ fn run_multi(
             logs.join(format!("{base}-{inc}.log"))
         }
     };
-    let make_spec = |role: Role, incarnation: u32, report_at: &[f64]| -> ChildSpec {
-        let rows = match role {
-            Role::Coordinator => formation_part(incarnation),
-            Role::Vehicle(id) => vehicle_part(id),
+    let make_spec = |role: Target, incarnation: u32, report_at: &[f64]| -> ChildSpec {
+        let run = ChildArgs {
+            scenario: scenario_copy.clone(),
+            prefix: prefix.clone(),
+            root: root.clone(),
+            rows: match role {
+                Target::Coordinator => formation_part(incarnation),
+                Target::Vehicle(id) => vehicle_part(id),
+            },
+            timing,
+            time_scale: opts.time_scale,
+            incarnation,
+            log_json: opts.log_json,
         };
-        let mut args = vec![
-            "--scenario".to_owned(),
-            scenario_copy.clone(),
-            "--prefix".into(),
-            prefix.clone(),
-            "--root".into(),
-            root.clone(),
-            "--rows".into(),
-            rows.display().to_string(),
-            "--timing".into(),
-            timing.into(),
-            "--time-scale".into(),
-            opts.time_scale.to_string(),
-            "--incarnation".into(),
-            incarnation.to_string(),
-        ];
-        if opts.log_json {
-            args.push("--log-json".into());
-        }
-        let (program, log, cpu) = match role {
-            Role::Coordinator => {
-                if let Some(ms) = opts.hang_deadline_ms {
-                    args.extend(["--hang-deadline-ms".into(), ms.to_string()]);
+        let (program, args, log, cpu) = match role {
+            Target::Coordinator => (
+                coordinator_bin.clone(),
+                CoordinatorArgs {
+                    run,
+                    hang_deadline_ms: opts.hang_deadline_ms,
+                    report_at: report_at.to_vec(),
                 }
-                if !report_at.is_empty() {
-                    let times: Vec<String> = report_at.iter().map(f64::to_string).collect();
-                    args.extend(["--report-at".into(), times.join(",")]);
+                .to_args(),
+                log_name("coordinator".into(), incarnation),
+                opts.pin.cpu_for(0),
+            ),
+            Target::Vehicle(id) => (
+                vehicle_bin.clone(),
+                VehicleArgs {
+                    run,
+                    id,
+                    coordinator_deadline_ms: opts.coordinator_deadline_ms,
                 }
-                (
-                    coordinator_bin.clone(),
-                    log_name("coordinator".into(), incarnation),
-                    opts.pin.cpu_for(0),
-                )
-            }
-            Role::Vehicle(id) => {
-                args.extend(["--id".into(), id.to_string()]);
-                if let Some(ms) = opts.coordinator_deadline_ms {
-                    args.extend(["--coordinator-deadline-ms".into(), ms.to_string()]);
-                }
-                (
-                    vehicle_bin.clone(),
-                    log_name(format!("vehicle-{id}"), incarnation),
-                    opts.pin.cpu_for(id as usize),
-                )
-            }
+                .to_args(),
+                log_name(format!("vehicle-{id}"), incarnation),
+                opts.pin.cpu_for(id as usize),
+            ),
         };
         // Realtime processes ask for SCHED_FIFO (granted to root; ignored otherwise) unless the
         // user chose otherwise: scheduling noise is what realtime runs measure.
@@ -336,36 +250,41 @@ fn run_multi(
     };
     let fault_times: Vec<f64> = opts.faults.iter().map(|f| f.t_s).collect();
     let spawn_started = Instant::now();
-    fleet.spawn(make_spec(Role::Coordinator, 0, &fault_times))?;
+    fleet.spawn(make_spec(Target::Coordinator, 0, &fault_times))?;
     for v in &sc.vehicles {
-        fleet.spawn(make_spec(Role::Vehicle(v.vehicle_id), 0, &[]))?;
+        fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[]))?;
     }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
     fleet.wait_ready(connect_deadline)?;
     let startup_s = spawn_started.elapsed().as_secs_f64();
     tracing::debug!(startup_s, n = sc.n(), "every process connected");
     let t0_ns = shoal_ipc::clock::monotonic_ns() + shoal_ipc::sched::start_lead_ns(sc.n());
-    fleet.broadcast(&format!("start {t0_ns}"));
+    fleet.broadcast(ToChild::Start { t0_ns });
     let mut log = EventLog::new(t0_ns);
     let mut plan = Plan::new(
         opts.faults.clone(),
         opts.restart_vehicles,
         opts.restart_coordinator,
-        Box::new(make_spec),
     );
     let follow = formation_part(0);
-    let outcome = fleet.supervise(&mut plan, &mut log, || progress.follow_rows_file(&follow));
+    let outcome = fleet.supervise(&mut plan, &mut log, &make_spec, || {
+        progress.follow_rows_file(&follow)
+    });
     let processes = fleet
         .procs
         .iter()
-        .map(|p| serde_json::json!({ "process": p.spec.role.to_string(), "pid": p.pid, "stats": p.stats }))
+        .map(|p| ProcessEntry {
+            process: p.spec.role,
+            pid: p.pid,
+            stats: p.stats.clone(),
+        })
         .collect();
     // The coordinator's last incarnation decides whether the run completed.
     let coordinator_failed = fleet
         .procs
         .iter()
         .rev()
-        .find(|p| p.spec.role == Role::Coordinator)
+        .find(|p| p.spec.role == Target::Coordinator)
         .filter(|p| !p.exit.is_some_and(|s| s.success()))
         .map(|p| {
             format!(
@@ -401,11 +320,7 @@ fn run_multi(
         &formation_parts,
     )?;
     log.finish();
-    let mut jsonl = String::new();
-    for e in &log.entries {
-        jsonl.push_str(&e.to_string());
-        jsonl.push('\n');
-    }
+    let jsonl = log.jsonl().context("serialising events.jsonl")?;
     out.write("events.jsonl", jsonl.as_bytes())?;
     std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
     let outcome = match (outcome, coordinator_failed) {
@@ -428,7 +343,7 @@ fn write_summary(
     opts: &RunOptions,
     wall: Duration,
     end: &MultiEnd,
-) -> Result<RunSummary> {
+) -> Result<Summary> {
     let (mode, error) = (opts.mode, end.outcome.as_ref().err());
     let trajectory = sc.formation.trajectory.clone();
     let center_at = move |t: f64| {
@@ -438,11 +353,11 @@ fn write_summary(
     let vehicles = summary::vehicles_from_csv(&out.join("trajectory.csv"), sc, &center_at)?;
     let formation_result = summary::formation_from_csv(&out.join("formation.csv"), sc.n())?;
     let wall_time_s = wall.as_secs_f64();
-    let summary = RunSummary {
+    let summary = Summary {
         status: match error {
-            None => "ok",
-            Some(e) if e.is::<crate::Interrupted>() => "interrupted",
-            Some(_) => "failed",
+            None => Status::Ok,
+            Some(e) if e.is::<crate::Interrupted>() => Status::Interrupted,
+            Some(_) => Status::Failed,
         },
         error: error.map(|e| format!("{e:#}")),
         scenario: sc.name.clone(),
@@ -479,65 +394,6 @@ fn write_summary(
     json.push('\n');
     out.write("summary.json", json.as_bytes())?;
     Ok(summary)
-}
-
-/// The compact table printed after a run.
-pub fn summary_table(s: &RunSummary, out: &OutputDir) -> String {
-    use std::fmt::Write as _;
-    let mut t = String::new();
-    let f = &s.formation_result;
-    let mode = serde_json::to_value(s.mode)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_owned))
-        .unwrap_or_default();
-    let _ = writeln!(
-        t,
-        "scenario {} ({} vehicles, {mode}, {} s simulated in {:.3} s wall, {:.0} ticks/s)",
-        s.scenario, s.n_vehicles, s.duration_s, s.wall_time_s, s.ticks_per_s
-    );
-    let _ = writeln!(
-        t,
-        "  {:>3}  {:>14}  {:>12}  {:>14}  {:>10}",
-        "id", "slot error (m)", "peak |tau_x|", "peak |tau_psi|", "saturated"
-    );
-    for v in &s.vehicles {
-        let _ = writeln!(
-            t,
-            "  {:>3}  {:>14.3e}  {:>10.2} N  {:>10.3} N m  {:>10}",
-            v.id,
-            v.final_slot_error_m,
-            v.peak_abs_tau_x_n,
-            v.peak_abs_tau_psi_nm,
-            v.saturation_count_tau_x + v.saturation_count_tau_psi
-        );
-    }
-    let settle = f
-        .shape_error_1pct_time_s
-        .map_or_else(|| "never".to_owned(), |t| format!("{t:.2} s"));
-    let _ = writeln!(t, "  formation: final shape error {:.3e} m, final center error {:.3e} m, shape error < 1 % after {settle}",
-        f.final_shape_error_m, f.final_center_error_m);
-    if !s.events.is_empty() {
-        let count = |k: &str| s.events.iter().filter(|e| e["kind"] == k).count();
-        let latencies: Vec<f64> = s
-            .events
-            .iter()
-            .filter(|e| e["kind"] == "fault_detected")
-            .filter_map(|e| e["detection_latency_ms"].as_f64())
-            .collect();
-        let worst = latencies.iter().copied().fold(f64::NAN, f64::max);
-        let _ = writeln!(
-            t,
-            "  faults: {} injected, {} detected (worst detection {:.2} ms), {} rejoined, {} restarted, {} safe-mode switches (events.jsonl)",
-            count("fault_injected"),
-            count("fault_detected"),
-            worst,
-            count("rejoined"),
-            count("restarted"),
-            count("safe_mode")
-        );
-    }
-    let _ = writeln!(t, "  results in {}", out.path().display());
-    t
 }
 
 /// Progress on stderr (indicatif), only when stderr is a terminal and not --quiet.

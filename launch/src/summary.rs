@@ -1,15 +1,121 @@
-//! `summary.json` and the table printed at the end of a run, computed from the merged CSV
-//! files themselves, so every mode (in-process, lockstep, realtime) is summarised by one code
-//! path from exactly what the user gets.
+//! `summary.json`: one [`Summary`] type, written at the end of every run and read back by
+//! `shoal plot` and `shoal bench`; its figures are computed from the merged CSV files
+//! themselves (read as typed rows), so every mode (in-process, lockstep, realtime) is
+//! summarised by one code path from exactly what the user gets. Also the table printed at the
+//! end of a run ([`Summary::table`]).
 
+use crate::cli::Mode;
+use crate::supervise::Pin;
 use anyhow::{bail, Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use shoal_core::event::{Event, EventKind};
+use shoal_core::faults::Target;
+use shoal_core::record::{FormationRow, TrajectoryRow};
 use shoal_core::scenario::Scenario;
-use std::io::BufRead;
+use shoal_ipc::stats::ProcessStats;
 use std::path::Path;
 
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// It ran to its end.
+    Ok,
+    /// It failed (`error` says why); the files hold what was produced up to the failure.
+    Failed,
+    /// SIGINT/SIGTERM to `shoal`.
+    Interrupted,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// How the run ended.
+    pub status: Status,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_file: String,
+    /// N.
+    pub n_vehicles: usize,
+    /// Mode.
+    pub mode: Mode,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Formation control period (coordinator ticks, exchanges), s.
+    pub control_period_s: f64,
+    /// Steps.
+    pub steps: u64,
+    /// Formation figures (flattened: final_shape_error_m, ...).
+    #[serde(flatten)]
+    pub formation_result: FormationSummary,
+    /// Desired formation.
+    pub formation: FormationSpec,
+    /// Actuator limits.
+    pub limits: Limits,
+    /// Per vehicle.
+    pub vehicles: Vec<VehicleSummary>,
+    /// Fault and reconfiguration events (as in `events.jsonl`).
+    pub events: Vec<Event>,
+    /// Realtime: simulated seconds per wall second.
+    pub time_scale: Option<f64>,
+    /// Each process's final counters (multi-process modes), in spawn order: the coordinator
+    /// first.
+    pub processes: Vec<ProcessEntry>,
+    /// User + system CPU time of all child processes, s (multi-process modes).
+    pub children_cpu_s: Option<f64>,
+    /// CPU placement.
+    pub pin: Pin,
+    /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<pid>x<n>_`).
+    pub launcher_pid: u32,
+    /// Wall time of the simulation itself, s.
+    pub wall_time_s: f64,
+    /// Multi-process modes: wall time from spawning the first process until every process
+    /// had connected (announced `ready`), s.
+    pub startup_s: Option<f64>,
+    /// Coordinator ticks (formation rows, one per control period) per wall second.
+    pub ticks_per_s: f64,
+}
+
+/// The desired formation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationSpec {
+    /// Transform name.
+    pub jacobi: String,
+    /// Phi, N rows of N (the last the centroid).
+    pub phi: Vec<Vec<f64>>,
+    /// rho_d, m.
+    pub rho_d_m: Vec<[f64; 2]>,
+    /// Slots relative to the center, m.
+    pub slots_m: Vec<[f64; 2]>,
+}
+
+/// Fleet actuator limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Limits {
+    /// |tau_x| limit, N.
+    pub max_surge_force_n: Option<f64>,
+    /// |tau_psi| limit, N m.
+    pub max_yaw_moment_nm: Option<f64>,
+}
+
+/// One process of a multi-process run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProcessEntry {
+    /// Which process.
+    pub process: Target,
+    /// Its pid.
+    pub pid: i32,
+    /// What it reported at its end (none if it died first).
+    pub stats: Option<ProcessStats>,
+}
+
 /// Per-vehicle figures.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct VehicleSummary {
     /// Vehicle id.
     pub id: u32,
@@ -23,26 +129,34 @@ pub struct VehicleSummary {
     pub saturation_count_tau_x: u64,
     /// Steps with tau_psi clamped.
     pub saturation_count_tau_psi: u64,
-    /// Last row's time, s.
+    /// Last row's time, s (NaN, written `null`, without rows).
+    #[serde(with = "nan_as_null")]
     pub final_t_s: f64,
     /// Final surge velocity, m/s.
+    #[serde(with = "nan_as_null")]
     pub final_u_mps: f64,
     /// Final sway velocity, m/s.
+    #[serde(with = "nan_as_null")]
     pub final_v_mps: f64,
     /// Final yaw rate, rad/s.
+    #[serde(with = "nan_as_null")]
     pub final_r_radps: f64,
     /// |p_i - (q_cd + d_i)| at the last row, m: distance from its slot on the desired path.
+    #[serde(with = "nan_as_null")]
     pub final_slot_error_m: f64,
 }
 
 /// Formation-level figures.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FormationSummary {
     /// Shape error at t = 0, m.
+    #[serde(with = "nan_as_null")]
     pub initial_shape_error_m: f64,
     /// Shape error at the end, m.
+    #[serde(with = "nan_as_null")]
     pub final_shape_error_m: f64,
     /// Center error at the end, m.
+    #[serde(with = "nan_as_null")]
     pub final_center_error_m: f64,
     /// Largest center error after the shape settled (1 % time), m.
     pub max_center_error_after_settling_m: Option<f64>,
@@ -50,6 +164,97 @@ pub struct FormationSummary {
     pub shape_error_1pct_time_s: Option<f64>,
     /// Rows in formation.csv.
     pub rows: u64,
+}
+
+/// JSON has no NaN: serde_json writes a NaN f64 as `null`; this reads `null` back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_f64(*x)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+impl Summary {
+    /// Reads a results directory's `summary.json`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a Shoal summary", path.display()))
+    }
+
+    /// The coordinator's counters (of its last incarnation), if it reported them.
+    pub fn coordinator_stats(&self) -> Option<&shoal_ipc::stats::CoordinatorStats> {
+        self.processes
+            .iter()
+            .rev()
+            .filter(|p| p.process == Target::Coordinator)
+            .find_map(|p| p.stats.as_ref()?.coordinator())
+    }
+
+    /// The compact table printed after a run (`results` names where the files are).
+    pub fn table(&self, results: &Path) -> String {
+        use std::fmt::Write as _;
+        let mut t = String::new();
+        let f = &self.formation_result;
+        let _ = writeln!(
+            t,
+            "scenario {} ({} vehicles, {}, {} s simulated in {:.3} s wall, {:.0} ticks/s)",
+            self.scenario,
+            self.n_vehicles,
+            self.mode.name(),
+            self.duration_s,
+            self.wall_time_s,
+            self.ticks_per_s
+        );
+        let _ = writeln!(
+            t,
+            "  {:>3}  {:>14}  {:>12}  {:>14}  {:>10}",
+            "id", "slot error (m)", "peak |tau_x|", "peak |tau_psi|", "saturated"
+        );
+        for v in &self.vehicles {
+            let _ = writeln!(
+                t,
+                "  {:>3}  {:>14.3e}  {:>10.2} N  {:>10.3} N m  {:>10}",
+                v.id,
+                v.final_slot_error_m,
+                v.peak_abs_tau_x_n,
+                v.peak_abs_tau_psi_nm,
+                v.saturation_count_tau_x + v.saturation_count_tau_psi
+            );
+        }
+        let settle = f
+            .shape_error_1pct_time_s
+            .map_or_else(|| "never".to_owned(), |t| format!("{t:.2} s"));
+        let _ = writeln!(t, "  formation: final shape error {:.3e} m, final center error {:.3e} m, shape error < 1 % after {settle}",
+            f.final_shape_error_m, f.final_center_error_m);
+        if !self.events.is_empty() {
+            let count = |k: &str| self.events.iter().filter(|e| e.kind_name() == k).count();
+            let worst = self
+                .events
+                .iter()
+                .filter(|e| matches!(e.kind, EventKind::FaultDetected { .. }))
+                .filter_map(|e| e.detection_latency_ms)
+                .fold(f64::NAN, f64::max);
+            let _ = writeln!(
+                t,
+                "  faults: {} injected, {} detected (worst detection {:.2} ms), {} rejoined, {} restarted, {} safe-mode switches (events.jsonl)",
+                count("fault_injected"),
+                count("fault_detected"),
+                worst,
+                count("rejoined"),
+                count("restarted"),
+                count("safe_mode")
+            );
+        }
+        let _ = writeln!(t, "  results in {}", results.display());
+        t
+    }
 }
 
 /// Reads `trajectory.csv` and returns per-vehicle figures (index id - 1).
@@ -75,30 +280,28 @@ pub fn vehicles_from_csv(
         })
         .collect();
     let mut last_xy = vec![[f64::NAN; 2]; n];
-    for_each_row(path, shoal_core::record::TRAJECTORY_HEADER, |line_no, f| {
-        let num = |i: usize| parse(f[i], path, line_no);
-        let id: usize = f[1]
-            .parse()
-            .with_context(|| format!("{}:{line_no}: bad id `{}`", path.display(), f[1]))?;
+    for row in TrajectoryRow::read(path)? {
+        let row = row?;
+        let id = row.vehicle_id as usize;
         if id == 0 || id > n {
             bail!(
-                "{}:{line_no}: vehicle id {id} outside 1..={n}",
-                path.display()
+                "{}: vehicle id {id} outside 1..={n} (at t = {} s)",
+                path.display(),
+                row.t_s
             );
         }
         let v = &mut out[id - 1];
         v.rows += 1;
-        v.final_t_s = num(0)?;
-        last_xy[id - 1] = [num(2)?, num(3)?];
-        v.final_u_mps = num(5)?;
-        v.final_v_mps = num(6)?;
-        v.final_r_radps = num(7)?;
-        v.peak_abs_tau_x_n = v.peak_abs_tau_x_n.max(num(8)?.abs());
-        v.peak_abs_tau_psi_nm = v.peak_abs_tau_psi_nm.max(num(9)?.abs());
-        v.saturation_count_tau_x += u64::from(f[13] == "1");
-        v.saturation_count_tau_psi += u64::from(f[14] == "1");
-        Ok(())
-    })?;
+        v.final_t_s = row.t_s;
+        last_xy[id - 1] = [row.x_m, row.y_m];
+        v.final_u_mps = row.u_mps;
+        v.final_v_mps = row.v_mps;
+        v.final_r_radps = row.r_radps;
+        v.peak_abs_tau_x_n = v.peak_abs_tau_x_n.max(row.surge_force_n.abs());
+        v.peak_abs_tau_psi_nm = v.peak_abs_tau_psi_nm.max(row.yaw_moment_nm.abs());
+        v.saturation_count_tau_x += u64::from(row.surge_saturated == 1);
+        v.saturation_count_tau_psi += u64::from(row.yaw_saturated == 1);
+    }
     for (i, v) in out.iter_mut().enumerate() {
         if v.rows > 0 {
             let c = desired_center_at(v.final_t_s);
@@ -111,21 +314,20 @@ pub fn vehicles_from_csv(
     Ok(out)
 }
 
-/// Reads `formation.csv`.
+/// Reads `formation.csv` (of a fleet of `n`).
 pub fn formation_from_csv(path: &Path, n: usize) -> Result<FormationSummary> {
-    let header = shoal_core::record::formation_header(n);
-    let names: Vec<&str> = header.trim_end().split(',').collect();
-    let col = |name: &str| names.iter().position(|c| *c == name).unwrap_or(0);
-    let (shape_col, center_col) = (col("shape_error"), col("center_error"));
     let mut rows: Vec<(f64, f64, f64)> = Vec::new();
-    for_each_row(path, &header, |line_no, f| {
-        rows.push((
-            parse(f[0], path, line_no)?,
-            parse(f[shape_col], path, line_no)?,
-            parse(f[center_col], path, line_no)?,
-        ));
-        Ok(())
-    })?;
+    for row in FormationRow::read(path)? {
+        let row = row?;
+        if row.rho_error_m.len() + 1 != n {
+            bail!(
+                "{}: a formation of {} vehicles, the scenario has {n}",
+                path.display(),
+                row.rho_error_m.len() + 1
+            );
+        }
+        rows.push((row.t_s, row.shape_error_m, row.center_error_m));
+    }
     let Some(&(_, initial, _)) = rows.first() else {
         bail!("{}: no rows", path.display());
     };
@@ -149,55 +351,4 @@ pub fn formation_from_csv(path: &Path, n: usize) -> Result<FormationSummary> {
         shape_error_1pct_time_s: settle_idx.map(|i| rows[i].0),
         rows: rows.len() as u64,
     })
-}
-
-fn parse(s: &str, path: &Path, line_no: usize) -> Result<f64> {
-    s.parse::<f64>()
-        .with_context(|| format!("{}:{line_no}: `{s}` is not a number", path.display()))
-}
-
-/// Streams the rows of a CSV file after checking its header starts with `expected_header`.
-/// A row with the wrong number of fields (a truncated file) is an error naming the line.
-pub fn for_each_row(
-    path: &Path,
-    expected_header: &str,
-    mut f: impl FnMut(usize, &[&str]) -> Result<()>,
-) -> Result<()> {
-    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
-    let mut line = String::new();
-    let expected = expected_header.trim_end();
-    let n_fields = expected.split(',').count();
-    reader
-        .read_line(&mut line)
-        .with_context(|| format!("reading {}", path.display()))?;
-    if !line.trim_end().starts_with(expected) {
-        bail!("{}:1: header is not `{expected}`", path.display());
-    }
-    let mut line_no = 1;
-    loop {
-        line.clear();
-        let read = reader
-            .read_line(&mut line)
-            .with_context(|| format!("reading {}", path.display()))?;
-        if read == 0 {
-            return Ok(());
-        }
-        line_no += 1;
-        if !line.ends_with('\n') {
-            bail!(
-                "{}:{line_no}: last row is truncated (no end of line)",
-                path.display()
-            );
-        }
-        let fields: Vec<&str> = line.trim_end().split(',').collect();
-        if fields.len() < n_fields {
-            bail!(
-                "{}:{line_no}: {} fields, expected {n_fields}",
-                path.display(),
-                fields.len()
-            );
-        }
-        f(line_no, &fields)?;
-    }
 }

@@ -1,0 +1,525 @@
+//! [`Fleet`]: the run's children and its namespace. It spawns the real binaries, waits until
+//! every one is connected (deadline, naming who did not come up), starts them together,
+//! supervises them (faults injected when the coordinator reports their time, restarts as the
+//! plan says, every child line parsed as a [`FromChild`] and acted on once), stops them (one
+//! cooperative path: a `stop` line, then SIGTERM, then SIGKILL), reaps every child, and removes
+//! the run's iceoryx2 resources on every path (its `Drop`).
+//!
+//! Each child is in its own process group (a terminal's Ctrl-C reaches only `shoal`, which
+//! stops the children in order) and dies with the launcher (`PR_SET_PDEATHSIG`, and end of
+//! file on its stdin).
+
+use super::events::EventLog;
+use super::placement::pin_process;
+use super::plan::{OnFailure, Plan};
+use super::{describe, last_line, signals_received, Outcome, STOP_GRACE, TERM_GRACE};
+use crate::namespace;
+use anyhow::{bail, Context, Result};
+use rustix::process::{Pid, Signal};
+use shoal_core::event::EventKind;
+use shoal_core::faults::{Action, Target};
+use shoal_ipc::control::{FromChild, ToChild};
+use shoal_ipc::protocol::{GateBell, IpcNamespace};
+use shoal_ipc::stats::ProcessStats;
+use std::ffi::OsString;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{ChildStdin, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+
+/// Builds the spec of a role's process: (role, incarnation, remaining fault times).
+pub type SpecFactory<'a> = dyn Fn(Target, u32, &[f64]) -> ChildSpec + 'a;
+
+/// How to start one child.
+#[derive(Debug, Clone)]
+pub struct ChildSpec {
+    /// Which process of the run it is.
+    pub role: Target,
+    /// Program.
+    pub program: PathBuf,
+    /// Arguments.
+    pub args: Vec<OsString>,
+    /// Where its stderr goes.
+    pub log: PathBuf,
+    /// CPU to pin it to (None: the scheduler decides).
+    pub cpu: Option<usize>,
+    /// Environment variables for it.
+    pub env: Vec<(String, String)>,
+}
+
+/// What the reader and waiter threads of the children tell the supervisor.
+enum News {
+    Line(usize, String),
+    /// The child's stdout closed (every line it printed has been delivered).
+    Eof(usize),
+    Exited(usize, std::io::Result<ExitStatus>, u64),
+}
+
+/// One supervised child.
+pub struct Proc {
+    /// Its spec.
+    pub spec: ChildSpec,
+    /// Its pid.
+    pub pid: i32,
+    stdin: Option<ChildStdin>,
+    /// Set once it printed `ready`.
+    pub ready: bool,
+    /// Set once reaped.
+    pub exit: Option<ExitStatus>,
+    /// What its `stats` line said.
+    pub stats: Option<ProcessStats>,
+    /// Its stdout has closed.
+    stdout_closed: bool,
+    /// It was sent `start`.
+    started: bool,
+    /// CLOCK_MONOTONIC when it was reaped, ns.
+    exit_ns: u64,
+    /// Lines it printed that the supervisor acts on (`at T`, `event {json}`).
+    inbox: Vec<FromChild>,
+}
+
+/// A set of running children and the run's namespace. Dropping it kills and reaps whatever is
+/// still running and removes the namespace's files: no child and no `/dev/shm` entry outlives
+/// a run, whatever path it took.
+pub struct Fleet {
+    /// The children, in spawn order.
+    pub procs: Vec<Proc>,
+    news: Receiver<News>,
+    tx: Sender<News>,
+    /// The run's iceoryx2 namespace.
+    pub ns: IpcNamespace,
+    /// The `start` line, for children started later (restarts).
+    t0_line: Option<ToChild>,
+    /// Rung the instant any child exits: lockstep waiters check liveness at once.
+    bell: std::sync::Arc<GateBell>,
+}
+
+impl Fleet {
+    /// An empty fleet in a fresh namespace (stale leftovers of dead runs are removed first).
+    pub fn new() -> Result<Self> {
+        namespace::clean_stale();
+        let ns = namespace::new_run()?;
+        let bell = GateBell::open(&ns).context("mapping the run's lockstep gate")?;
+        let (tx, news) = std::sync::mpsc::channel();
+        Ok(Self {
+            procs: Vec::new(),
+            news,
+            tx,
+            ns,
+            t0_line: None,
+            bell: std::sync::Arc::new(bell),
+        })
+    }
+
+    /// Spawns a child; returns its index.
+    pub fn spawn(&mut self, spec: ChildSpec) -> Result<usize> {
+        let log = std::fs::File::create(&spec.log)
+            .with_context(|| format!("creating {}", spec.log.display()))?;
+        let mut cmd = Command::new(&spec.program);
+        cmd.args(&spec.args)
+            .envs(spec.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::from(log))
+            .process_group(0);
+        // The fleet starts unpinned and is placed at `start` (`broadcast`): start-up is CPU
+        // work (exec, scenario, iceoryx2 node and ports) that one CPU did at half the pace
+        // (N = 256: 257 processes took 8 s pinned, 4 s unpinned). Later starts (restarts)
+        // are placed at once.
+        let cpu = if self.t0_line.is_some() {
+            spec.cpu
+        } else {
+            None
+        };
+        // SAFETY: between fork and exec the closure makes two system calls on stack data and
+        // allocates nothing (async-signal-safe, as `pre_exec` requires).
+        unsafe {
+            cmd.pre_exec(move || {
+                // Die with the launcher even if it is SIGKILLed.
+                rustix::process::set_parent_process_death_signal(Some(Signal::KILL))?;
+                if let Some(cpu) = cpu {
+                    let _ = shoal_ipc::sched::pin_thread(0, cpu);
+                }
+                Ok(())
+            });
+        }
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("{}: cannot start {}", spec.role, spec.program.display()))?;
+        let idx = self.procs.len();
+        let stdout = child.stdout.take().context("child stdout")?;
+        let stdin = child.stdin.take();
+        let pid = child.id() as i32;
+        let tx = self.tx.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(News::Line(idx, line)).is_err() {
+                    break;
+                }
+            }
+            let _ = tx.send(News::Eof(idx));
+        });
+        let tx = self.tx.clone();
+        let bell = self.bell.clone();
+        std::thread::spawn(move || {
+            let status = child.wait();
+            // First, before anything else: the peers waiting for this child learn of it now.
+            bell.ring();
+            let _ = tx.send(News::Exited(idx, status, shoal_ipc::clock::monotonic_ns()));
+        });
+        self.procs.push(Proc {
+            spec,
+            pid,
+            stdin,
+            ready: false,
+            exit: None,
+            stats: None,
+            stdout_closed: false,
+            started: false,
+            exit_ns: 0,
+            inbox: Vec::new(),
+        });
+        Ok(idx)
+    }
+
+    fn handle(&mut self, news: News) {
+        match news {
+            News::Line(i, line) => {
+                let p = &mut self.procs[i];
+                match line.parse::<FromChild>() {
+                    Ok(FromChild::Ready) => p.ready = true,
+                    Ok(FromChild::Stats(stats)) => p.stats = Some(*stats),
+                    Ok(msg @ (FromChild::At { .. } | FromChild::Event(_))) => p.inbox.push(msg),
+                    // A child's stdout carries nothing else: say so, act on nothing.
+                    Err(e) => tracing::warn!(child = %p.spec.role, "{e}"),
+                }
+            }
+            News::Eof(i) => self.procs[i].stdout_closed = true,
+            News::Exited(i, status, ns) => {
+                let p = &mut self.procs[i];
+                p.exit_ns = ns;
+                p.exit =
+                    Some(status.unwrap_or_else(|_| {
+                        std::os::unix::process::ExitStatusExt::from_raw(255 << 8)
+                    }));
+                p.stdin = None;
+            }
+        }
+    }
+
+    /// Waits for the next event (or `timeout`) and applies it; true if one arrived.
+    fn pump(&mut self, timeout: Duration) -> bool {
+        match self.news.recv_timeout(timeout) {
+            Ok(ev) => {
+                self.handle(ev);
+                true
+            }
+            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => false,
+        }
+    }
+
+    /// Waits until every child printed `ready`, failing with the names of those that did not
+    /// (and why, when one exited).
+    pub fn wait_ready(&mut self, deadline: Duration) -> Result<()> {
+        let start = Instant::now();
+        loop {
+            if let Some(p) = self.procs.iter().find(|p| p.exit.is_some() && !p.ready) {
+                bail!(
+                    "{} exited ({}) before connecting: {}",
+                    p.spec.role,
+                    describe(p.exit),
+                    last_line(&p.spec.log)
+                );
+            }
+            if self.procs.iter().all(|p| p.ready) {
+                return Ok(());
+            }
+            if signals_received() > 0 {
+                bail!(crate::Interrupted);
+            }
+            if start.elapsed() > deadline {
+                let missing: Vec<String> = self
+                    .procs
+                    .iter()
+                    .filter(|p| !p.ready)
+                    .map(|p| p.spec.role.to_string())
+                    .collect();
+                bail!("not connected within {deadline:?}: {}", missing.join(", "));
+            }
+            self.pump(Duration::from_millis(50));
+        }
+    }
+
+    /// Sends a control line to every running child.
+    pub fn broadcast(&mut self, line: ToChild) {
+        if let ToChild::Start { .. } = line {
+            for p in self.procs.iter_mut() {
+                p.started = true;
+                if let (Some(cpu), None) = (p.spec.cpu, p.exit) {
+                    pin_process(p.pid, cpu);
+                }
+            }
+            self.t0_line = Some(line);
+        }
+        for p in self.procs.iter_mut().filter(|p| p.exit.is_none()) {
+            if let Some(stdin) = p.stdin.as_mut() {
+                if writeln!(stdin, "{line}")
+                    .and_then(|_| stdin.flush())
+                    .is_err()
+                {
+                    p.stdin = None;
+                }
+            }
+        }
+    }
+
+    /// Sends `line` to one child.
+    pub fn send(&mut self, idx: usize, line: ToChild) {
+        if let Some(stdin) = self.procs[idx].stdin.as_mut() {
+            let _ = writeln!(stdin, "{line}").and_then(|_| stdin.flush());
+        }
+    }
+
+    /// True once every child has been reaped and all it printed has been read.
+    pub fn all_exited(&self) -> bool {
+        self.procs
+            .iter()
+            .all(|p| p.exit.is_some() && p.stdout_closed)
+    }
+
+    /// Supervises until every child exits and no restart is pending. Faults are injected when
+    /// the coordinator reports their simulated time; children that die are restarted as the
+    /// policy says; every fault, detection, reconfiguration, rejoin, restart and safe-mode
+    /// change is recorded in `log`. A signal to `shoal` stops everything (one cooperative path:
+    /// `stop`, then SIGTERM, then SIGKILL); a second signal kills at once.
+    pub fn supervise(
+        &mut self,
+        plan: &mut Plan,
+        log: &mut EventLog,
+        make_spec: &SpecFactory<'_>,
+        mut on_tick: impl FnMut(),
+    ) -> Outcome {
+        let mut outcome = Outcome::Completed;
+        let mut stopping: Option<(Instant, u8)> = None;
+        let mut last_tick = Instant::now();
+        let mut seen_exit = vec![false; self.procs.len()];
+        loop {
+            let restarts_pending = stopping.is_none() && plan.restart_pending();
+            if self.all_exited() && !restarts_pending {
+                break;
+            }
+            self.pump(Duration::from_millis(20));
+            while let Ok(news) = self.news.try_recv() {
+                self.handle(news);
+            }
+            if last_tick.elapsed() > Duration::from_millis(200) {
+                on_tick();
+                last_tick = Instant::now();
+            }
+            // Late starters (restarted children) get the run's start line once connected.
+            if let Some(start) = self.t0_line {
+                let late: Vec<usize> = (0..self.procs.len())
+                    .filter(|&i| self.procs[i].ready && !self.procs[i].started)
+                    .collect();
+                for i in late {
+                    self.procs[i].started = true;
+                    self.send(i, start);
+                }
+            }
+            // What the children said.
+            for i in 0..self.procs.len() {
+                let said = std::mem::take(&mut self.procs[i].inbox);
+                for msg in said {
+                    match msg {
+                        FromChild::At { t_s } => {
+                            log.t_sim_s = log.t_sim_s.max(t_s);
+                            if stopping.is_none() {
+                                self.inject_due(t_s, plan, log, make_spec);
+                            }
+                            self.send(i, ToChild::Go);
+                        }
+                        FromChild::Event(e) => log.record_child(*e, self.procs[i].spec.role),
+                        FromChild::Ready | FromChild::Stats(_) => {}
+                    }
+                }
+            }
+            // Exits: recorded, and restarted as the policy says.
+            seen_exit.resize(self.procs.len(), false);
+            for (i, seen) in seen_exit.iter_mut().enumerate() {
+                if *seen || self.procs[i].exit.is_none() {
+                    continue;
+                }
+                *seen = true;
+                let p = &self.procs[i];
+                let failed = !p.exit.is_some_and(|s| s.success());
+                if !failed {
+                    continue;
+                }
+                log.record_at(
+                    EventKind::ProcessExited {
+                        status: describe(p.exit),
+                        pid: u32::try_from(p.pid).unwrap_or(0),
+                    },
+                    Some(p.spec.role),
+                    None,
+                    p.exit_ns,
+                );
+                if stopping.is_none() {
+                    let role = p.spec.role;
+                    if let OnFailure::LimitReached(restarts) = plan.on_failure(role, Instant::now())
+                    {
+                        log.record(EventKind::RestartLimit { restarts }, Some(role), None);
+                    }
+                }
+            }
+            // Restarts that are due.
+            if stopping.is_none() {
+                for role in plan.take_due_restarts(Instant::now()) {
+                    self.restart(role, plan, log, make_spec);
+                }
+            }
+            if outcome == Outcome::Completed && signals_received() > 0 {
+                outcome = Outcome::Interrupted;
+            }
+            let sigs = signals_received();
+            if sigs >= 2 {
+                self.kill_all(Signal::KILL);
+                continue;
+            }
+            if outcome != Outcome::Completed && stopping.is_none() {
+                tracing::info!("interrupted: stopping every process");
+                // A stopped (SIGSTOP) child cannot read its `stop` line.
+                self.kill_all(Signal::CONT);
+                self.broadcast(ToChild::Stop);
+                stopping = Some((Instant::now(), 0));
+            }
+            if let Some((since, stage)) = stopping {
+                if stage == 0 && since.elapsed() > STOP_GRACE {
+                    self.kill_all(Signal::TERM);
+                    stopping = Some((Instant::now(), 1));
+                } else if stage == 1 && since.elapsed() > TERM_GRACE {
+                    self.kill_all(Signal::KILL);
+                    stopping = Some((Instant::now(), 2));
+                }
+            }
+        }
+        outcome
+    }
+
+    /// The running process of a role, if any.
+    pub fn current(&self, role: Target) -> Option<usize> {
+        (0..self.procs.len())
+            .rev()
+            .find(|&i| self.procs[i].spec.role == role && self.procs[i].exit.is_none())
+    }
+
+    /// Injects the faults due by simulation time `t_s`.
+    fn inject_due(
+        &mut self,
+        t_s: f64,
+        plan: &mut Plan,
+        log: &mut EventLog,
+        make_spec: &SpecFactory<'_>,
+    ) {
+        for f in plan.take_due_faults(t_s) {
+            let role = f.target;
+            let sig = match f.action {
+                Action::Kill => Some(Signal::KILL),
+                Action::Stop => Some(Signal::STOP),
+                Action::Continue => Some(Signal::CONT),
+                Action::Restart => None,
+            };
+            log.t_sim_s = log.t_sim_s.max(f.t_s);
+            let skipped = |detail: &str| EventKind::FaultSkipped {
+                action: f.action,
+                detail: detail.into(),
+            };
+            match (sig, self.current(role)) {
+                (Some(sig), Some(i)) => {
+                    let pid = u32::try_from(self.procs[i].pid).ok();
+                    let kind = EventKind::FaultInjected {
+                        action: f.action,
+                        pid,
+                    };
+                    log.record(kind, Some(role), Some(f.t_s));
+                    self.kill(i, sig);
+                }
+                (None, None) => {
+                    let kind = EventKind::FaultInjected {
+                        action: f.action,
+                        pid: None,
+                    };
+                    log.record(kind, Some(role), Some(f.t_s));
+                    self.restart(role, plan, log, make_spec);
+                }
+                (None, Some(_)) => log.record(skipped("already running"), Some(role), Some(f.t_s)),
+                (Some(_), None) => log.record(skipped("not running"), Some(role), Some(f.t_s)),
+            }
+        }
+    }
+
+    fn restart(
+        &mut self,
+        role: Target,
+        plan: &mut Plan,
+        log: &mut EventLog,
+        make_spec: &SpecFactory<'_>,
+    ) {
+        let incarnation = plan.next_incarnation(role);
+        let spec = make_spec(role, incarnation, &plan.remaining_fault_times());
+        match self.spawn(spec) {
+            Ok(i) => log.record(
+                EventKind::Restarted {
+                    incarnation,
+                    pid: u32::try_from(self.procs[i].pid).unwrap_or(0),
+                },
+                Some(role),
+                None,
+            ),
+            Err(e) => log.record(
+                EventKind::RestartFailed {
+                    detail: format!("{e:#}"),
+                },
+                Some(role),
+                None,
+            ),
+        }
+    }
+
+    /// Sends `sig` to every child not yet reaped.
+    pub fn kill_all(&self, sig: Signal) {
+        for i in 0..self.procs.len() {
+            self.kill(i, sig);
+        }
+    }
+
+    /// Sends `sig` to child `idx` if it is still running (not reaped: its pid is still its).
+    pub fn kill(&self, idx: usize, sig: Signal) {
+        let p = &self.procs[idx];
+        if let (None, Some(pid)) = (p.exit, Pid::from_raw(p.pid)) {
+            let _ = rustix::process::kill_process(pid, sig);
+        }
+    }
+
+    /// Kills whatever runs, reaps everything (bounded wait).
+    pub fn reap_all(&mut self) {
+        if self.all_exited() {
+            return;
+        }
+        self.kill_all(Signal::KILL);
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !self.all_exited() && Instant::now() < deadline {
+            self.pump(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Fleet {
+    fn drop(&mut self) {
+        self.reap_all();
+        namespace::remove(&self.ns);
+    }
+}

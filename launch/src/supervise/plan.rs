@@ -1,0 +1,201 @@
+//! What the supervisor is to do besides watching: the faults still to inject (in simulation
+//! time) and the restarts the policy asks for (with their backoff, in wall time). Pure
+//! bookkeeping with the clock passed in; the fleet carries the decisions out.
+
+use shoal_core::faults::{Fault, Target};
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+/// When to restart a role's process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Never.
+    Never,
+    /// When it exits unsuccessfully (crash, signal), up to `--max-restarts` times with
+    /// exponential backoff.
+    OnFailure,
+}
+
+/// Restart settings of one role.
+#[derive(Debug, Clone, Copy)]
+pub struct Restart {
+    /// The policy.
+    pub policy: RestartPolicy,
+    /// At most this many restarts per process (vehicle id, or the coordinator).
+    pub max: u32,
+    /// First backoff; doubled at each restart of the same process.
+    pub backoff: Duration,
+}
+
+/// What the policy says of a failed process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnFailure {
+    /// Nothing to do: restarts are off, or one is already pending.
+    Nothing,
+    /// A restart is scheduled at this instant.
+    RestartAt(Instant),
+    /// It has had all its restarts (this many).
+    LimitReached(u32),
+}
+
+/// Faults still to inject and restarts to make.
+#[derive(Debug)]
+pub struct Plan {
+    /// Faults, in time order.
+    faults: Vec<Fault>,
+    /// Vehicles' restart settings.
+    vehicles: Restart,
+    /// The coordinator's restart settings.
+    coordinator: Restart,
+    incarnations: HashMap<Target, u32>,
+    restarts: HashMap<Target, u32>,
+    pending: Vec<(Instant, Target)>,
+}
+
+impl Plan {
+    /// A plan for `faults` (any order) and the two roles' restart settings.
+    pub fn new(mut faults: Vec<Fault>, vehicles: Restart, coordinator: Restart) -> Self {
+        faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        Self {
+            faults,
+            vehicles,
+            coordinator,
+            incarnations: HashMap::new(),
+            restarts: HashMap::new(),
+            pending: Vec::new(),
+        }
+    }
+
+    /// The faults due by simulation time `t_s` (taken: each is handed out once), in order.
+    pub fn take_due_faults(&mut self, t_s: f64) -> Vec<Fault> {
+        let due = self.faults.partition_point(|f| f.t_s <= t_s + 1e-9);
+        self.faults.drain(..due).collect()
+    }
+
+    /// Simulation times of the faults not injected yet (a restarted coordinator reports them).
+    pub fn remaining_fault_times(&self) -> Vec<f64> {
+        self.faults.iter().map(|f| f.t_s).collect()
+    }
+
+    /// The incarnation of `who`'s next process (1 for its first restart).
+    pub fn next_incarnation(&mut self, who: Target) -> u32 {
+        let n = self.incarnations.entry(who).or_insert(0);
+        *n += 1;
+        *n
+    }
+
+    /// `who`'s process failed at `now`: schedule its restart as the policy says.
+    pub fn on_failure(&mut self, who: Target, now: Instant) -> OnFailure {
+        let r = match who {
+            Target::Coordinator => self.coordinator,
+            Target::Vehicle(_) => self.vehicles,
+        };
+        if r.policy == RestartPolicy::Never || self.is_pending(who) {
+            return OnFailure::Nothing;
+        }
+        let done = self.restarts.entry(who).or_insert(0);
+        if *done >= r.max {
+            return OnFailure::LimitReached(*done);
+        }
+        let at = now + r.backoff * 2u32.saturating_pow(*done);
+        *done += 1;
+        self.pending.push((at, who));
+        OnFailure::RestartAt(at)
+    }
+
+    fn is_pending(&self, who: Target) -> bool {
+        self.pending.iter().any(|(_, p)| *p == who)
+    }
+
+    /// True while a restart is scheduled and not yet taken.
+    pub fn restart_pending(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    /// The restarts due at `now` (taken), in the order they were scheduled.
+    pub fn take_due_restarts(&mut self, now: Instant) -> Vec<Target> {
+        let (due, later): (Vec<_>, Vec<_>) = self.pending.drain(..).partition(|(t, _)| *t <= now);
+        self.pending = later;
+        due.into_iter().map(|(_, who)| who).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shoal_core::faults::Action;
+
+    fn on_failure(max: u32) -> Restart {
+        Restart {
+            policy: RestartPolicy::OnFailure,
+            max,
+            backoff: Duration::from_millis(100),
+        }
+    }
+
+    const NEVER: Restart = Restart {
+        policy: RestartPolicy::Never,
+        max: 3,
+        backoff: Duration::from_millis(100),
+    };
+
+    fn fault(t_s: f64, action: Action, target: Target) -> Fault {
+        Fault {
+            t_s,
+            action,
+            target,
+        }
+    }
+
+    #[test]
+    fn faults_are_handed_out_once_in_time_order_when_their_time_comes() {
+        let v3 = Target::Vehicle(3);
+        let mut plan = Plan::new(
+            vec![
+                fault(90.0, Action::Restart, v3),
+                fault(60.0, Action::Kill, v3),
+                fault(60.0 + 1e-12, Action::Stop, Target::Vehicle(2)),
+            ],
+            NEVER,
+            NEVER,
+        );
+        assert!(plan.take_due_faults(59.99).is_empty());
+        let due = plan.take_due_faults(60.0);
+        assert_eq!(
+            due.iter().map(|f| f.action).collect::<Vec<_>>(),
+            [Action::Kill, Action::Stop],
+            "within 1e-9 s of the report is due"
+        );
+        assert!(plan.take_due_faults(60.0).is_empty(), "handed out once");
+        assert_eq!(plan.remaining_fault_times(), [90.0]);
+        assert_eq!(plan.take_due_faults(1e9)[0].action, Action::Restart);
+    }
+
+    #[test]
+    fn restarts_back_off_doubling_up_to_the_limit_per_process() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let mut plan = Plan::new(Vec::new(), on_failure(2), NEVER);
+        let v1 = Target::Vehicle(1);
+        assert_eq!(plan.on_failure(v1, t0), OnFailure::RestartAt(t0 + ms(100)));
+        // A second failure report before the restart: nothing more to schedule.
+        assert_eq!(plan.on_failure(v1, t0), OnFailure::Nothing);
+        assert!(plan.take_due_restarts(t0 + ms(99)).is_empty());
+        assert_eq!(plan.take_due_restarts(t0 + ms(100)), [v1]);
+        assert!(!plan.restart_pending());
+        assert_eq!(plan.next_incarnation(v1), 1);
+        let t1 = t0 + ms(500);
+        assert_eq!(plan.on_failure(v1, t1), OnFailure::RestartAt(t1 + ms(200)));
+        assert_eq!(plan.take_due_restarts(t1 + ms(200)), [v1]);
+        assert_eq!(plan.next_incarnation(v1), 2);
+        assert_eq!(plan.on_failure(v1, t1), OnFailure::LimitReached(2));
+        // Each vehicle has its own count; the coordinator has its own policy.
+        assert!(matches!(
+            plan.on_failure(Target::Vehicle(2), t1),
+            OnFailure::RestartAt(_)
+        ));
+        assert_eq!(plan.on_failure(Target::Coordinator, t1), OnFailure::Nothing);
+        assert_eq!(plan.next_incarnation(Target::Coordinator), 1);
+    }
+}
