@@ -1,6 +1,7 @@
 //! The machine's clock as Shoal's processes share it: CLOCK_MONOTONIC in nanoseconds (the
 //! launcher's `start <t0_ns>` and every event's `wall_ns` are on it), absolute sleeps for
-//! periodic loops, and [`LazyInstant`], a mark that reads the clock only when first asked.
+//! periodic loops, the [`Clock`] the processes' loops are given (the system's, or a test's
+//! fake), and [`LazyInstant`], a mark that reads that clock only when first asked.
 
 use std::time::{Duration, Instant};
 
@@ -34,6 +35,23 @@ pub fn sleep_until_ns(t_ns: u64) {
     {}
 }
 
+/// Where a loop reads the time: [`SystemClock`] in the processes, a fake in unit tests that
+/// drive a loop through hours of waiting in microseconds.
+pub trait Clock {
+    /// Now.
+    fn now(&self) -> Instant;
+}
+
+/// The system's monotonic clock.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SystemClock;
+
+impl Clock for SystemClock {
+    fn now(&self) -> Instant {
+        Instant::now()
+    }
+}
+
 /// A wall-clock mark that reads the clock only when first asked for. The lockstep wait loops
 /// time their liveness checks with these: a tick whose message arrives on the first wake-up
 /// reads no clock at all (after a context switch a clock read costs a cache and TLB miss on
@@ -49,24 +67,24 @@ impl LazyInstant {
     }
 
     /// Sets the mark to now.
-    pub fn mark_now(&mut self) {
-        self.0 = Some(Instant::now());
+    pub fn mark_now(&mut self, clock: &impl Clock) {
+        self.0 = Some(clock.now());
     }
 
     /// Time since the mark; an unset mark is set to now (and zero returned).
-    pub fn elapsed(&mut self) -> Duration {
+    pub fn elapsed(&mut self, clock: &impl Clock) -> Duration {
         match self.0 {
-            Some(t) => t.elapsed(),
+            Some(t) => clock.now().saturating_duration_since(t),
             None => {
-                self.0 = Some(Instant::now());
+                self.0 = Some(clock.now());
                 Duration::ZERO
             }
         }
     }
 
     /// The mark, setting an unset one to now.
-    pub fn get(&mut self) -> Instant {
-        *self.0.get_or_insert_with(Instant::now)
+    pub fn get(&mut self, clock: &impl Clock) -> Instant {
+        *self.0.get_or_insert_with(|| clock.now())
     }
 }
 
@@ -76,18 +94,23 @@ mod tests {
 
     #[test]
     fn a_lazy_instant_starts_at_its_first_use_and_again_after_a_reset() {
+        let c = SystemClock;
         let mut mark = LazyInstant::default();
-        assert_eq!(mark.elapsed(), Duration::ZERO, "an unset mark starts now");
-        let first = mark.get();
+        assert_eq!(mark.elapsed(&c), Duration::ZERO, "an unset mark starts now");
+        let first = mark.get(&c);
         let spin = Instant::now();
         while spin.elapsed() < Duration::from_millis(2) {}
-        assert_eq!(mark.get(), first, "a set mark stays");
-        assert!(mark.elapsed() >= Duration::from_millis(2));
+        assert_eq!(mark.get(&c), first, "a set mark stays");
+        assert!(mark.elapsed(&c) >= Duration::from_millis(2));
         mark.reset();
-        assert_eq!(mark.elapsed(), Duration::ZERO, "a reset mark starts again");
-        assert!(mark.get() > first);
-        mark.mark_now();
-        assert!(mark.elapsed() < Duration::from_secs(1));
+        assert_eq!(
+            mark.elapsed(&c),
+            Duration::ZERO,
+            "a reset mark starts again"
+        );
+        assert!(mark.get(&c) > first);
+        mark.mark_now(&c);
+        assert!(mark.elapsed(&c) < Duration::from_secs(1));
     }
 
     #[test]

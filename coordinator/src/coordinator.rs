@@ -1,0 +1,178 @@
+//! [`Coordinator`]: the coordinator's loop state — the fleet ([`Membership`]), the report
+//! points still ahead, its counters — and the steps both timing modes share: the coordinator
+//! step of a tick (eq. 43-44 and `U = Phi^-1 F` for the active vehicles, logged and sent), a
+//! SYNC rendezvous, a report point, and a loss, rejoin or reconfiguration (each announced).
+
+use crate::io::CoordinatorIo;
+use crate::membership::Membership;
+use anyhow::Result;
+use nalgebra::Vector2;
+use shoal_core::event::{Event, EventKind, LossCause, Source};
+use shoal_core::record::FormationRecord;
+use shoal_core::scenario::Scenario;
+use shoal_ipc::clock::Clock;
+use shoal_ipc::protocol::COMMAND_FLAG_SYNC;
+use shoal_ipc::stats::CoordinatorStats;
+use std::time::{Duration, Instant};
+
+/// The coordinator's loop: its world (`io`), the fleet, and what it decided so far.
+pub struct Coordinator<'a, Io> {
+    /// The scenario.
+    pub sc: &'a Scenario,
+    /// The world: ports, the vehicles' processes, rows, launcher, clocks.
+    pub io: Io,
+    /// Restart count of this process.
+    pub incarnation: u32,
+    /// The fleet as it sees it.
+    pub fleet: Membership,
+    /// Simulated times still to report to the launcher (ascending).
+    pub report_at: Vec<f64>,
+    /// Wall seconds per simulation step.
+    pub period_s: f64,
+    /// Its counters.
+    pub stats: CoordinatorStats,
+    /// Layout of the formation records, and the one being written.
+    layout: FormationRecord,
+    record: Vec<u8>,
+}
+
+impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
+    /// The coordinator of incarnation `incarnation` with a vehicle hang deadline of `hang`:
+    /// a first start counts every vehicle in, a restarted one waits to hear from them.
+    pub fn new(sc: &'a Scenario, io: Io, incarnation: u32, hang: Duration) -> Self {
+        let layout = FormationRecord::new(sc.n());
+        let fleet = Membership::new(sc, hang, incarnation == 0, io.clock().now());
+        Self {
+            sc,
+            io,
+            incarnation,
+            fleet,
+            report_at: Vec::new(),
+            period_s: sc.dt_s,
+            stats: CoordinatorStats::default(),
+            layout,
+            record: Vec::with_capacity(layout.bytes()),
+        }
+    }
+
+    /// Reports an event at simulation time `t_s` to the launcher.
+    fn event(&mut self, kind: EventKind, t_s: f64, vehicle_id: Option<u32>) {
+        let wall_ns = self.io.monotonic_ns();
+        let e = Event::new(kind, Source::Coordinator, t_s, wall_ns, vehicle_id);
+        self.io.announce(e);
+    }
+
+    /// The coordinator step at tick k from the active vehicles' states; logs the row and sends
+    /// the commands. With `wake` (lockstep) it wakes the vehicles and returns the instant the
+    /// commands were written, read just before the wake-up: a lockstep tick ends there (on one
+    /// CPU the woken vehicles run inside the wake-up call, and after the last tick that is
+    /// their exit, not a tick).
+    pub(crate) fn step(&mut self, k: u64, wake: bool) -> Result<Option<Instant>> {
+        let t_s = self.sc.time_s(k);
+        let active = self.fleet.active_ids();
+        let mut commands: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
+        if !active.is_empty() {
+            let states: Vec<_> = active
+                .iter()
+                .filter_map(|&i| self.fleet.members[i].latest.map(|m| m.state()))
+                .collect();
+            let positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
+            let velocities: Vec<Vector2<f64>> =
+                states.iter().map(|s| s.world_velocity_mps()).collect();
+            let step = self.fleet.controller.step(t_s, &positions, &velocities);
+            self.record.clear();
+            self.layout.push(&mut self.record, t_s, &step);
+            self.io.log(&self.record)?;
+            for (&i, u) in active.iter().zip(&step.commands_mps2) {
+                commands[i] = Some(*u);
+            }
+        }
+        self.io
+            .write_commands(k, t_s, self.incarnation, &commands, 0, wake)?;
+        if !wake {
+            return Ok(None);
+        }
+        let written = self.io.clock().now();
+        self.io.publish_commands();
+        Ok(Some(written))
+    }
+
+    /// Tells the launcher of every report point reached by tick k; in lockstep (`pause`)
+    /// waits for its `go` (it injects the faults due).
+    pub(crate) fn report(&mut self, k: u64, pause: bool) {
+        let t_s = self.sc.time_s(k);
+        while self.report_at.first().is_some_and(|&t| t <= t_s + 1e-9) {
+            let t = self.report_at.remove(0);
+            self.io.report_at(t);
+            if pause && !self.io.wait_go(Duration::from_secs(5)) && !self.io.stop_requested() {
+                tracing::warn!(t, "no go from the launcher; continuing");
+            }
+        }
+    }
+
+    /// Invites the fleet to a rendezvous at tick k (no commands, SYNC).
+    pub(crate) fn sync(&mut self, k: u64) -> Result<()> {
+        let none = vec![None; self.sc.n()];
+        self.io.write_commands(
+            k,
+            self.sc.time_s(k),
+            self.incarnation,
+            &none,
+            COMMAND_FLAG_SYNC,
+            true,
+        )?;
+        self.io.publish_commands();
+        Ok(())
+    }
+
+    /// Watches the processes the last drain found new senders of.
+    pub(crate) fn watch_new_senders(&mut self, new: &mut Vec<(usize, u32)>) {
+        for (i, pid) in new.drain(..) {
+            let opened = self.io.watch(i, pid);
+            self.fleet.watching(i, pid, opened);
+        }
+    }
+
+    /// Vehicle i is lost at `t_s` (its process exited, or it is silent past the deadline).
+    pub(crate) fn lose(&mut self, i: usize, why: LossCause, t_s: f64) {
+        self.fleet.lose(i);
+        self.io.unwatch(i);
+        self.stats.vehicles_lost += 1;
+        tracing::warn!(vehicle_id = i + 1, cause = ?why, t_s, "vehicle lost");
+        self.event(
+            EventKind::FaultDetected { cause: why },
+            t_s,
+            Some(i as u32 + 1),
+        );
+    }
+
+    /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
+    /// sent just before a death must not bring the dead vehicle back).
+    pub(crate) fn can_rejoin(&mut self, i: usize) -> bool {
+        match self.fleet.members[i].latest {
+            Some(m) => self.io.alive(m.pid),
+            None => false,
+        }
+    }
+
+    /// Vehicle i flies again from `t_s`.
+    pub(crate) fn rejoin(&mut self, i: usize, t_s: f64) {
+        self.fleet.rejoin(i);
+        self.stats.vehicles_rejoined += 1;
+        tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");
+        let incarnation = self.fleet.members[i].incarnation;
+        self.event(EventKind::Rejoined { incarnation }, t_s, Some(i as u32 + 1));
+    }
+
+    /// Re-derives the controller for the active vehicles (keep-slots) at `t_s`.
+    pub(crate) fn reconfigure(&mut self, t_s: f64) -> Result<()> {
+        let ids = self.fleet.reconfigure(self.sc)?;
+        tracing::info!(?ids, t_s, "formation reconfigured");
+        let kind = EventKind::Reconfigured {
+            n_active: ids.len(),
+            active: ids,
+        };
+        self.event(kind, t_s, None);
+        Ok(())
+    }
+}

@@ -1,0 +1,389 @@
+//! The lockstep loop of the coordinator: collect the states of tick k from every active
+//! vehicle, step, send the commands, wake the fleet. Its decisions — who is lost (its process
+//! exited, or silent past the hang deadline), who rejoins (a fresh state of this very tick
+//! from a live process), following a fleet that went on without it (after a stop), inviting
+//! whoever comes back when nobody is left (SYNC), and a restarted coordinator's rendezvous —
+//! are made here against an injected [`CoordinatorIo`]; the unit tests below drive them with a
+//! fake fleet and a fake clock.
+
+use crate::coordinator::Coordinator;
+use crate::io::CoordinatorIo;
+use anyhow::{Context, Result};
+use shoal_ipc::clock::{Clock, LazyInstant};
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use shoal_ipc::protocol::STATE_FLAG_DONE;
+use shoal_ipc::sched::idle_timeout;
+use std::time::{Duration, Instant};
+
+impl<Io: CoordinatorIo> Coordinator<'_, Io> {
+    /// Runs the lockstep loop to the end of the scenario (or a stop).
+    pub fn lockstep(&mut self) -> Result<()> {
+        let n = self.sc.n();
+        let clock = self.io.clock();
+        let mut hist = histogram().context("creating a latency histogram")?;
+        // Map the peers' segments before the first tick: at N = 256 on one CPU, doing it in
+        // tick 0 took longer than the vehicles' 750 ms coordinator deadline.
+        self.io.connect()?;
+        tracing::debug!("connected to the vehicles' ports");
+        let started = clock.now();
+        // The command of the first tick written (see `step`), and of the last so far.
+        let mut first_written: Option<Instant> = None;
+        let mut last_written = started;
+        let mut k: u64 = 0;
+        if self.incarnation > 0 {
+            k = self.rendezvous()?;
+        }
+        let mut reported_to = None;
+        let mut held: Vec<bool> = Vec::with_capacity(n);
+        let mut new_senders: Vec<(usize, u32)> = Vec::new();
+        let idle = idle_timeout(n);
+        while k <= self.sc.steps {
+            let t_s = self.sc.time_s(k);
+            if reported_to != Some(k) {
+                self.report(k, true);
+                reported_to = Some(k);
+            }
+            // Collect the states of tick k from every active vehicle. Liveness (a ppoll over
+            // the pidfds, deadlines) is checked only when a wait returned without news or a
+            // timeout's worth of time passed since the last check, not on every wake-up.
+            held.clear();
+            held.resize(n, false);
+            // Clocks read only off the every-tick path (see `LazyInstant`): the wait's
+            // start as of its first liveness check (at most one idle timeout late), the
+            // last liveness check and the last SYNC, each from its first use in this tick.
+            let mut collect_started = LazyInstant::default();
+            let mut last_sync = LazyInstant::default();
+            let mut last_check = LazyInstant::default();
+            let mut check_liveness = false;
+            let mut woken = false;
+            let mut jump_to = None;
+            let mut changed = false;
+            loop {
+                let fleet = &mut self.fleet;
+                let mut discarded = 0;
+                let mut now = LazyInstant::default();
+                self.io.drain_states(|m| {
+                    let i = m.vehicle_id as usize - 1;
+                    if m.flags & STATE_FLAG_DONE != 0 {
+                        return;
+                    }
+                    if let Some(pid) = fleet.observe(m, || now.get(&clock)).watch {
+                        new_senders.push((i, pid));
+                    }
+                    if m.seq == k {
+                        held[i] = true;
+                    } else if m.seq > k && fleet.members[i].active {
+                        // This vehicle went on without us (we were stopped or restarted): follow.
+                        jump_to = Some(jump_to.map_or(m.seq, |j: u64| j.max(m.seq)));
+                    } else {
+                        discarded += 1;
+                    }
+                })?;
+                self.watch_new_senders(&mut new_senders);
+                self.stats.discarded_samples += discarded;
+                if jump_to.is_some() {
+                    break;
+                }
+                if check_liveness || (woken && last_check.elapsed(&clock) >= idle) {
+                    let watched = self.fleet.watched_active();
+                    let exited = self.io.exited(&watched, None);
+                    let since = Some(collect_started.get(&clock));
+                    let lost =
+                        self.fleet
+                            .find_lost(self.sc, &exited, &|i| held[i], since, clock.now());
+                    for (i, why) in lost {
+                        self.lose(i, why, t_s);
+                        changed = true;
+                    }
+                    last_check.mark_now(&clock);
+                }
+                let mut any_active = false;
+                let mut all_held = true;
+                for (m, &h) in self.fleet.members.iter().zip(held.iter()) {
+                    if m.active {
+                        any_active = true;
+                        all_held &= h;
+                    }
+                }
+                if any_active && all_held {
+                    break;
+                }
+                if !any_active && held.iter().any(|h| *h) {
+                    break;
+                }
+                if self.io.stop_requested() {
+                    self.stats.stopped_early = true;
+                    return Ok(());
+                }
+                if !any_active && last_sync.elapsed(&clock) > Duration::from_millis(100) {
+                    // Nobody left: invite whoever comes back to this tick.
+                    self.sync(k)?;
+                    last_sync.mark_now(&clock);
+                }
+                let woke = self.io.wait_state(idle)?;
+                check_liveness = !woke;
+                woken |= woke;
+            }
+            if let Some(j) = jump_to {
+                k = self.sc.next_control_step(j);
+                self.sync(k)?;
+                continue;
+            }
+            // Rejoin: an excluded vehicle that sent a fresh state of this very tick.
+            for (i, &h) in held.iter().enumerate() {
+                if h && !self.fleet.members[i].active && self.can_rejoin(i) {
+                    self.rejoin(i, t_s);
+                    changed = true;
+                }
+            }
+            if changed {
+                self.reconfigure(t_s)?;
+            }
+            let written = self.step(k, true)?.unwrap_or_else(|| clock.now());
+            self.stats.ticks += 1;
+            if first_written.is_some() {
+                let _ = hist.record((written - last_written).as_nanos().max(1) as u64);
+            } else {
+                first_written = Some(written);
+            }
+            last_written = written;
+            k += self.sc.control_steps;
+        }
+        self.stats.loop_wall_s = clock.now().duration_since(started).as_secs_f64();
+        self.stats.tick_span_s = first_written.map_or(0.0, |f| (last_written - f).as_secs_f64());
+        self.stats.tick_us = Percentiles::from_ns(&hist);
+        // Stay until every active vehicle has taken its last command (a vanished publisher
+        // could take an unread sample with it).
+        let mut done = vec![false; n];
+        let deadline = clock.now() + Duration::from_secs(2);
+        while clock.now() < deadline && !self.io.stop_requested() {
+            self.io.drain_states(|m| {
+                if m.flags & STATE_FLAG_DONE != 0 {
+                    done[m.vehicle_id as usize - 1] = true;
+                }
+            })?;
+            if self.fleet.active_ids().iter().all(|&i| done[i]) {
+                break;
+            }
+            let _ = self.io.wait_state(Duration::from_millis(5))?;
+        }
+        Ok(())
+    }
+
+    /// A restarted lockstep coordinator: listen to the fleet briefly, then invite everyone to
+    /// a tick ahead of the most advanced vehicle. Returns that tick.
+    fn rendezvous(&mut self) -> Result<u64> {
+        let clock = self.io.clock();
+        let listen = Duration::from_secs_f64((5.0 * self.period_s).clamp(0.05, 1.0));
+        let until = clock.now() + listen;
+        let mut max_seq = 0;
+        let mut new_senders: Vec<(usize, u32)> = Vec::new();
+        while clock.now() < until && !self.io.stop_requested() {
+            let fleet = &mut self.fleet;
+            let mut now = LazyInstant::default();
+            self.io.drain_states(|m| {
+                if m.flags & STATE_FLAG_DONE != 0 {
+                    return;
+                }
+                let o = fleet.observe(m, || now.get(&clock));
+                if let Some(pid) = o.watch {
+                    new_senders.push((m.vehicle_id as usize - 1, pid));
+                }
+                if o.fresh {
+                    max_seq = max_seq.max(m.seq);
+                }
+            })?;
+            self.watch_new_senders(&mut new_senders);
+            let _ = self.io.wait_state(Duration::from_millis(2))?;
+        }
+        let t_s = self.sc.time_s(max_seq);
+        for i in 0..self.sc.n() {
+            if self.can_rejoin(i) {
+                self.rejoin(i, t_s);
+            }
+        }
+        self.reconfigure(t_s)?;
+        let k = self.sc.next_control_step(max_seq + 5);
+        self.sync(k)?;
+        Ok(k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::coordinator::Coordinator;
+    use crate::testing::{scenario, FakeFleet};
+    use shoal_core::event::{EventKind, LossCause};
+    use std::time::Duration;
+
+    const HANG: Duration = Duration::from_millis(250);
+
+    #[test]
+    fn a_full_fleet_is_stepped_every_tick_and_every_vehicle_gets_its_command() {
+        let sc = scenario(20, 1, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        c.lockstep().unwrap();
+        assert_eq!(c.stats.ticks, 21);
+        assert_eq!(c.io.records, 21);
+        let seqs: Vec<u64> = c.io.written.iter().map(|w| w.seq).collect();
+        assert_eq!(seqs, (0..=20).collect::<Vec<_>>());
+        assert!(c
+            .io
+            .written
+            .iter()
+            .all(|w| !w.sync && w.commands.iter().all(Option::is_some)));
+        assert!(c.io.events.is_empty(), "{:?}", c.io.events);
+        assert_eq!(c.stats.vehicles_lost, 0);
+        assert!(c.stats.tick_span_s >= 0.0 && c.stats.tick_us.count == 20);
+    }
+
+    #[test]
+    fn a_formation_loop_every_5_steps_exchanges_at_control_steps_only() {
+        let sc = scenario(20, 5, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        c.lockstep().unwrap();
+        let seqs: Vec<u64> = c.io.written.iter().map(|w| w.seq).collect();
+        assert_eq!(seqs, [0, 5, 10, 15, 20]);
+        assert_eq!(c.stats.ticks, 5);
+    }
+
+    #[test]
+    fn a_dead_vehicle_is_lost_at_the_first_liveness_check_and_the_survivors_fly_on() {
+        let sc = scenario(20, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        fleet.vehicles[1].dies_after = Some(5);
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        assert_eq!(c.io.event_kinds(), ["fault_detected", "reconfigured"]);
+        let lost = &c.io.events[0];
+        assert_eq!(
+            lost.kind,
+            EventKind::FaultDetected {
+                cause: LossCause::Exited
+            }
+        );
+        assert_eq!((lost.vehicle_id, lost.t_s), (Some(2), sc.time_s(6)));
+        assert_eq!(
+            c.io.events[1].kind,
+            EventKind::Reconfigured {
+                n_active: 2,
+                active: vec![1, 3]
+            }
+        );
+        // Excluded from tick 6 on; one idle wait (20 ms) to notice, not the hang deadline.
+        assert!(c.io.written[6..].iter().all(|w| w.commands[1].is_none()));
+        assert!(c.io.written[..6].iter().all(|w| w.commands[1].is_some()));
+        assert_eq!(c.io.clock_advanced(), Duration::from_millis(20));
+        assert_eq!((c.stats.ticks, c.stats.vehicles_lost), (21, 1));
+    }
+
+    #[test]
+    fn a_silent_vehicle_is_lost_after_the_hang_deadline_and_rejoins_when_it_speaks_again() {
+        let sc = scenario(60, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        fleet.vehicles[2].silent = 5..40;
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        assert_eq!(
+            c.io.event_kinds(),
+            ["fault_detected", "reconfigured", "rejoined", "reconfigured"]
+        );
+        let e = &c.io.events;
+        assert_eq!(
+            e[0].kind,
+            EventKind::FaultDetected {
+                cause: LossCause::Deadline
+            }
+        );
+        assert_eq!((e[0].vehicle_id, e[0].t_s), (Some(3), sc.time_s(5)));
+        assert_eq!((e[2].vehicle_id, e[2].t_s), (Some(3), sc.time_s(40)));
+        assert_eq!(
+            e[3].kind,
+            EventKind::Reconfigured {
+                n_active: 3,
+                active: vec![1, 2, 3]
+            }
+        );
+        // Waited just past the deadline (checks every 20 ms), then never again.
+        let waited = c.io.clock_advanced();
+        assert!(
+            waited > HANG && waited <= HANG + Duration::from_millis(40),
+            "{waited:?}"
+        );
+        assert!(c.io.written[5..40].iter().all(|w| w.commands[2].is_none()));
+        assert!(c.io.written[40..].iter().all(|w| w.commands[2].is_some()));
+        assert_eq!((c.stats.vehicles_lost, c.stats.vehicles_rejoined), (1, 1));
+    }
+
+    #[test]
+    fn a_fleet_gone_ahead_of_the_coordinator_is_followed_with_a_sync() {
+        let sc = scenario(30, 1, 3);
+        // The coordinator was stopped: every vehicle is at tick 12 already.
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 12), 0, HANG);
+        c.lockstep().unwrap();
+        assert_eq!(c.io.written[0].seq, 12);
+        assert!(c.io.written[0].sync);
+        assert!(c.io.written[1..].iter().all(|w| !w.sync));
+        assert_eq!(c.io.written[1].seq, 12);
+        assert_eq!(c.stats.ticks, 30 - 12 + 1);
+    }
+
+    #[test]
+    fn a_restarted_coordinator_meets_the_fleet_at_a_rendezvous_ahead_of_every_vehicle() {
+        let sc = scenario(100, 1, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 30), 1, HANG);
+        assert!(
+            c.fleet.active_ids().is_empty(),
+            "a restarted coordinator counts no one in"
+        );
+        c.lockstep().unwrap();
+        assert_eq!(
+            c.io.written[0].seq, 35,
+            "5 ticks ahead of the most advanced"
+        );
+        assert!(c.io.written[0].sync);
+        assert_eq!(c.io.written[1].seq, 35);
+        assert!(c.io.written[1].commands.iter().all(Option::is_some));
+        assert_eq!(c.stats.vehicles_rejoined, 3);
+        assert_eq!(
+            c.io.event_kinds(),
+            ["rejoined", "rejoined", "rejoined", "reconfigured"]
+        );
+        // It listened for 5 periods (at least 50 ms) before inviting them.
+        assert!(c.io.clock_advanced() >= Duration::from_millis(50));
+    }
+
+    #[test]
+    fn report_points_pause_the_lockstep_for_the_launchers_go() {
+        let sc = scenario(20, 1, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        c.report_at = vec![0.05, 0.05 + 1e-12, 0.15];
+        c.lockstep().unwrap();
+        assert_eq!(c.io.reports, [0.05, 0.05 + 1e-12, 0.15]);
+        assert_eq!(c.io.gos, 3);
+    }
+
+    #[test]
+    fn with_nobody_left_the_coordinator_invites_whoever_comes_back_and_a_stop_ends_it() {
+        let sc = scenario(100, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        for v in &mut fleet.vehicles {
+            v.dies_after = Some(3);
+        }
+        fleet.stop_after_waits = Some(40);
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        assert!(c.stats.stopped_early);
+        assert_eq!(c.stats.vehicles_lost, 3);
+        let syncs: Vec<u64> =
+            c.io.written
+                .iter()
+                .filter(|w| w.sync)
+                .map(|w| w.seq)
+                .collect();
+        assert!(
+            syncs.len() >= 5 && syncs.iter().all(|&s| s == 4),
+            "{syncs:?}"
+        );
+    }
+}

@@ -1,0 +1,345 @@
+//! The lockstep loop of a vehicle: at a control step k publish the state of tick k, wait for
+//! the command of tick k, step; between control steps, step on the held command. Its
+//! decisions — safe mode when the coordinator is gone (its process exited, or silent past the
+//! deadline), the pace of a vehicle on its own, a rendezvous a (re)started coordinator asks
+//! for (SYNC), a skip when the fleet went on without it — are made here against an injected
+//! [`VehicleIo`], so the unit tests below drive them with a fake clock.
+
+use crate::io::VehicleIo;
+use crate::vehicle::{Order, Vehicle};
+use anyhow::Result;
+use shoal_ipc::clock::LazyInstant;
+use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
+use shoal_ipc::sched::idle_timeout;
+
+/// The newest command a drain found: (seq, coordinator incarnation, order, SYNC, pid).
+type Newest = (u64, u32, Order, bool, u32);
+
+impl<Io: VehicleIo> Vehicle<'_, Io> {
+    /// Runs the lockstep loop to the end of the scenario (or a stop).
+    pub fn lockstep(&mut self) -> Result<()> {
+        // Map the peers' segments before the first tick (see the coordinator's `lockstep`).
+        self.io.connect()?;
+        tracing::debug!("connected to the coordinator's ports");
+        let mut k: u64 = 0;
+        let mut last_cmd_seen: Option<(u32, u64)> = None;
+        let mut rendezvous: Option<u64> = None;
+        if let Some(t_resume) = self.resumed_at {
+            // Rejoin at the fleet's current tick: the next command tells us which (or SYNC).
+            k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
+        }
+        // The coordinator deadline's clock: from the first liveness check after the last new
+        // command (reset by each command, so the every-tick path reads no clock).
+        let mut since_command = LazyInstant::default();
+        let idle = idle_timeout(self.sc.n());
+        // The order of the last exchange, held until the next control step.
+        let mut held = Order::Hold;
+        while k <= self.sc.steps {
+            // Between control steps nothing is exchanged: the vehicle's own loop runs on the
+            // held command. A vehicle pacing itself (safe mode, rendezvous) listens every step.
+            if !self.sc.is_control_step(k) && !self.safe && rendezvous.is_none() {
+                self.control_log_advance(k, held)?;
+                k += 1;
+                continue;
+            }
+            if rendezvous.is_none_or(|r| k >= r) {
+                let m = self.state_msg(k);
+                self.io.send_state(&m, true)?;
+            }
+            // Pacing (safe mode, rendezvous) from the step's start, or from the moment the
+            // vehicle began pacing within it.
+            let mut step_clock = LazyInstant::default();
+            if self.safe || rendezvous.is_some() {
+                step_clock.mark_now(&self.io);
+            }
+            // Liveness is checked after a wait without news, and at least every `idle`
+            // through wake-ups that bring none of ours (timed from the first of them).
+            let mut last_check = LazyInstant::default();
+            let mut check_liveness = false;
+            let mut woken = false;
+            let order = loop {
+                let mut got: Option<Newest> = None;
+                self.io.drain_commands(|m| {
+                    let sync = m.flags & COMMAND_FLAG_SYNC != 0;
+                    if got.is_none_or(|g| m.seq >= g.0) {
+                        got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
+                    }
+                })?;
+                if let Some((seq, inc, o, sync, pid)) = got {
+                    let new = last_cmd_seen != Some((inc, seq));
+                    last_cmd_seen = Some((inc, seq));
+                    if new {
+                        self.io.watch_coordinator(pid);
+                        since_command.reset();
+                        self.set_safe(false, self.sc.time_s(k), "coordinator present");
+                    }
+                    if sync {
+                        if seq > k {
+                            rendezvous = Some(seq);
+                        } else if seq == k {
+                            rendezvous = None;
+                            // Already here: announce the state the coordinator waits for.
+                            let m = self.state_msg(k);
+                            self.io.send_state(&m, true)?;
+                        }
+                    } else if seq == k {
+                        rendezvous = None;
+                        break o;
+                    } else if seq > k {
+                        // The fleet went on while we were stopped: skip to its next tick.
+                        let next = self.sc.next_control_step(seq + 1);
+                        self.stats.skipped_ticks += next - k;
+                        k = next;
+                        let m = self.state_msg(k);
+                        self.io.send_state(&m, true)?;
+                        continue;
+                    }
+                }
+                if rendezvous.is_some_and(|r| k < r) {
+                    // Step on to the rendezvous at wall-clock pace, holding.
+                    if step_clock.elapsed(&self.io) >= self.period {
+                        break Order::Hold;
+                    }
+                } else if self.safe {
+                    if step_clock.elapsed(&self.io) >= self.period {
+                        break Order::Hold;
+                    }
+                } else if check_liveness || (woken && last_check.elapsed(&self.io) >= idle) {
+                    // Only after a wait without news (or a timeout's worth of them): not a
+                    // ppoll on every wake-up.
+                    if self.io.coordinator_exited() {
+                        self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+                    } else if since_command.elapsed(&self.io) > self.deadline {
+                        self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
+                    }
+                    last_check.mark_now(&self.io);
+                }
+                if self.io.stop_requested() {
+                    self.stats.stopped_early = true;
+                    return Ok(());
+                }
+                // Holding at wall-clock pace: wake up in time for the next step.
+                let pacing = self.safe || rendezvous.is_some_and(|r| k < r);
+                let timeout = if pacing {
+                    idle.min(self.period.saturating_sub(step_clock.elapsed(&self.io)))
+                } else {
+                    idle
+                };
+                let woke = self.io.wait_command(timeout)?;
+                check_liveness = !woke;
+                woken |= woke;
+            };
+            held = order;
+            self.control_log_advance(k, order)?;
+            k += 1;
+        }
+        let mut done = VehicleStateMsg::new(
+            self.core.vehicle_id,
+            self.sc.steps + 1,
+            self.sc.duration_s,
+            self.incarnation,
+            &self.core.state,
+        );
+        done.flags |= STATE_FLAG_DONE;
+        self.io.send_state(&done, true)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::testing::{command, scenario, sync, FakeIo, Said};
+    use crate::vehicle::Vehicle;
+    use shoal_core::vehicle::VehicleCore;
+    use shoal_ipc::protocol::STATE_FLAG_DONE;
+    use std::time::Duration;
+
+    /// A vehicle 1 of the triangle, `steps` steps long, over `io`.
+    fn vehicle(sc: &shoal_core::scenario::Scenario, io: FakeIo) -> Vehicle<'_, FakeIo> {
+        let core = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        Vehicle::new(sc, io, core, 0)
+    }
+
+    #[test]
+    fn a_vehicle_answered_every_tick_logs_one_row_per_step_and_says_it_is_done() {
+        let sc = scenario(20, 1);
+        let io = FakeIo::answering(|state| Some(command(state.seq, 0.5, 0.0)));
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.rows, 21);
+        assert_eq!(v.stats.safe_steps, 0);
+        assert!(!v.safe);
+        let rows = &v.io.rows;
+        assert!(
+            rows.iter().all(|r| r.u1_mps2 == 0.5),
+            "followed every command"
+        );
+        assert_eq!(
+            rows.iter().map(|r| r.t_s).collect::<Vec<_>>(),
+            sc_times(&sc)
+        );
+        let last = v.io.states.last().unwrap();
+        assert_eq!(
+            (last.seq, last.flags & STATE_FLAG_DONE),
+            (21, STATE_FLAG_DONE)
+        );
+        assert!(v.io.said.is_empty(), "no event: {:?}", v.io.said);
+        assert_eq!(v.io.clock_advanced(), Duration::ZERO, "never waited");
+    }
+
+    fn sc_times(sc: &shoal_core::scenario::Scenario) -> Vec<f64> {
+        (0..=sc.steps).map(|k| sc.time_s(k)).collect()
+    }
+
+    #[test]
+    fn between_control_steps_a_vehicle_holds_its_last_command_and_exchanges_nothing() {
+        let sc = scenario(20, 5);
+        let io = FakeIo::answering(|state| Some(command(state.seq, state.seq as f64, 0.0)));
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.rows, 21);
+        // States only at control steps (0, 5, ..., 20), then the last one.
+        let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
+        assert_eq!(seqs, [0, 5, 10, 15, 20, 21]);
+        for r in &v.io.rows {
+            let k = (r.t_s / sc.dt_s).round();
+            assert_eq!(r.u1_mps2, (k / 5.0).floor() * 5.0, "t = {}", r.t_s);
+        }
+    }
+
+    #[test]
+    fn a_silent_coordinator_is_lost_after_the_deadline_and_the_vehicle_goes_on_at_its_pace() {
+        let sc = scenario(40, 1);
+        // Answers ticks 0..=9, then never again.
+        let io = FakeIo::answering(|state| (state.seq < 10).then(|| command(state.seq, 1.0, 0.0)));
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.rows, 41, "it logs every step, on its own");
+        let on: Vec<_> = v.io.safe_mode_changes();
+        assert_eq!(on.len(), 1);
+        assert!(on[0].0 && on[0].2.contains("deadline"), "{on:?}");
+        assert_eq!(on[0].1, sc.time_s(10), "lost while waiting for tick 10");
+        // Waited past the 750 ms deadline (checked every 20 ms idle timeout) before giving
+        // up, then one 10 ms period per remaining step.
+        let waited = v.io.clock_advanced();
+        let pace = v.period * 31;
+        assert!(waited > v.deadline + pace, "{waited:?}");
+        assert!(
+            waited < v.deadline + pace + Duration::from_millis(60),
+            "{waited:?}"
+        );
+        assert_eq!(v.stats.safe_steps, 31);
+        assert!(v.io.rows[10..]
+            .iter()
+            .all(|r| r.u1_mps2 == 0.0 && r.surge_force_n == 0.0));
+        assert!(
+            !v.io.following(),
+            "a lost coordinator is not followed any more"
+        );
+    }
+
+    #[test]
+    fn a_coordinator_whose_process_exited_is_lost_at_the_first_liveness_check() {
+        let sc = scenario(10, 1);
+        let mut io =
+            FakeIo::answering(|state| (state.seq < 3).then(|| command(state.seq, 1.0, 0.0)));
+        io.coordinator_exits_after = Some(3);
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        let on = v.io.safe_mode_changes();
+        assert!(on[0].0 && on[0].2.contains("exited"), "{on:?}");
+        // One idle wait (no news), then the pidfd says so: well before the deadline.
+        assert!(
+            v.io.clock_advanced() < v.deadline,
+            "{:?}",
+            v.io.clock_advanced()
+        );
+    }
+
+    #[test]
+    fn a_command_ahead_of_the_vehicle_makes_it_skip_to_the_fleets_next_tick() {
+        let sc = scenario(30, 1);
+        // The coordinator is at tick 12 when the vehicle sends tick 2: it answers 12.
+        let io = FakeIo::answering(|state| {
+            Some(command(
+                if state.seq == 2 { 12 } else { state.seq },
+                1.0,
+                0.0,
+            ))
+        });
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.skipped_ticks, 11, "2 -> 13");
+        let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
+        assert_eq!(&seqs[..4], [0, 1, 2, 13]);
+        assert_eq!(v.stats.rows, 31 - 11);
+    }
+
+    #[test]
+    fn a_sync_ahead_makes_the_vehicle_step_on_holding_to_the_rendezvous_and_wait_there() {
+        let sc = scenario(40, 1);
+        // A restarted coordinator invites everyone to tick 20; it answers every tick from 20.
+        let io = FakeIo::answering(|state| {
+            if state.seq < 20 {
+                Some(sync(20))
+            } else {
+                Some(command(state.seq, 1.0, 0.0))
+            }
+        });
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.rows, 41);
+        // Steps 1..=19 are held at wall-clock pace, without sending a state.
+        let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
+        assert_eq!(&seqs[..3], [0, 20, 21]);
+        assert!(v.io.rows[..20].iter().all(|r| r.u1_mps2 == 0.0));
+        assert!(v.io.rows[20..].iter().all(|r| r.u1_mps2 == 1.0));
+        let paced = v.io.clock_advanced();
+        assert!(paced >= v.period * 19 && paced < v.period * 21, "{paced:?}");
+        assert_eq!(v.stats.safe_steps, 20);
+    }
+
+    #[test]
+    fn a_coordinator_back_after_safe_mode_is_followed_again() {
+        let sc = scenario(200, 1);
+        // Silent for ticks 5..100 (a frozen coordinator), then back.
+        let io = FakeIo::answering(|state| {
+            (!(5..100).contains(&state.seq)).then(|| command(state.seq, 1.0, 0.0))
+        });
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        let changes = v.io.safe_mode_changes();
+        assert_eq!(changes.len(), 2, "{changes:?}");
+        assert!(changes[0].0 && !changes[1].0);
+        assert!(!v.safe);
+        assert!(v.io.rows.last().unwrap().u1_mps2 == 1.0);
+        assert!(v.io.following());
+    }
+
+    #[test]
+    fn a_stop_request_ends_the_loop_early_and_says_so() {
+        let sc = scenario(100, 1);
+        let mut io =
+            FakeIo::answering(|state| (state.seq < 5).then(|| command(state.seq, 1.0, 0.0)));
+        io.stop_after_waits = Some(3);
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert!(v.stats.stopped_early);
+        assert_eq!(v.stats.rows, 5);
+        assert!(v.io.states.iter().all(|s| s.flags & STATE_FLAG_DONE == 0));
+        assert!(!v.io.said.iter().any(|s| matches!(s, Said::SafeMode { .. })));
+    }
+
+    #[test]
+    fn a_restarted_vehicle_rejoins_after_its_last_logged_step() {
+        let sc = scenario(30, 1);
+        let io = FakeIo::answering(|state| Some(command(state.seq, 1.0, 0.0)));
+        let mut v = vehicle(&sc, io);
+        v.incarnation = 1;
+        v.resumed_at = Some(sc.time_s(12));
+        v.lockstep().unwrap();
+        assert_eq!(v.io.states[0].seq, 13);
+        assert_eq!(v.io.states[0].incarnation, 1);
+        assert_eq!(v.stats.rows, 30 - 12);
+    }
+}

@@ -1,0 +1,239 @@
+//! A fake world for the loops' unit tests: a scripted coordinator that answers (or not) each
+//! state the vehicle sends, a command board that hands each command on once, a clock that
+//! moves only when the vehicle waits or sleeps, and records of every row, state and event.
+
+use crate::io::VehicleIo;
+use anyhow::Result;
+use shoal_core::event::{Event, EventKind};
+use shoal_core::record::TrajectoryRecord;
+use shoal_core::scenario::Scenario;
+use shoal_ipc::clock::Clock;
+use shoal_ipc::protocol::{
+    VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC, PROTOCOL_VERSION,
+};
+use std::cell::Cell;
+use std::time::{Duration, Instant};
+
+/// The triangle scenario cut to `steps` steps, with a formation loop every `control_steps`.
+pub fn scenario(steps: u64, control_steps: u64) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/triangle.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text.replace(
+        "duration_s = 300.0\ndt_s = 0.01\n",
+        &format!(
+            "duration_s = {}\ndt_s = 0.01\ncontrol_period_s = {}\n",
+            steps as f64 * 0.01,
+            control_steps as f64 * 0.01
+        ),
+    );
+    let sc = Scenario::from_toml_str(&text, &path).unwrap();
+    assert_eq!(sc.steps, steps);
+    sc
+}
+
+/// The coordinator's command of tick `seq` to vehicle 1.
+pub fn command(seq: u64, u1_mps2: f64, u2_mps2: f64) -> VehicleCommandMsg {
+    VehicleCommandMsg {
+        protocol_version: PROTOCOL_VERSION,
+        vehicle_id: 1,
+        seq,
+        t_s: seq as f64 * 0.01,
+        incarnation: 0,
+        pid: 4242,
+        flags: 0,
+        active: 1,
+        u1_mps2,
+        u2_mps2,
+    }
+}
+
+/// A SYNC (rendezvous at tick `seq`) from a restarted coordinator.
+pub fn sync(seq: u64) -> VehicleCommandMsg {
+    VehicleCommandMsg {
+        flags: COMMAND_FLAG_SYNC,
+        incarnation: 1,
+        active: 0,
+        u1_mps2: 0.0,
+        ..command(seq, 0.0, 0.0)
+    }
+}
+
+/// What the vehicle told the launcher.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Said {
+    /// A safe-mode change: (on, t_s, why).
+    SafeMode {
+        /// Entered.
+        on: bool,
+        /// When.
+        t_s: f64,
+        /// Why.
+        detail: String,
+    },
+    /// Any other event.
+    Other(String),
+}
+
+type Respond = Box<dyn FnMut(&VehicleStateMsg) -> Option<VehicleCommandMsg>>;
+
+/// The fake world.
+pub struct FakeIo {
+    respond: Respond,
+    /// The newest command not yet drained (a board holds the latest only).
+    board: Option<VehicleCommandMsg>,
+    start: Instant,
+    base_ns: u64,
+    elapsed: Cell<Duration>,
+    following: bool,
+    /// The followed coordinator has exited once a state of this tick or later was sent.
+    pub coordinator_exits_after: Option<u64>,
+    /// A stop is requested after this many waits.
+    pub stop_after_waits: Option<u32>,
+    /// Each sleep (to an instant still ahead) ends this late.
+    pub lateness: Duration,
+    waits: u32,
+    /// States sent, in order.
+    pub states: Vec<VehicleStateMsg>,
+    /// Rows logged, in order.
+    pub rows: Vec<TrajectoryRecord>,
+    /// Events announced.
+    pub said: Vec<Said>,
+}
+
+impl FakeIo {
+    /// A world whose coordinator answers each state sent with `respond(state)`.
+    pub fn answering(
+        respond: impl FnMut(&VehicleStateMsg) -> Option<VehicleCommandMsg> + 'static,
+    ) -> Self {
+        Self {
+            respond: Box::new(respond),
+            board: None,
+            start: Instant::now(),
+            base_ns: 1_000_000_000,
+            elapsed: Cell::new(Duration::ZERO),
+            following: false,
+            coordinator_exits_after: None,
+            stop_after_waits: None,
+            lateness: Duration::ZERO,
+            waits: 0,
+            states: Vec::new(),
+            rows: Vec::new(),
+            said: Vec::new(),
+        }
+    }
+
+    /// How far the fake clock moved.
+    pub fn clock_advanced(&self) -> Duration {
+        self.elapsed.get()
+    }
+
+    /// True while the vehicle follows a coordinator process.
+    pub fn following(&self) -> bool {
+        self.following
+    }
+
+    /// The safe-mode changes announced: (on, t_s, why).
+    pub fn safe_mode_changes(&self) -> Vec<(bool, f64, String)> {
+        self.said
+            .iter()
+            .filter_map(|s| match s {
+                Said::SafeMode { on, t_s, detail } => Some((*on, *t_s, detail.clone())),
+                Said::Other(_) => None,
+            })
+            .collect()
+    }
+
+    fn advance(&self, d: Duration) {
+        self.elapsed.set(self.elapsed.get() + d);
+    }
+}
+
+impl Clock for FakeIo {
+    fn now(&self) -> Instant {
+        self.start + self.elapsed.get()
+    }
+}
+
+impl VehicleIo for FakeIo {
+    fn connect(&mut self) -> Result<()> {
+        Ok(())
+    }
+
+    fn send_state(&mut self, msg: &VehicleStateMsg, _wake: bool) -> Result<()> {
+        self.states.push(*msg);
+        if let Some(c) = (self.respond)(msg) {
+            self.board = Some(c);
+        }
+        Ok(())
+    }
+
+    fn drain_commands(&mut self, mut f: impl FnMut(&VehicleCommandMsg)) -> Result<()> {
+        if let Some(c) = self.board.take() {
+            f(&c);
+        }
+        Ok(())
+    }
+
+    fn wait_command(&mut self, timeout: Duration) -> Result<bool> {
+        self.waits += 1;
+        if self.board.is_some() {
+            return Ok(true);
+        }
+        self.advance(timeout);
+        Ok(false)
+    }
+
+    fn watch_coordinator(&mut self, _pid: u32) {
+        self.following = true;
+    }
+
+    fn forget_coordinator(&mut self) {
+        self.following = false;
+    }
+
+    fn coordinator_exited(&mut self) -> bool {
+        let gone = self
+            .coordinator_exits_after
+            .is_some_and(|k| self.states.iter().any(|s| s.seq >= k));
+        self.following && gone
+    }
+
+    fn sleep_until_or_coordinator_exit(&mut self, due_ns: u64) -> bool {
+        if self.coordinator_exited() {
+            return true;
+        }
+        self.sleep_until(due_ns);
+        false
+    }
+
+    fn sleep_until(&mut self, due_ns: u64) {
+        let now = self.monotonic_ns();
+        if due_ns > now {
+            self.advance(Duration::from_nanos(due_ns - now) + self.lateness);
+        }
+    }
+
+    fn monotonic_ns(&self) -> u64 {
+        self.base_ns + self.elapsed.get().as_nanos() as u64
+    }
+
+    fn log(&mut self, row: &TrajectoryRecord) -> Result<()> {
+        self.rows.push(*row);
+        Ok(())
+    }
+
+    fn announce(&mut self, event: Event) {
+        self.said.push(match event.kind {
+            EventKind::SafeMode { on, detail } => Said::SafeMode {
+                on,
+                t_s: event.t_s,
+                detail,
+            },
+            other => Said::Other(format!("{other:?}")),
+        });
+    }
+
+    fn stop_requested(&self) -> bool {
+        self.stop_after_waits.is_some_and(|n| self.waits >= n)
+    }
+}

@@ -1,0 +1,147 @@
+//! [`Vehicle`]: one vehicle's loop state — its core (state, orientation loop), whether it is in
+//! safe mode, its deadlines and counters — and the steps both timing modes share: the state
+//! message it sends, a safe-mode change (announced once), and a step (control, log, integrate).
+
+use crate::io::VehicleIo;
+use anyhow::{bail, Result};
+use nalgebra::Vector2;
+use shoal_core::event::{Event, EventKind, Source};
+use shoal_core::record::TrajectoryRecord;
+use shoal_core::scenario::Scenario;
+use shoal_core::vehicle::VehicleCore;
+use shoal_ipc::protocol::{VehicleCommandMsg, VehicleStateMsg, STATE_FLAG_SAFE_MODE};
+use shoal_ipc::stats::VehicleStats;
+use std::time::Duration;
+
+/// What a vehicle does with the command it holds for a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Order {
+    /// Follow u_i.
+    Follow(Vector2<f64>),
+    /// Safe inputs (no coordinator, or excluded from the formation).
+    Hold,
+}
+
+impl Order {
+    /// The order a command gives: follow it, or hold if it excludes this vehicle.
+    pub fn of(m: &VehicleCommandMsg) -> Self {
+        if m.active != 0 {
+            Order::Follow(Vector2::new(m.u1_mps2, m.u2_mps2))
+        } else {
+            Order::Hold
+        }
+    }
+}
+
+/// One vehicle's loop: its world (`io`), its core and what it decided so far.
+pub struct Vehicle<'a, Io> {
+    /// The scenario.
+    pub sc: &'a Scenario,
+    /// The world: ports, liveness, rows, launcher, clocks.
+    pub io: Io,
+    /// State and orientation loop.
+    pub core: VehicleCore,
+    /// Restart count of this process.
+    pub incarnation: u32,
+    /// In safe mode (coordinator lost): zero surge force, hold heading.
+    pub safe: bool,
+    /// The coordinator is lost when silent this long (wall time).
+    pub deadline: Duration,
+    /// Wall time of one step (realtime schedule; pace of a vehicle on its own).
+    pub period: Duration,
+    /// A restarted vehicle's last logged time: it rejoins the fleet after it.
+    pub resumed_at: Option<f64>,
+    /// Its counters.
+    pub stats: VehicleStats,
+}
+
+impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
+    /// A vehicle of `core.vehicle_id` at the start of its run.
+    pub fn new(sc: &'a Scenario, io: Io, core: VehicleCore, incarnation: u32) -> Self {
+        let stats = VehicleStats {
+            vehicle_id: core.vehicle_id,
+            ..Default::default()
+        };
+        Self {
+            sc,
+            io,
+            core,
+            incarnation,
+            safe: false,
+            deadline: Duration::from_millis(750),
+            period: Duration::from_secs_f64(sc.dt_s),
+            resumed_at: None,
+            stats,
+        }
+    }
+
+    /// The state message of step k.
+    pub(crate) fn state_msg(&self, k: u64) -> VehicleStateMsg {
+        let mut m = VehicleStateMsg::new(
+            self.core.vehicle_id,
+            k,
+            self.sc.time_s(k),
+            self.incarnation,
+            &self.core.state,
+        );
+        if self.safe {
+            m.flags |= STATE_FLAG_SAFE_MODE;
+        }
+        m
+    }
+
+    /// True if a command of tick `seq` is (one of) the coordinator's last.
+    pub(crate) fn last_command(&self, seq: u64) -> bool {
+        self.sc.ends_at(seq, 2)
+    }
+
+    /// Enters or leaves safe mode at simulation time `t_s` (a change is logged and announced;
+    /// entering it stops following the coordinator).
+    pub(crate) fn set_safe(&mut self, safe: bool, t_s: f64, why: &str) {
+        if self.safe != safe {
+            self.safe = safe;
+            tracing::warn!(safe, why, t_s, "safe mode");
+            let event = Event::new(
+                EventKind::SafeMode {
+                    on: safe,
+                    detail: why.to_owned(),
+                },
+                Source::Vehicle,
+                t_s,
+                self.io.monotonic_ns(),
+                Some(self.core.vehicle_id),
+            );
+            self.io.announce(event);
+            if safe {
+                self.io.forget_coordinator();
+            }
+        }
+    }
+
+    /// Logs the row of step k and integrates to k + 1 (not after the last step).
+    pub(crate) fn control_log_advance(&mut self, k: u64, order: Order) -> Result<()> {
+        let t_s = self.sc.time_s(k);
+        let (out, command) = match order {
+            Order::Follow(u) => (self.core.control(u), u),
+            Order::Hold => {
+                self.stats.safe_steps += 1;
+                (self.core.hold(), Vector2::zeros())
+            }
+        };
+        // The values, not their text: the launcher formats them when it merges the parts.
+        let row = TrajectoryRecord::new(t_s, self.core.vehicle_id, &self.core.state, &out, command);
+        self.io.log(&row)?;
+        self.stats.rows += 1;
+        if k < self.sc.steps {
+            self.core.advance(&out.inputs, self.sc.dt_s);
+            if !self.core.state.is_finite() {
+                bail!(
+                    "vehicle {}: state became non-finite at t = {} s",
+                    self.core.vehicle_id,
+                    self.sc.time_s(k + 1)
+                );
+            }
+        }
+        Ok(())
+    }
+}
