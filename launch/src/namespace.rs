@@ -51,8 +51,10 @@ fn owner_pid(name: &str) -> Option<i32> {
 }
 
 fn alive(pid: i32) -> bool {
-    // kill(pid, 0) fails with ESRCH only if no such process exists.
-    unsafe { libc::kill(pid, 0) == 0 || *libc::__errno_location() != libc::ESRCH }
+    // kill(pid, 0) fails with ESRCH only if no such process exists (EPERM: it exists, and is
+    // another user's).
+    rustix::process::Pid::from_raw(pid)
+        .is_some_and(|pid| rustix::process::test_kill_process(pid) != Err(rustix::io::Errno::SRCH))
 }
 
 /// Removes every file of `ns`: its root directory and its `/dev/shm` segments. Returns the

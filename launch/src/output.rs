@@ -1,8 +1,8 @@
 //! The results directory: refused when non-empty (unless forced), and files that appear in it
-//! only when complete: each is written under a hidden temporary name and renamed into place.
+//! only when complete: each is written under a hidden temporary name (`tempfile`) and renamed
+//! into place.
 
 use anyhow::{bail, Context, Result};
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
@@ -13,10 +13,11 @@ pub struct OutputDir {
 }
 
 /// A file being written; it becomes visible under its final name only on [`AtomicFile::commit`].
+/// It is written as a hidden temporary file beside its destination (`tempfile`), removed if
+/// dropped uncommitted.
 pub struct AtomicFile {
-    tmp: PathBuf,
     dest: PathBuf,
-    writer: Option<BufWriter<File>>,
+    writer: Option<BufWriter<tempfile::NamedTempFile>>,
 }
 
 impl OutputDir {
@@ -86,13 +87,21 @@ impl OutputDir {
 impl AtomicFile {
     /// Starts writing `dest` through a hidden temporary file beside it.
     pub fn create(dest: &Path) -> Result<Self> {
+        let dir = match dest.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
         let name = dest
             .file_name()
             .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-        let tmp = dest.with_file_name(format!(".{name}.partial"));
-        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let file = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".partial")
+            // As `File::create` would: the umask decides (tempfile's own default is 0600).
+            .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
+            .tempfile_in(dir)
+            .with_context(|| format!("creating a temporary file for {}", dest.display()))?;
         Ok(Self {
-            tmp,
             dest: dest.to_owned(),
             writer: Some(BufWriter::with_capacity(1 << 20, file)),
         })
@@ -103,7 +112,7 @@ impl AtomicFile {
         match self.writer.as_mut() {
             Some(w) => w
                 .write_all(bytes)
-                .with_context(|| format!("writing {}", self.tmp.display())),
+                .with_context(|| format!("writing {}", self.dest.display())),
             None => bail!("{} was already committed", self.dest.display()),
         }
     }
@@ -117,19 +126,49 @@ impl AtomicFile {
         let file = writer
             .into_inner()
             .map_err(|e| e.into_error())
-            .context("flushing")?;
-        file.sync_all()
-            .with_context(|| format!("syncing {}", self.tmp.display()))?;
-        std::fs::rename(&self.tmp, &self.dest)
-            .with_context(|| format!("renaming {} to {}", self.tmp.display(), self.dest.display()))
+            .with_context(|| format!("flushing {}", self.dest.display()))?;
+        file.as_file()
+            .sync_all()
+            .with_context(|| format!("syncing {}", self.dest.display()))?;
+        file.persist(&self.dest)
+            .map_err(|e| e.error)
+            .with_context(|| format!("renaming the temporary file to {}", self.dest.display()))?;
+        Ok(())
     }
 }
 
-impl Drop for AtomicFile {
-    fn drop(&mut self) {
-        // Uncommitted: leave nothing that looks like a result.
-        if self.tmp.exists() {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_appears_only_when_committed_and_an_abandoned_one_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = OutputDir::prepare(&dir.path().join("run"), false).unwrap();
+        let mut f = out.create("trajectory.csv").unwrap();
+        f.write_all(b"t,id\n").unwrap();
+        let listed = |d: &Path| std::fs::read_dir(d).unwrap().count();
+        assert!(!out.join("trajectory.csv").exists());
+        assert_eq!(listed(out.path()), 1, "only the hidden temporary file");
+        f.commit().unwrap();
+        assert_eq!(
+            std::fs::read(out.join("trajectory.csv")).unwrap(),
+            b"t,id\n"
+        );
+        let plain = dir.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions();
+        assert_eq!(
+            mode(&out.join("trajectory.csv")),
+            mode(&plain),
+            "the permissions of a file created plainly (the umask's), not tempfile's 0600"
+        );
+        let mut g = out.create("formation.csv").unwrap();
+        g.write_all(b"half").unwrap();
+        drop(g);
+        assert_eq!(listed(out.path()), 1, "an uncommitted file leaves nothing");
+        assert!(OutputDir::prepare(out.path(), false).is_err(), "not empty");
+        OutputDir::prepare(out.path(), true).unwrap();
+        assert_eq!(listed(out.path()), 0, "--force clears the old results");
     }
 }

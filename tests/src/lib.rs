@@ -4,6 +4,7 @@
 //! kills a child's whole process group if a test panics.
 
 pub use rustix::process::{Pid, Signal};
+pub use shoal_core::record::{FormationRow, TrajectoryRow};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -213,24 +214,24 @@ pub fn formation_records(part: &Path, n: usize) -> usize {
     std::fs::read(part).map_or(0, |b| layout.read_all(&b).count())
 }
 
-/// Reads a CSV into (header, rows of f64 fields).
-pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+/// The rows of a results directory's `trajectory.csv`, read as the project reads them.
+pub fn trajectory_rows(path: &Path) -> Vec<TrajectoryRow> {
+    TrajectoryRow::read(path)
+        .and_then(|rows| rows.collect())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The rows of a results directory's `formation.csv`, read as the project reads them.
+pub fn formation_rows(path: &Path) -> Vec<FormationRow> {
+    FormationRow::read(path)
+        .and_then(|rows| rows.collect())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The header line of a CSV file.
+pub fn header(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .expect("header")
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|f| f.parse::<f64>().expect("number"))
-                .collect()
-        })
-        .collect();
-    (header, rows)
+    text.lines().next().unwrap_or_default().to_owned()
 }
 
 /// Pids of live processes whose command line contains `needle` (e.g. a run's results path).

@@ -48,12 +48,11 @@ fn run_faulted(out: &Path, mode: &str, extra: &[&str]) -> Finished {
 
 /// Last row of each vehicle in trajectory.csv: (t, x, y), and the row count per vehicle.
 fn last_positions(out: &Path) -> (Vec<(f64, f64, f64)>, Vec<usize>) {
-    let (_, rows) = read_csv(&out.join("trajectory.csv"));
     let mut last = vec![(f64::NAN, f64::NAN, f64::NAN); 6];
     let mut count = vec![0; 6];
-    for r in rows {
-        let i = r[1] as usize - 1;
-        last[i] = (r[0], r[2], r[3]);
+    for r in trajectory_rows(&out.join("trajectory.csv")) {
+        let i = r.vehicle_id as usize - 1;
+        last[i] = (r.t_s, r.x_m, r.y_m);
         count[i] += 1;
     }
     (last, count)
@@ -419,13 +418,11 @@ fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formati
     // median is under 0.1 m. Not the last instant alone: at time scale 20 a host stall of this
     // VM (tens of ms, seen in `shoal bench`'s timer floor) is seconds of simulated time in safe
     // mode, and one near the end left a 0.37 m transient in CI.
-    let (header, rows) = read_csv(&out.join("formation.csv"));
-    let col = |name: &str| header.iter().position(|h| h == name).expect(name);
-    let (t, err, active) = (col("t"), col("shape_error"), col("n_active"));
+    let rows = formation_rows(&out.join("formation.csv"));
     let mut tail: Vec<f64> = rows
         .iter()
-        .filter(|r| r[t] >= 180.0 && r[active] == 6.0)
-        .map(|r| r[err])
+        .filter(|r| r.t_s >= 180.0 && r.n_active == 6)
+        .map(|r| r.shape_error_m)
         .collect();
     assert!(
         tail.len() > 1000,

@@ -1,7 +1,7 @@
 //! Issue "pure core and the paper's two scenarios": the in-process mode of `shoal run`, the
 //! paper's two simulations, determinism, and bad input.
 
-use shoal_tests::{read_csv, scenario, shoal, summary, TempDir};
+use shoal_tests::{formation_rows, header, scenario, shoal, summary, trajectory_rows, TempDir};
 use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(120);
@@ -46,14 +46,17 @@ fn triangle_converges_and_settles_within_10_to_25_s() {
         assert_eq!(v["rows"], 30001);
     }
     // Steady surge force 100 N (ERRATA item 18), read back from the exact CSV.
-    let (header, rows) = read_csv(&dir.join("out/trajectory.csv"));
-    assert!(header
-        .join(",")
-        .starts_with("t,id,x,y,psi,u,v,r,tau_x,tau_psi"));
+    let path = dir.join("out/trajectory.csv");
+    assert!(header(&path).starts_with("t,id,x,y,psi,u,v,r,tau_x,tau_psi"));
+    let rows = trajectory_rows(&path);
     assert_eq!(rows.len(), 3 * 30001);
     let last = rows.last().unwrap();
-    assert_eq!(last[0], 300.0);
-    assert!((last[8] - 100.0).abs() < 1e-6, "steady tau_x {}", last[8]);
+    assert_eq!(last.t_s, 300.0);
+    assert!(
+        (last.surge_force_n - 100.0).abs() < 1e-6,
+        "steady tau_x {}",
+        last.surge_force_n
+    );
 }
 
 #[test]
@@ -64,11 +67,12 @@ fn hexagon_converges_within_200_s_and_tracks_the_sinusoid() {
     let final_center = s["final_center_error_m"].as_f64().unwrap();
     assert!(final_shape < 1e-6, "final shape error {final_shape}");
     assert!(final_center < 0.01, "final center error {final_center}");
-    let (_, rows) = read_csv(&dir.join("out/formation.csv"));
+    let rows = formation_rows(&dir.join("out/formation.csv"));
     assert_eq!(rows.len(), 20001);
     // The desired center really is the sinusoid (t, 30 sin(0.1 t)).
     let r = &rows[12345];
-    assert!((r[3] - r[0]).abs() < 1e-9 && (r[4] - 30.0 * (0.1 * r[0]).sin()).abs() < 1e-9);
+    let [qcd_x, qcd_y] = r.desired_center_m;
+    assert!((qcd_x - r.t_s).abs() < 1e-9 && (qcd_y - 30.0 * (0.1 * r.t_s).sin()).abs() < 1e-9);
 }
 
 #[test]

@@ -113,15 +113,14 @@ fn realtime_hexagon_at_time_scale_20_converges() {
         "realtime ran too fast: {:?}",
         f.elapsed
     );
-    let (header, rows) = read_csv(&out.join("formation.csv"));
-    let shape = header.iter().position(|h| h == "shape_error").unwrap();
-    let t_end = rows.last().unwrap()[0];
+    let rows = formation_rows(&out.join("formation.csv"));
+    let t_end = rows.last().unwrap().t_s;
     assert!(t_end > 199.0, "formation rows end at {t_end}");
     // Timing noise on a shared 2-core VM moves single samples; the last 10 s must be converged.
     let tail: Vec<f64> = rows
         .iter()
-        .filter(|r| r[0] > t_end - 10.0)
-        .map(|r| r[shape])
+        .filter(|r| r.t_s > t_end - 10.0)
+        .map(|r| r.shape_error_m)
         .collect();
     let mean = tail.iter().sum::<f64>() / tail.len() as f64;
     assert!(mean < 0.05, "mean shape error over the last 10 s: {mean} m");
@@ -214,7 +213,7 @@ fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
     // What was produced up to the interruption is kept, and said to be interrupted.
     let s = summary(&out);
     assert_eq!(s["status"], "interrupted");
-    let (_, rows) = read_csv(&out.join("trajectory.csv"));
+    let rows = trajectory_rows(&out.join("trajectory.csv"));
     assert!(!rows.is_empty());
 }
 
@@ -326,27 +325,25 @@ fn a_formation_loop_5_steps_long_is_byte_identical_in_lockstep_and_holds_each_co
     }
     assert_identical(&ls, &ip);
     // The coordinator ran at steps 0, 5, ..., 6000: 1201 formation rows.
-    let (_, formation) = read_csv(&ls.join("formation.csv"));
+    let formation = formation_rows(&ls.join("formation.csv"));
     assert_eq!(formation.len(), 1201);
     assert!(
-        (formation[1][0] - 0.05).abs() < 1e-12,
+        (formation[1].t_s - 0.05).abs() < 1e-12,
         "{:?}",
-        formation[1][0]
+        formation[1].t_s
     );
     // Every vehicle logged every step, holding u = (u1, u2) over each control period.
-    let (header, rows) = read_csv(&ls.join("trajectory.csv"));
-    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
-    let (t, id, u1, u2) = (col("t"), col("id"), col("u1"), col("u2"));
-    let v1: Vec<&Vec<f64>> = rows.iter().filter(|r| r[id] == 1.0).collect();
+    let rows = trajectory_rows(&ls.join("trajectory.csv"));
+    let v1: Vec<&TrajectoryRow> = rows.iter().filter(|r| r.vehicle_id == 1).collect();
     assert_eq!(v1.len(), 6001);
     let mut changes = 0;
     for (k, pair) in v1.windows(2).enumerate() {
-        let same = pair[0][u1] == pair[1][u1] && pair[0][u2] == pair[1][u2];
+        let same = pair[0].u1_mps2 == pair[1].u1_mps2 && pair[0].u2_mps2 == pair[1].u2_mps2;
         if (k + 1) % 5 != 0 {
             assert!(
                 same,
                 "command changed inside a control period at t = {}",
-                pair[1][t]
+                pair[1].t_s
             );
         } else if !same {
             changes += 1;
