@@ -10,8 +10,8 @@
 //! one `FUTEX_WAKE`. That is the fewest wake-ups a lockstep tick can have. Every `FUTEX_WAIT`
 //! has a timeout.
 
+use super::records::CoordinatorResult;
 use super::ChildArgs;
-use super::CoordinatorResult;
 use anyhow::{bail, Context, Result};
 use shoal_ipc::percentiles::{histogram, Percentiles};
 use std::os::fd::OwnedFd;

@@ -5,7 +5,7 @@
 //! `children_cpu_s`.
 
 use super::procs::{self, ChildSet};
-use super::{CaseRecord, Transport};
+use super::records::{CaseRecord, Transport};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use shoal_ipc::percentiles::Percentiles;

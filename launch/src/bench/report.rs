@@ -1,7 +1,9 @@
 //! The benchmark's outputs: `bench.json` (machine, run and one record per case), `bench.md`
 //! (the tables) and latency CDF plots in `plots/`, all written atomically.
 
-use super::{BenchArgs, CaseRecord, Machine, Transport};
+use super::plan::LOCKSTEP_STEPS;
+use super::records::{median_index, CaseRecord, Machine, Transport};
+use super::BenchArgs;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -136,7 +138,7 @@ fn floor_plus_work(floor: Option<Rates>, work: Option<Rates>) -> Option<Rates> {
 
 /// (smallest, median, largest) of `xs` (the lower middle for an even count); None if empty.
 fn spread(xs: &[f64]) -> Option<(f64, f64, f64)> {
-    let median = xs[super::median_index(xs)?];
+    let median = xs[median_index(xs)?];
     let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     Some((lo, median, hi))
@@ -365,9 +367,9 @@ fn markdown(
          - **rounds** (`--rounds`, default 3): every lockstep case once per round, round after round; a case's figures are those of its median round (by ticks/s), `round_ticks_per_s` in bench.json lists every round.\n\
          - Ticks/s, every transport: whole ticks / wall time from the first tick's commands to the last's, each read when the commands are ready, before the wake-up (on one CPU the woken vehicles run inside it, and after the last tick that is their exit, not a tick); tick latency: the same instants, tick to tick; CPU per tick = RUSAGE_CHILDREN delta around the case / (steps + 1).\n\
          - Latency plots: `plots/lockstep-n*.png` (transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
-        super::LOCKSTEP_STEPS.0,
-        super::LOCKSTEP_STEPS.1,
-        super::LOCKSTEP_STEPS.2,
+        LOCKSTEP_STEPS.0,
+        LOCKSTEP_STEPS.1,
+        LOCKSTEP_STEPS.2,
         super::procs::cpus() - 1
     );
     let failed: Vec<&CaseRecord> = records

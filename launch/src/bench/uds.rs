@@ -9,8 +9,8 @@
 //! `VehicleCore::control`, appends its binary trajectory record (as the real vehicle does) and
 //! integrates. Every blocking `recv` has a timeout.
 
+use super::records::CoordinatorResult;
 use super::ChildArgs;
-use super::CoordinatorResult;
 use anyhow::{bail, Context, Result};
 use nalgebra::Vector2;
 use shoal_core::record;

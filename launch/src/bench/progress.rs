@@ -1,0 +1,73 @@
+//! Progress of a `shoal bench` run on stderr: a bar on a terminal, plain numbered lines
+//! otherwise (a CI log), one line per finished case.
+
+use super::records::CaseRecord;
+use std::io::IsTerminal;
+use std::time::Duration;
+
+/// Progress on stderr: a bar on a terminal, plain lines otherwise.
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    total: usize,
+    done: usize,
+}
+
+impl Progress {
+    /// Progress over `total` case runs.
+    pub fn new(total: usize) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(total as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} {msg}",
+            ) {
+                b.set_style(style.progress_chars("=> "));
+            }
+            b.enable_steady_tick(Duration::from_millis(200));
+            b
+        });
+        Self {
+            bar,
+            total,
+            done: 0,
+        }
+    }
+
+    /// A case run starts.
+    pub fn start(&self, label: &str) {
+        match &self.bar {
+            Some(b) => b.set_message(label.to_owned()),
+            None => eprintln!("[{}/{}] {label} ...", self.done + 1, self.total),
+        }
+    }
+
+    /// A case run ended with `r` after `wall_s` seconds.
+    pub fn finish(&mut self, r: &CaseRecord, wall_s: f64) {
+        self.done += 1;
+        let line = finished_line(r, wall_s);
+        match &self.bar {
+            Some(b) => {
+                b.println(line);
+                b.inc(1);
+            }
+            None => eprintln!("[{}/{}] {line}", self.done, self.total),
+        }
+    }
+
+    /// Every case ran: the bar goes away (the lines stay).
+    pub fn end(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// The line printed for a finished case run.
+fn finished_line(r: &CaseRecord, wall_s: f64) -> String {
+    match &r.error {
+        Some(e) => format!("{} N={} FAILED: {e}", r.transport, r.n),
+        None => format!(
+            "{} {} N={}: {:.0} ticks/s, p50 {:.1} us, p99 {:.1} us ({wall_s:.1} s)",
+            r.mode, r.transport, r.n, r.ticks_per_s, r.p50_us, r.p99_us
+        ),
+    }
+}

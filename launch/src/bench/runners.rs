@@ -1,0 +1,385 @@
+//! Running the cases: every case of a plan, the lockstep ones round after round
+//! ([`run_plan`], [`run_rounds`]); one case of each kind ([`run_case`]): Shoal's real path
+//! (`iox`), the multi-process baselines (UDS, futex floor: [`baseline`]), the timer floor
+//! ([`timer_floor`]) and in-process ([`in_process`]).
+
+use super::args::BenchArgs;
+use super::plan::{Case, Plan};
+use super::progress::Progress;
+use super::records::{median_round, slow_loop, CaseRecord, CoordinatorResult, Transport};
+use super::{floor, iox, procs, timer};
+use crate::output::OutputDir;
+use anyhow::{bail, Context, Result};
+use shoal_core::scenario::Scenario;
+use shoal_ipc::percentiles::{histogram, Percentiles};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Where a bench run's cases put their files.
+pub struct CaseDirs<'a> {
+    /// The bench directory (its `.scratch` holds the baselines' row files and logs).
+    pub out: &'a OutputDir,
+    /// Generated scenarios, one per (N, steps) shape.
+    pub scenarios: PathBuf,
+    /// Results directories of the `shoal run` cases.
+    pub case_root: PathBuf,
+}
+
+impl<'a> CaseDirs<'a> {
+    /// `scenarios/` and `cases/` of `out`, created.
+    pub fn create(out: &'a OutputDir) -> Result<Self> {
+        let dirs = Self {
+            out,
+            scenarios: out.join("scenarios"),
+            case_root: out.join("cases"),
+        };
+        for d in [&dirs.scenarios, &dirs.case_root] {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        Ok(dirs)
+    }
+}
+
+/// Runs every case of `plan`: the lockstep ones in `args.rounds()` rounds ([`run_rounds`]),
+/// then the realtime ones once each. A case that fails is recorded as failed
+/// ([`Case::failed`]) and the run goes on.
+pub fn run_plan(plan: &Plan, args: &BenchArgs, dirs: &CaseDirs) -> Vec<CaseRecord> {
+    let rounds = args.rounds();
+    let (lockstep, realtime) = plan.split();
+    let mut progress = Progress::new(lockstep.len() * rounds as usize + realtime.len());
+    let mut measure = |case: &Case, label: &str| {
+        progress.start(label);
+        let t0 = Instant::now();
+        let record = run_case(case, args, dirs);
+        let record = record.unwrap_or_else(|e| case.failed(&e));
+        progress.finish(&record, t0.elapsed().as_secs_f64());
+        record
+    };
+    let mut records = run_rounds(&lockstep, rounds, &mut measure);
+    for case in realtime {
+        records.push(measure(case, &case.label()));
+    }
+    progress.end();
+    records
+}
+
+/// Runs `cases` `rounds` times with `measure(case, label)` and returns one record per case,
+/// in plan order: its median round ([`median_round`]). Round after round, so that a stretch
+/// of heavy load on the machine hits one round of every case rather than every round of a
+/// few.
+pub fn run_rounds(
+    cases: &[&Case],
+    rounds: u32,
+    measure: &mut dyn FnMut(&Case, &str) -> CaseRecord,
+) -> Vec<CaseRecord> {
+    let mut by_case: Vec<Vec<CaseRecord>> = vec![Vec::new(); cases.len()];
+    for round in 1..=rounds {
+        for (case, runs) in cases.iter().zip(&mut by_case) {
+            let label = if rounds > 1 {
+                format!("{} round {round}/{rounds}", case.label())
+            } else {
+                case.label()
+            };
+            runs.push(measure(case, &label));
+        }
+    }
+    by_case.into_iter().filter_map(median_round).collect()
+}
+
+/// Runs one case and measures it.
+pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRecord> {
+    match *case {
+        Case::Lockstep {
+            t,
+            n,
+            steps,
+            control_steps,
+        } => {
+            let tag = if control_steps > 1 {
+                format!("n{n}-c{control_steps}")
+            } else {
+                format!("n{n}")
+            };
+            let scenario = dirs.scenarios.join(format!("lockstep-{tag}.toml"));
+            if !scenario.exists() {
+                iox::write_scenario(&scenario, n, steps, control_steps)?;
+            }
+            // Generous: the slowest transport at N = 256 does a few hundred ticks/s.
+            let timeout = Duration::from_secs(120);
+            match t {
+                Transport::Iceoryx2 => {
+                    let dir = dirs.case_root.join(format!("iceoryx2-lockstep-{tag}"));
+                    let spec = iox::RunSpec {
+                        scenario: &scenario,
+                        case_dir: &dir,
+                        pin: args.pin.resolve(false),
+                        realtime_time_scale: None,
+                        timeout,
+                    };
+                    iox::lockstep(&spec, n, steps).map(|r| slow_loop(r, control_steps))
+                }
+                Transport::Uds => {
+                    let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
+                    let pin = args.pin.resolve(false);
+                    let mut r = baseline(t, n, steps, &scenario, &scratch, pin, timeout)?;
+                    r.pin = pin.name().into();
+                    Ok(r)
+                }
+                Transport::FloorPinned | Transport::FloorUnpinned => {
+                    let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
+                    baseline(t, n, steps, &scenario, &scratch, args.pin, timeout)
+                }
+                Transport::InProcess => {
+                    in_process(n, steps, &scenario).map(|r| slow_loop(r, control_steps))
+                }
+                Transport::TimerFloor => bail!("the timer floor is a realtime case"),
+            }
+        }
+        Case::Realtime {
+            t: Transport::TimerFloor,
+            n,
+            rate_hz,
+            steps,
+        } => {
+            let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
+            timer_floor(n, steps, rate_hz, &scratch)
+        }
+        Case::Realtime {
+            n, rate_hz, steps, ..
+        } => {
+            let scenario = dirs
+                .scenarios
+                .join(format!("realtime-n{n}-{rate_hz}hz.toml"));
+            iox::write_scenario(&scenario, n, steps, 1)?;
+            let dir = dirs
+                .case_root
+                .join(format!("iceoryx2-realtime-n{n}-{rate_hz}hz"));
+            let time_scale = rate_hz * iox::DT_S;
+            let spec = iox::RunSpec {
+                scenario: &scenario,
+                case_dir: &dir,
+                pin: args.pin.resolve(true),
+                realtime_time_scale: Some(time_scale),
+                timeout: Duration::from_secs_f64(steps as f64 / rate_hz + 60.0),
+            };
+            iox::realtime(&spec, n, steps, rate_hz)
+        }
+    }
+}
+
+/// Runs a multi-process baseline (UDS or futex floor) and measures it.
+fn baseline(
+    t: Transport,
+    n: usize,
+    steps: u64,
+    scenario: &Path,
+    scratch: &procs::ScratchDir,
+    pin: crate::supervise::Pin,
+    timeout: Duration,
+) -> Result<CaseRecord> {
+    let page = match t {
+        Transport::FloorPinned | Transport::FloorUnpinned => Some(floor::create_page()?),
+        _ => None,
+    };
+    let one_cpu = procs::cpus() - 1;
+    let cpu_for = |index: usize| match t {
+        Transport::FloorPinned => Some(one_cpu),
+        Transport::FloorUnpinned => None,
+        _ => pin.cpu_for(index),
+    };
+    let socket = format!("shoal-bench-{}-n{n}", std::process::id());
+    let (coord_role, vehicle_role) = match t {
+        Transport::Uds => ("uds-coordinator", "uds-vehicle"),
+        _ => ("floor-coordinator", "floor-vehicle"),
+    };
+    let command = |role: &str, index: usize| -> Result<Command> {
+        let mut cmd = procs::self_command(libc::SIGKILL)?;
+        cmd.env("RUST_LOG", "warn").args([
+            "bench-child",
+            role,
+            "--n",
+            &n.to_string(),
+            "--steps",
+            &steps.to_string(),
+            "--id",
+            &index.to_string(),
+        ]);
+        if let Some(cpu) = cpu_for(index) {
+            cmd.args(["--cpu", &cpu.to_string()]);
+        }
+        match &page {
+            Some(fd) => {
+                use std::os::fd::AsRawFd;
+                cmd.args(["--shm-fd", &fd.as_raw_fd().to_string()]);
+            }
+            None => {
+                let rows = if index == 0 {
+                    scratch.join("formation.csv")
+                } else {
+                    scratch.join(&format!("trajectory-{index}.csv"))
+                };
+                cmd.arg("--scenario")
+                    .arg(scenario)
+                    .args(["--socket", &socket])
+                    .arg("--rows")
+                    .arg(rows);
+            }
+        }
+        Ok(cmd)
+    };
+    let cpu_before_s = crate::supervise::children_cpu_s();
+    let mut set = procs::ChildSet::default();
+    let lines = set
+        .spawn(
+            "coordinator",
+            command(coord_role, 0)?,
+            &scratch.join("coordinator.log"),
+            true,
+            None,
+        )?
+        .context("coordinator stdout not captured")?;
+    lines
+        .expect("ready", Duration::from_secs(30), "coordinator")
+        .map_err(|e| set.with_log_tail("coordinator", e))?;
+    for id in 1..=n {
+        set.spawn(
+            &format!("vehicle {id}"),
+            command(vehicle_role, id)?,
+            &scratch.join(&format!("vehicle-{id}.log")),
+            false,
+            None,
+        )?;
+    }
+    let result = lines
+        .expect("result", timeout, "coordinator")
+        .map_err(|e| set.with_log_tail("coordinator", e))?;
+    set.wait_all(Duration::from_secs(30))?;
+    drop(set);
+    drop(page);
+    let cpu_s = crate::supervise::children_cpu_s() - cpu_before_s;
+    let result: CoordinatorResult =
+        serde_json::from_str(&result).context("parsing the coordinator's result")?;
+    if result.ticks == 0 || result.loop_wall_s <= 0.0 {
+        bail!("the coordinator measured no ticks");
+    }
+    let mut r = CaseRecord::lockstep(t, n, steps, &result.tick_us);
+    r.ticks = result.ticks;
+    r.ticks_per_s = result.ticks as f64 / result.loop_wall_s;
+    r.cpu_us_per_tick = cpu_s * 1e6 / (steps + 1) as f64;
+    r.pin = match t {
+        Transport::FloorPinned => "one-cpu".into(),
+        _ => "none".into(),
+    };
+    Ok(r)
+}
+
+/// The timer floor of a realtime case (`timer`), at the priority `shoal run` asks for.
+fn timer_floor(
+    n: usize,
+    steps: u64,
+    rate_hz: f64,
+    scratch: &procs::ScratchDir,
+) -> Result<CaseRecord> {
+    let mut cmd = procs::self_command(libc::SIGKILL)?;
+    cmd.env("RUST_LOG", "warn").args([
+        "bench-child",
+        "timer-floor",
+        "--n",
+        &n.to_string(),
+        "--steps",
+        &steps.to_string(),
+        "--rate-hz",
+        &rate_hz.to_string(),
+    ]);
+    if std::env::var_os("SHOAL_RT_PRIORITY").is_none() {
+        cmd.env(
+            "SHOAL_RT_PRIORITY",
+            crate::cli::DEFAULT_RT_PRIORITY.to_string(),
+        );
+    }
+    let cpu_before_s = crate::supervise::children_cpu_s();
+    let mut set = procs::ChildSet::default();
+    let lines = set
+        .spawn(
+            "timer-floor",
+            cmd,
+            &scratch.join("timer-floor.log"),
+            true,
+            None,
+        )?
+        .context("timer-floor stdout not captured")?;
+    let timeout = Duration::from_secs_f64(steps as f64 / rate_hz + 60.0);
+    let result = lines
+        .expect("result", timeout, "timer-floor")
+        .map_err(|e| set.with_log_tail("timer-floor", e))?;
+    set.wait_all(Duration::from_secs(30))?;
+    drop(set);
+    let cpu_s = crate::supervise::children_cpu_s() - cpu_before_s;
+    let result: timer::TimerResult =
+        serde_json::from_str(&result).context("parsing the timer floor's result")?;
+    if result.lateness_us.len() != n + 1 {
+        bail!(
+            "the timer floor reported {} schedules, expected {}",
+            result.lateness_us.len(),
+            n + 1
+        );
+    }
+    let parts: Vec<&Percentiles> = result.lateness_us.iter().collect();
+    let mut r = CaseRecord::realtime(
+        Transport::TimerFloor,
+        n,
+        steps,
+        rate_hz,
+        &parts,
+        result.missed_deadlines,
+    );
+    r.ticks = result.lateness_us[0].count;
+    r.ticks_per_s = rate_hz;
+    r.cpu_us_per_tick = cpu_s * 1e6 / (steps + 1) as f64;
+    Ok(r)
+}
+
+/// Discards rows.
+struct Discard;
+
+impl shoal_core::sim::RowSink for Discard {
+    fn trajectory(&mut self, _: &str) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn formation(&mut self, _: &str) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// In-process: the same work with no IPC (rows formatted, then discarded).
+fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
+    let sc = Scenario::load(scenario).with_context(|| format!("loading {}", scenario.display()))?;
+    let mut hist = histogram().context("creating a latency histogram")?;
+    let mut first: Option<Instant> = None;
+    let mut last = Instant::now();
+    let cpu_before_s = procs::thread_cpu_s();
+    shoal_core::sim::run_in_process(&sc, &mut Discard, &mut |_, _| {
+        let now = Instant::now();
+        match first {
+            None => first = Some(now),
+            Some(_) => {
+                let _ = hist.record((now - last).as_nanos().max(1) as u64);
+            }
+        }
+        last = now;
+    })
+    .context("running in-process")?;
+    let cpu_s = procs::thread_cpu_s() - cpu_before_s;
+    let wall_s = first.map_or(0.0, |f| (last - f).as_secs_f64());
+    if wall_s <= 0.0 {
+        bail!("no ticks measured");
+    }
+    // Tick intervals between the first and the last coordinator step.
+    let ticks = sc.last_control_step() / sc.control_steps;
+    let mut r = CaseRecord::lockstep(Transport::InProcess, n, steps, &Percentiles::from_ns(&hist));
+    r.ticks = ticks;
+    r.ticks_per_s = ticks as f64 / wall_s;
+    r.cpu_us_per_tick = cpu_s * 1e6 / (ticks + 1) as f64;
+    Ok(r)
+}
