@@ -72,3 +72,91 @@ pub struct ChildArgs {
     #[arg(long)]
     pub rate_hz: Option<f64>,
 }
+
+/// Test helpers: the arguments as `shoal` parses them.
+#[cfg(test)]
+pub mod testing {
+    use super::{BenchArgs, ChildArgs};
+    use crate::cli::{Cli, Command};
+    use clap::Parser;
+
+    /// `shoal bench ARGS`, parsed by the real command line.
+    pub fn bench_args(args: &[&str]) -> Result<BenchArgs, clap::Error> {
+        let cli = Cli::try_parse_from(["shoal", "bench"].iter().chain(args))?;
+        match cli.command {
+            Command::Bench(a) => Ok(a),
+            other => panic!("`shoal bench` parsed as {other:?}"),
+        }
+    }
+
+    /// `shoal bench-child ARGS`, parsed by the real command line.
+    pub fn child_args(args: &[&str]) -> Result<ChildArgs, clap::Error> {
+        let cli = Cli::try_parse_from(["shoal", "bench-child"].iter().chain(args))?;
+        match cli.command {
+            Command::BenchChild(a) => Ok(a),
+            other => panic!("`shoal bench-child` parsed as {other:?}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testing::{bench_args, child_args};
+    use crate::supervise::Pin;
+
+    #[test]
+    fn bench_defaults_to_three_rounds_of_the_default_fleets_in_out_bench() {
+        let a = bench_args(&[]).unwrap();
+        assert_eq!(a.out, std::path::PathBuf::from("out/bench"));
+        assert!(!a.full && !a.quick);
+        assert_eq!(a.n, None);
+        assert_eq!(a.pin, Pin::Auto);
+        assert_eq!(a.rounds(), 3);
+    }
+
+    #[test]
+    fn quick_defaults_to_one_round_but_an_explicit_rounds_wins() {
+        assert_eq!(bench_args(&["--quick"]).unwrap().rounds(), 1);
+        assert_eq!(
+            bench_args(&["--quick", "--rounds", "4"]).unwrap().rounds(),
+            4
+        );
+        assert_eq!(
+            bench_args(&["--full", "--rounds", "2"]).unwrap().rounds(),
+            2
+        );
+    }
+
+    #[test]
+    fn rounds_outside_1_to_99_are_refused() {
+        assert!(bench_args(&["--rounds", "0"]).is_err());
+        assert!(bench_args(&["--rounds", "100"]).is_err());
+        assert_eq!(bench_args(&["--rounds", "99"]).unwrap().rounds(), 99);
+    }
+
+    #[test]
+    fn quick_and_full_exclude_each_other() {
+        let e = bench_args(&["--quick", "--full"]).unwrap_err();
+        assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict);
+    }
+
+    #[test]
+    fn fleet_sizes_are_a_comma_separated_list() {
+        let a = bench_args(&["--n", "1,6,64", "--pin", "spread"]).unwrap();
+        assert_eq!(a.n, Some(vec![1, 6, 64]));
+        assert_eq!(a.pin, Pin::Spread);
+        assert!(bench_args(&["--n", "1,x"]).is_err());
+    }
+
+    #[test]
+    fn a_bench_child_takes_its_role_and_defaults_to_one_vehicle_and_no_steps() {
+        let c = child_args(&["floor-vehicle", "--id", "3", "--shm-fd", "7"]).unwrap();
+        assert_eq!(c.role, "floor-vehicle");
+        assert_eq!((c.n, c.steps, c.id), (1, 0, 3));
+        assert_eq!(c.shm_fd, Some(7));
+        assert_eq!(
+            (c.scenario, c.socket, c.rows, c.cpu, c.rate_hz),
+            (None, None, None, None, None)
+        );
+    }
+}

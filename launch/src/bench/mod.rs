@@ -139,3 +139,37 @@ pub fn child_main(args: &ChildArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn out_is_refused_when_it_holds_other_files_and_replaced_when_it_holds_a_bench() {
+        let dir = tempfile::tempdir().unwrap();
+        let other = dir.path().join("other");
+        std::fs::create_dir(&other).unwrap();
+        std::fs::write(other.join("notes.txt"), "mine").unwrap();
+        let e = prepare_out(&other).unwrap_err();
+        assert_eq!(crate::exit_code_for(&e), 2, "{e:#}");
+        assert!(
+            other.join("notes.txt").exists(),
+            "a refused directory is left alone"
+        );
+
+        // Missing: created and marked.
+        let bench = dir.path().join("bench");
+        prepare_out(&bench).unwrap();
+        assert!(bench.join(MARKER).exists());
+        // A previous (maybe interrupted) bench: emptied, then marked again.
+        std::fs::write(bench.join("stale.png"), "old").unwrap();
+        prepare_out(&bench).unwrap();
+        assert!(!bench.join("stale.png").exists());
+        assert!(bench.join(MARKER).exists());
+        // A finished bench from before the marker existed.
+        std::fs::remove_file(bench.join(MARKER)).unwrap();
+        std::fs::write(bench.join("bench.json"), "{}").unwrap();
+        prepare_out(&bench).unwrap();
+        assert!(!bench.join("bench.json").exists());
+    }
+}

@@ -244,3 +244,280 @@ pub fn plan(args: &BenchArgs) -> Result<Plan> {
     }
     Ok(Plan { ns, cases })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::args::testing::bench_args;
+    use shoal_ipc::protocol::MAX_VEHICLES;
+
+    fn plan_of(args: &[&str]) -> Result<Plan> {
+        plan(&bench_args(args).unwrap())
+    }
+
+    /// (transport, n, steps, control_steps) of the lockstep cases, in plan order.
+    fn lockstep(p: &Plan) -> Vec<(Transport, usize, u64, u64)> {
+        p.cases
+            .iter()
+            .filter_map(|c| match *c {
+                Case::Lockstep {
+                    t,
+                    n,
+                    steps,
+                    control_steps,
+                } => Some((t, n, steps, control_steps)),
+                Case::Realtime { .. } => None,
+            })
+            .collect()
+    }
+
+    /// (transport, n, rate_hz, steps) of the realtime cases, in plan order.
+    fn realtime(p: &Plan) -> Vec<(Transport, usize, f64, u64)> {
+        p.cases
+            .iter()
+            .filter_map(|c| match *c {
+                Case::Realtime {
+                    t,
+                    n,
+                    rate_hz,
+                    steps,
+                } => Some((t, n, rate_hz, steps)),
+                Case::Lockstep { .. } => None,
+            })
+            .collect()
+    }
+
+    /// Every lockstep transport at each of `ns` with `steps(n)`, N by N.
+    fn every_transport(
+        ns: &[usize],
+        steps: impl Fn(usize) -> u64,
+    ) -> Vec<(Transport, usize, u64, u64)> {
+        ns.iter()
+            .flat_map(|&n| Transport::ALL.map(|t| (t, n, steps(n), 1)))
+            .collect()
+    }
+
+    fn slow(ns: &[usize], quick: bool) -> Vec<(Transport, usize, u64, u64)> {
+        ns.iter()
+            .flat_map(|&n| {
+                [Transport::Iceoryx2, Transport::InProcess].map(|t| {
+                    (
+                        t,
+                        n,
+                        lockstep_steps(n, quick) * SLOW_LOOP_STEPS,
+                        SLOW_LOOP_STEPS,
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// The realtime cases: iceoryx2 and the timer floor at 100 Hz and 1 kHz, N = 6 and 32,
+    /// with `steps[(rate, n)]` steps.
+    fn realtime_cases(steps: [[u64; 2]; 2]) -> Vec<(Transport, usize, f64, u64)> {
+        let mut out = Vec::new();
+        for (i, rate_hz) in [100.0, 1000.0].into_iter().enumerate() {
+            for (j, n) in [6, 32].into_iter().enumerate() {
+                for t in [Transport::Iceoryx2, Transport::TimerFloor] {
+                    out.push((t, n, rate_hz, steps[i][j]));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_default_plan_runs_every_transport_at_1_3_6_16_64_then_the_slow_loop_at_6_and_64_then_realtime(
+    ) {
+        let p = plan_of(&[]).unwrap();
+        assert_eq!(p.ns, vec![1, 3, 6, 16, 64]);
+        let mut want = every_transport(&p.ns, |n| lockstep_steps(n, false));
+        want.extend(slow(&[6, 64], false));
+        assert_eq!(lockstep(&p), want);
+        assert_eq!(
+            realtime(&p),
+            realtime_cases([[1429, 1200], [10_000, 10_000]])
+        );
+        assert_eq!(p.cases.len(), 25 + 4 + 8);
+        // Lockstep first: the rounds run before the realtime cases.
+        let (l, r) = p.split();
+        assert_eq!((l.len(), r.len()), (29, 8));
+        assert_eq!(p.cases[..29].iter().collect::<Vec<_>>(), l);
+        // (1429 + 1200) / 100 Hz + 2 x 10 000 / 1 kHz, for iceoryx2 and the timer floor.
+        assert!(
+            (p.timers_s() - 2.0 * (26.29 + 20.0)).abs() < 1e-9,
+            "{}",
+            p.timers_s()
+        );
+    }
+
+    #[test]
+    fn the_full_plan_adds_n_256_and_ten_times_the_realtime_cycles() {
+        let p = plan_of(&["--full"]).unwrap();
+        assert_eq!(p.ns, vec![1, 3, 6, 16, 64, 256]);
+        let mut want = every_transport(&p.ns, |n| lockstep_steps(n, false));
+        want.extend(slow(&[6, 64], false));
+        assert_eq!(lockstep(&p), want);
+        assert_eq!(
+            realtime(&p),
+            realtime_cases([[20_000, 20_000], [100_000, 100_000]])
+        );
+        assert!((p.timers_s() - 2.0 * (400.0 + 200.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_quick_plan_runs_every_transport_once_per_n() {
+        let p = plan_of(&["--quick"]).unwrap();
+        assert_eq!(p.ns, vec![1, 3, 6, 16, 64]);
+        let cases = lockstep(&p);
+        for n in [1, 3, 6, 16, 64] {
+            for t in Transport::ALL {
+                let found: Vec<_> = cases
+                    .iter()
+                    .filter(|c| c.0 == t && c.1 == n && c.3 == 1)
+                    .collect();
+                assert_eq!(found, vec![&(t, n, 100, 1)], "{t:?} N = {n}");
+            }
+        }
+        assert_eq!(cases[25..], slow(&[6, 64], true)[..]);
+        assert_eq!(cases[25].2, 1000, "quick slow loop: 100 ticks of 10 steps");
+        assert_eq!(realtime(&p), realtime_cases([[50, 50], [50, 50]]));
+    }
+
+    #[test]
+    fn a_list_of_n_replaces_the_default_fleets_in_its_order() {
+        let p = plan_of(&["--n", "16,3"]).unwrap();
+        assert_eq!(p.ns, vec![16, 3]);
+        let mut want = every_transport(&[16, 3], |n| lockstep_steps(n, false));
+        // Neither 6 nor 64 asked for: the slow loop at the largest N.
+        want.extend(slow(&[16], false));
+        assert_eq!(lockstep(&p), want);
+        // The realtime cases do not depend on --n.
+        assert_eq!(realtime(&p), realtime(&plan_of(&[]).unwrap()));
+    }
+
+    #[test]
+    fn the_slow_loop_runs_at_each_of_6_and_64_asked_for_in_the_lists_order() {
+        let p = plan_of(&["--n", "64,1,6", "--full"]).unwrap();
+        assert_eq!(p.ns, vec![64, 1, 6], "--n wins over --full's fleets");
+        let slow_ns: Vec<usize> = lockstep(&p)
+            .iter()
+            .filter(|c| c.3 == SLOW_LOOP_STEPS)
+            .map(|c| c.1)
+            .collect();
+        assert_eq!(slow_ns, vec![64, 64, 6, 6]);
+        let p = plan_of(&["--n", "1"]).unwrap();
+        assert_eq!(lockstep(&p)[5..], slow(&[1], false)[..]);
+    }
+
+    #[test]
+    fn fleet_sizes_of_0_or_above_max_vehicles_or_none_are_bad_input() {
+        let too_many = (MAX_VEHICLES + 1).to_string();
+        for (n, said) in [
+            ("0", "--n 0:"),
+            ("3,0", "--n 0:"),
+            (too_many.as_str(), "--n 257:"),
+        ] {
+            let e = plan_of(&["--n", n]).unwrap_err();
+            assert_eq!(crate::exit_code_for(&e), 2, "{e:#}");
+            assert!(format!("{e}").starts_with(said), "{e}");
+        }
+        let mut args = bench_args(&[]).unwrap();
+        args.n = Some(Vec::new());
+        let e = plan(&args).unwrap_err();
+        assert_eq!(crate::exit_code_for(&e), 2);
+        assert_eq!(format!("{e}"), "--n: give at least one fleet size");
+        let top = plan_of(&["--n", &MAX_VEHICLES.to_string()]).unwrap();
+        assert_eq!(top.ns, vec![MAX_VEHICLES]);
+    }
+
+    #[test]
+    fn lockstep_steps_fall_with_n_within_their_bounds_and_are_100_with_quick() {
+        let (_, least, most) = LOCKSTEP_STEPS;
+        let mut previous = u64::MAX;
+        for n in 0..=MAX_VEHICLES {
+            let steps = lockstep_steps(n, false);
+            assert!((least..=most).contains(&steps), "N = {n}: {steps}");
+            assert!(steps <= previous, "N = {n}: {steps} > {previous}");
+            previous = steps;
+            assert_eq!(lockstep_steps(n, true), 100);
+        }
+        let at = |n| lockstep_steps(n, false);
+        assert_eq!(
+            [at(1), at(2), at(3), at(64), at(100), at(256)],
+            [30_000, 30_000, 20_000, 937, 600, 600]
+        );
+    }
+
+    #[test]
+    fn realtime_steps_fill_the_budget_but_count_the_cycles_over_the_whole_fleet() {
+        // 100 Hz, 12 s: 1200 steps fit; 7 processes need 1429 steps for 10 000 wake-ups.
+        assert_eq!(realtime_steps(6, 100.0, 10_000, 12.0), 1429);
+        // 33 processes need only 304: the budget decides.
+        assert_eq!(realtime_steps(32, 100.0, 10_000, 12.0), 1200);
+        // 1 kHz: 12 000 would fit, capped at the cycles asked for.
+        assert_eq!(realtime_steps(6, 1000.0, 10_000, 12.0), 10_000);
+        // Never zero steps.
+        assert_eq!(realtime_steps(6, 100.0, 0, 0.0), 1);
+        assert_eq!(realtime_steps(6, 0.5, 1, 1.0), 1);
+    }
+
+    #[test]
+    fn a_failed_case_keeps_what_it_was_with_zero_figures_and_the_whole_error() {
+        let e = anyhow::anyhow!("no ready line").context("coordinator");
+        let slow = Case::Lockstep {
+            t: Transport::Iceoryx2,
+            n: 6,
+            steps: 6000,
+            control_steps: SLOW_LOOP_STEPS,
+        };
+        let r = slow.failed(&e);
+        assert_eq!(
+            (r.transport.as_str(), r.mode.as_str()),
+            ("iceoryx2", "slow-loop")
+        );
+        assert_eq!((r.n, r.steps, r.control_steps), (6, 6000, SLOW_LOOP_STEPS));
+        assert_eq!(r.error.as_deref(), Some("coordinator: no ready line"));
+        assert_eq!(
+            (r.ticks, r.ticks_per_s, r.p50_us, r.samples),
+            (0, 0.0, 0.0, 0)
+        );
+        let plain = Case::Lockstep {
+            t: Transport::Uds,
+            n: 1,
+            steps: 100,
+            control_steps: 1,
+        };
+        assert_eq!(plain.failed(&e).mode, "lockstep");
+        let rt = Case::Realtime {
+            t: Transport::TimerFloor,
+            n: 32,
+            rate_hz: 1000.0,
+            steps: 50,
+        };
+        let r = rt.failed(&e);
+        assert_eq!(
+            (r.transport.as_str(), r.mode.as_str()),
+            ("timer-floor", "realtime")
+        );
+        assert_eq!((r.n, r.steps, r.rate_hz), (32, 50, Some(1000.0)));
+        assert_eq!((r.cycles, r.missed_deadlines), (None, None));
+    }
+
+    #[test]
+    fn labels_name_the_kind_transport_fleet_and_steps() {
+        let p = plan_of(&["--quick", "--n", "6"]).unwrap();
+        let labels: Vec<String> = p.cases.iter().map(Case::label).collect();
+        assert_eq!(labels[0], "lockstep iceoryx2 N=6 (100 steps)");
+        assert_eq!(labels[4], "lockstep in-process N=6 (100 steps)");
+        assert_eq!(
+            labels[5],
+            "lockstep iceoryx2 N=6 (1000 steps, coordinator every 10)"
+        );
+        assert_eq!(labels[7], "realtime iceoryx2 100 Hz N=6 (50 steps)");
+        assert_eq!(
+            labels.last().map(String::as_str),
+            Some("realtime timer-floor 1000 Hz N=32 (50 steps)")
+        );
+    }
+}

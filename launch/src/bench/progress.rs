@@ -71,3 +71,35 @@ fn finished_line(r: &CaseRecord, wall_s: f64) -> String {
         ),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::records::Transport;
+    use shoal_ipc::percentiles::Percentiles;
+
+    #[test]
+    fn a_finished_case_prints_its_rate_and_latency_or_its_failure() {
+        let mut r = CaseRecord::lockstep(
+            Transport::Uds,
+            6,
+            100,
+            &Percentiles {
+                count: 100,
+                p50: 12.34,
+                p99: 56.78,
+                ..Default::default()
+            },
+        );
+        r.ticks_per_s = 41_999.6;
+        assert_eq!(
+            finished_line(&r, 2.04),
+            "lockstep uds N=6: 42000 ticks/s, p50 12.3 us, p99 56.8 us (2.0 s)"
+        );
+        r.error = Some("coordinator: no ready".into());
+        assert_eq!(
+            finished_line(&r, 0.25),
+            "uds N=6 FAILED: coordinator: no ready"
+        );
+    }
+}

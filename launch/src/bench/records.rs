@@ -305,3 +305,243 @@ impl Machine {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shoal_ipc::percentiles::histogram;
+
+    /// A lockstep record of `rate` ticks/s (p50 = the rate, to tell records apart).
+    fn run(rate: f64) -> CaseRecord {
+        let mut r = CaseRecord::lockstep(Transport::Uds, 3, 100, &Percentiles::default());
+        r.ticks_per_s = rate;
+        r.p50_us = rate;
+        r
+    }
+
+    fn failed(why: &str) -> CaseRecord {
+        CaseRecord::failed(
+            Transport::Uds,
+            "lockstep",
+            3,
+            100,
+            &anyhow::anyhow!("{why}"),
+        )
+    }
+
+    /// Percentiles of `ns` samples, from a real histogram.
+    fn percentiles_of(ns: impl IntoIterator<Item = u64>) -> Percentiles {
+        let mut h = histogram().unwrap();
+        for x in ns {
+            h.record(x).unwrap();
+        }
+        Percentiles::from_ns(&h)
+    }
+
+    #[test]
+    fn the_median_of_an_odd_count_is_its_middle_and_of_an_even_count_its_lower_middle() {
+        assert_eq!(median_index(&[30.0, 10.0, 20.0]), Some(2));
+        assert_eq!(median_index(&[40.0, 10.0, 30.0, 20.0]), Some(3));
+        assert_eq!(median_index(&[5.0]), Some(0));
+        assert_eq!(median_index(&[]), None);
+    }
+
+    #[test]
+    fn a_lockstep_case_reports_its_median_round_with_every_rounds_rate_in_run_order() {
+        let r = median_round(vec![run(300.0), run(100.0), run(200.0)]).unwrap();
+        assert_eq!(r.ticks_per_s, 200.0);
+        assert_eq!(
+            r.p50_us, 200.0,
+            "the median round's other figures come with it"
+        );
+        assert_eq!(r.round_ticks_per_s, vec![300.0, 100.0, 200.0]);
+        let r = median_round(vec![run(400.0), run(100.0), run(300.0), run(200.0)]).unwrap();
+        assert_eq!(r.ticks_per_s, 200.0, "lower middle of 100, 200, 300, 400");
+        assert_eq!(r.round_ticks_per_s, vec![400.0, 100.0, 300.0, 200.0]);
+        assert!(median_round(Vec::new()).is_none());
+    }
+
+    #[test]
+    fn a_failed_round_fails_the_case_and_says_which_round() {
+        let r = median_round(vec![run(300.0), failed("timed out"), run(200.0)]).unwrap();
+        assert_eq!(r.error.as_deref(), Some("round 2 of 3: timed out"));
+        assert_eq!(r.ticks_per_s, 0.0);
+        assert!(r.round_ticks_per_s.is_empty());
+        let r = median_round(vec![failed("timed out")]).unwrap();
+        assert_eq!(
+            r.error.as_deref(),
+            Some("timed out"),
+            "one round: no round number"
+        );
+    }
+
+    #[test]
+    fn pool_max_is_an_upper_bound_of_the_pooled_distributions_percentiles() {
+        // Two processes: a fast one (1-1000 us) and a slow one (0.5-5 ms), fewer samples.
+        let fast: Vec<u64> = (1..=10_000).map(|i| i * 100).collect();
+        let slow: Vec<u64> = (1..=1_000).map(|i| 500_000 + i * 4_500).collect();
+        let a = percentiles_of(fast.iter().copied());
+        let b = percentiles_of(slow.iter().copied());
+        let pooled = percentiles_of(fast.iter().chain(&slow).copied());
+        let bound = pool_max(&[&a, &b]);
+        assert_eq!(bound.count, 11_000);
+        assert_eq!(bound.count, pooled.count);
+        for (name, got, truth) in [
+            ("p50", bound.p50, pooled.p50),
+            ("p99", bound.p99, pooled.p99),
+            ("p999", bound.p999, pooled.p999),
+            ("max", bound.max, pooled.max),
+        ] {
+            assert!(got >= truth, "{name}: {got} < {truth}");
+        }
+        // The bound is the worse process's value, not a sum or a mean.
+        assert_eq!(bound.p50, b.p50);
+        assert_eq!(bound.max, b.max);
+        assert_eq!(bound.cdf.len(), a.cdf.len());
+        for ((us, q), (truth_us, truth_q)) in bound.cdf.iter().zip(&pooled.cdf) {
+            assert_eq!(q, truth_q);
+            assert!(us >= truth_us, "at q = {q}: {us} < {truth_us}");
+        }
+    }
+
+    #[test]
+    fn pooling_nothing_gives_zeros_and_one_process_gives_itself() {
+        assert_eq!(pool_max(&[]), Percentiles::default());
+        let a = percentiles_of([1_000, 2_000, 3_000]);
+        assert_eq!(pool_max(&[&a]), a);
+    }
+
+    #[test]
+    fn a_realtime_record_pools_the_processes_and_counts_their_cycles_and_misses() {
+        let a = percentiles_of([10_000; 100]);
+        let b = percentiles_of([30_000; 50]);
+        let r = CaseRecord::realtime(Transport::TimerFloor, 1, 100, 1000.0, &[&a, &b], 7);
+        assert_eq!(r.mode, "realtime");
+        assert_eq!(r.transport, "timer-floor");
+        assert_eq!(
+            (r.cycles, r.missed_deadlines, r.rate_hz),
+            (Some(150), Some(7), Some(1000.0))
+        );
+        assert_eq!((r.samples, r.p50_us), (150, b.p50));
+        assert_eq!(r.cdf, pool_max(&[&a, &b]).cdf);
+    }
+
+    #[test]
+    fn only_a_coordinator_every_few_steps_makes_a_slow_loop_record() {
+        let r = slow_loop(run(100.0), 1);
+        assert_eq!((r.mode.as_str(), r.control_steps), ("lockstep", 1));
+        let r = slow_loop(run(100.0), 10);
+        assert_eq!((r.mode.as_str(), r.control_steps), ("slow-loop", 10));
+        assert_eq!(r.ticks_per_s, 100.0);
+    }
+
+    #[test]
+    fn the_round_trip_is_a_copy_of_each_n_1_lockstep_record_failed_ones_too() {
+        let mut one = run(5000.0);
+        one.n = 1;
+        let mut one_failed = failed("boom");
+        one_failed.n = 1;
+        let mut one_slow = slow_loop(run(10.0), 10);
+        one_slow.n = 1;
+        let records = [one.clone(), run(100.0), one_failed.clone(), one_slow];
+        let trips = round_trips(&records);
+        assert_eq!(trips.len(), 2);
+        assert_eq!(
+            trips[0],
+            CaseRecord {
+                mode: "round-trip".into(),
+                ..one
+            }
+        );
+        assert_eq!(trips[1].error.as_deref(), Some("boom"));
+        assert!(trips.iter().all(|t| t.mode == "round-trip"));
+    }
+
+    #[test]
+    fn a_case_record_survives_bench_json_but_its_cdf_points_do_not() {
+        let mut r = CaseRecord::realtime(
+            Transport::Iceoryx2,
+            6,
+            1429,
+            100.0,
+            &[&percentiles_of(1..=1000)],
+            2,
+        );
+        r.time_scale = Some(1.0);
+        r.round_ticks_per_s = vec![99.5];
+        r.error = Some("x".into());
+        assert!(!r.cdf.is_empty());
+        let json = serde_json::to_string(&r).unwrap();
+        assert!(!json.contains("cdf"), "{json}");
+        let back: CaseRecord = serde_json::from_str(&json).unwrap();
+        assert_eq!(
+            back,
+            CaseRecord {
+                cdf: Vec::new(),
+                ..r
+            }
+        );
+    }
+
+    #[test]
+    fn a_lockstep_record_in_bench_json_has_no_realtime_fields_and_reads_back_without_control_steps()
+    {
+        let json = serde_json::to_value(run(100.0)).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut want = [
+            "transport",
+            "mode",
+            "control_steps",
+            "n",
+            "steps",
+            "ticks",
+            "ticks_per_s",
+            "p50_us",
+            "p99_us",
+            "p999_us",
+            "max_us",
+            "samples",
+            "cpu_us_per_tick",
+            "pin",
+        ];
+        let mut keys = keys;
+        keys.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(keys, want);
+        // A record of a bench.json from before the slow loop.
+        let mut old = json;
+        old.as_object_mut().unwrap().remove("control_steps");
+        let back: CaseRecord = serde_json::from_value(old).unwrap();
+        assert_eq!(back.control_steps, 1);
+    }
+
+    #[test]
+    fn transports_have_the_names_bench_json_uses_and_all_lists_the_lockstep_ones_in_table_order() {
+        let names: Vec<&str> = Transport::ALL.iter().map(|t| t.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "iceoryx2",
+                "uds",
+                "futex-floor-pinned",
+                "futex-floor-unpinned",
+                "in-process"
+            ]
+        );
+        assert_eq!(Transport::TimerFloor.name(), "timer-floor");
+    }
+
+    #[test]
+    fn the_machine_probe_finds_at_least_one_cpu_and_a_kernel() {
+        let m = Machine::probe();
+        assert!(m.nproc >= 1);
+        assert!(!m.kernel.is_empty());
+        assert!(m.loadavg_start >= 0.0);
+        assert_eq!(m.loadavg_end, 0.0);
+    }
+}

@@ -383,3 +383,114 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     r.cpu_us_per_tick = cpu_s * 1e6 / (ticks + 1) as f64;
     Ok(r)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::args::testing::bench_args;
+
+    fn lockstep(t: Transport, n: usize, steps: u64, control_steps: u64) -> Case {
+        Case::Lockstep {
+            t,
+            n,
+            steps,
+            control_steps,
+        }
+    }
+
+    #[test]
+    fn lockstep_cases_run_round_after_round_and_each_reports_its_median_round() {
+        let a = lockstep(Transport::Uds, 1, 100, 1);
+        let b = lockstep(Transport::Iceoryx2, 3, 100, 1);
+        // Rates by call: a, b, a, b, a, b.
+        let mut rates = [10.0, 5.0, 30.0, 1.0, 20.0, 3.0].into_iter();
+        let mut labels = Vec::new();
+        let mut measure = |case: &Case, label: &str| {
+            labels.push(label.to_owned());
+            let mut r = case.failed(&anyhow::anyhow!("unused"));
+            r.error = None;
+            r.ticks_per_s = rates.next().unwrap();
+            r
+        };
+        let records = run_rounds(&[&a, &b], 3, &mut measure);
+        assert_eq!(
+            labels,
+            [
+                "lockstep uds N=1 (100 steps) round 1/3",
+                "lockstep iceoryx2 N=3 (100 steps) round 1/3",
+                "lockstep uds N=1 (100 steps) round 2/3",
+                "lockstep iceoryx2 N=3 (100 steps) round 2/3",
+                "lockstep uds N=1 (100 steps) round 3/3",
+                "lockstep iceoryx2 N=3 (100 steps) round 3/3",
+            ]
+        );
+        assert_eq!(records.len(), 2);
+        assert_eq!(
+            (records[0].transport.as_str(), records[0].ticks_per_s),
+            ("uds", 20.0)
+        );
+        assert_eq!(records[0].round_ticks_per_s, [10.0, 30.0, 20.0]);
+        assert_eq!(
+            (records[1].transport.as_str(), records[1].ticks_per_s),
+            ("iceoryx2", 3.0)
+        );
+        assert_eq!(records[1].round_ticks_per_s, [5.0, 1.0, 3.0]);
+    }
+
+    #[test]
+    fn a_single_round_labels_its_cases_without_a_round_number() {
+        let a = lockstep(Transport::InProcess, 6, 100, 1);
+        let mut labels = Vec::new();
+        let mut measure = |case: &Case, label: &str| {
+            labels.push(label.to_owned());
+            case.failed(&anyhow::anyhow!("x"))
+        };
+        let records = run_rounds(&[&a], 1, &mut measure);
+        assert_eq!(labels, ["lockstep in-process N=6 (100 steps)"]);
+        assert_eq!(records[0].error.as_deref(), Some("x"));
+    }
+
+    #[test]
+    fn in_process_measures_one_interval_per_coordinator_tick() {
+        let dir = tempfile::tempdir().unwrap();
+        for (steps, control_steps, ticks) in [(50, 1, 50), (100, 10, 10)] {
+            let scenario = dir.path().join(format!("s{control_steps}.toml"));
+            iox::write_scenario(&scenario, 3, steps, control_steps).unwrap();
+            let r = in_process(3, steps, &scenario).unwrap();
+            assert_eq!(
+                (r.transport.as_str(), r.mode.as_str()),
+                ("in-process", "lockstep")
+            );
+            assert_eq!((r.n, r.steps, r.ticks, r.samples), (3, steps, ticks, ticks));
+            assert!(r.ticks_per_s > 0.0 && r.cpu_us_per_tick >= 0.0, "{r:?}");
+            assert!(r.p50_us <= r.p99_us && r.p99_us <= r.max_us, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn an_in_process_slow_loop_case_writes_its_scenario_and_is_recorded_as_slow_loop() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = OutputDir::prepare(&dir.path().join("bench"), true).unwrap();
+        let dirs = CaseDirs::create(&out).unwrap();
+        let args = bench_args(&["--quick"]).unwrap();
+        let case = lockstep(Transport::InProcess, 3, 100, 10);
+        let r = run_case(&case, &args, &dirs).unwrap();
+        assert_eq!(
+            (r.mode.as_str(), r.control_steps, r.ticks),
+            ("slow-loop", 10, 10)
+        );
+        let scenario = dirs.scenarios.join("lockstep-n3-c10.toml");
+        let sc = Scenario::load(&scenario).unwrap();
+        assert_eq!((sc.n(), sc.steps, sc.control_steps), (3, 100, 10));
+    }
+
+    #[test]
+    fn the_timer_floor_is_refused_as_a_lockstep_case() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = OutputDir::prepare(dir.path(), true).unwrap();
+        let dirs = CaseDirs::create(&out).unwrap();
+        let args = bench_args(&["--quick"]).unwrap();
+        let e = run_case(&lockstep(Transport::TimerFloor, 1, 100, 1), &args, &dirs).unwrap_err();
+        assert_eq!(format!("{e}"), "the timer floor is a realtime case");
+    }
+}
