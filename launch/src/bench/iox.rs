@@ -1,14 +1,16 @@
 //! The iceoryx2 cases: Shoal's real path. A scenario per case is generated into the bench
 //! directory, run with the real binaries as `shoal run SCENARIO --out CASE_DIR --quiet
 //! --no-plots --force` (lockstep, or realtime with `--time-scale`), and measured from the
-//! run's `summary.json`: the coordinator's tick statistics, each vehicle's wake-up lateness and
+//! run's `summary.json`, read as the launcher's own `Summary`: the coordinator's tick
+//! statistics, each process's wake-up lateness and missed deadlines (realtime) and
 //! `children_cpu_s`.
 
 use super::procs::{self, ChildSet};
 use super::records::{CaseRecord, Transport};
+use crate::summary::{ProcessEntry, Status, Summary};
 use anyhow::{bail, Context, Result};
-use serde::Deserialize;
 use shoal_ipc::percentiles::Percentiles;
+use shoal_ipc::stats::{CoordinatorStats, ProcessStats};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Duration;
@@ -64,37 +66,6 @@ pub fn write_scenario(path: &Path, n: usize, steps: u64, control_steps: u64) -> 
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-#[derive(Debug, Deserialize)]
-struct Summary {
-    #[serde(default)]
-    status: String,
-    #[serde(default)]
-    error: Option<String>,
-    #[serde(default)]
-    processes: Vec<ProcessEntry>,
-    #[serde(default)]
-    children_cpu_s: f64,
-}
-
-#[derive(Debug, Deserialize)]
-struct ProcessEntry {
-    #[serde(default)]
-    process: String,
-    #[serde(default)]
-    stats: Option<ProcessStats>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(default)]
-struct ProcessStats {
-    ticks: u64,
-    loop_wall_s: f64,
-    tick_span_s: f64,
-    tick_us: Option<Percentiles>,
-    lateness_us: Option<Percentiles>,
-    missed_deadlines: u64,
-}
-
 /// How a `shoal run` case is run.
 pub struct RunSpec<'a> {
     /// The scenario.
@@ -109,6 +80,7 @@ pub struct RunSpec<'a> {
     pub timeout: Duration,
 }
 
+/// Runs `shoal run` for `spec` and reads its `summary.json` (see [`read_summary`]).
 fn run_shoal(spec: &RunSpec) -> Result<Summary> {
     let mut cmd = procs::self_command(libc::SIGTERM)?;
     cmd.arg("run")
@@ -124,19 +96,7 @@ fn run_shoal(spec: &RunSpec) -> Result<Summary> {
     let mut set = ChildSet::default();
     set.spawn("shoal run", cmd, &log, false, Some(libc::SIGTERM))?;
     set.wait_all(spec.timeout)?;
-    let path = spec.case_dir.join("summary.json");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let summary: Summary =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    if summary.status != "ok" {
-        bail!(
-            "{}: status {} ({})",
-            path.display(),
-            summary.status,
-            summary.error.as_deref().unwrap_or("no error given")
-        );
-    }
+    let summary = read_summary(&spec.case_dir.join("summary.json"))?;
     // The CSVs are not needed for the benchmark and are large; summary.json and logs stay.
     for f in ["trajectory.csv", "formation.csv"] {
         let _ = std::fs::remove_file(spec.case_dir.join(f));
@@ -145,53 +105,97 @@ fn run_shoal(spec: &RunSpec) -> Result<Summary> {
     Ok(summary)
 }
 
-fn coordinator_stats(s: &Summary) -> Result<&ProcessStats> {
-    s.processes
-        .first()
-        .filter(|p| p.process == "coordinator")
-        .and_then(|p| p.stats.as_ref())
-        .context("summary.json: processes[0] is not the coordinator's stats")
+/// Reads a case's `summary.json`; a run that did not end `ok` is the case's error, naming the
+/// file and the run's own error.
+fn read_summary(path: &Path) -> Result<Summary> {
+    let summary = Summary::read(path)?;
+    if summary.status != Status::Ok {
+        bail!(
+            "{}: status {} ({})",
+            path.display(),
+            status_name(summary.status),
+            summary.error.as_deref().unwrap_or("no error given")
+        );
+    }
+    Ok(summary)
+}
+
+/// `status` as summary.json spells it.
+fn status_name(status: Status) -> &'static str {
+    match status {
+        Status::Ok => "ok",
+        Status::Failed => "failed",
+        Status::Interrupted => "interrupted",
+    }
+}
+
+/// The coordinator's counters and the CPU time of all the run's processes, s.
+fn coordinator_and_cpu_s(summary: &Summary) -> Result<(&CoordinatorStats, f64)> {
+    let c = summary
+        .coordinator_stats()
+        .context("summary.json: no coordinator stats")?;
+    // Only an in-process run has no children; every case here is a multi-process one.
+    let cpu_s = summary
+        .children_cpu_s
+        .context("summary.json: no children_cpu_s")?;
+    Ok((c, cpu_s))
 }
 
 /// A lockstep case over Shoal's real iceoryx2 path.
 pub fn lockstep(spec: &RunSpec, n: usize, steps: u64) -> Result<CaseRecord> {
     let summary = run_shoal(spec)?;
-    let c = coordinator_stats(&summary)?;
-    let tick = c
-        .tick_us
-        .as_ref()
-        .context("summary.json: no coordinator tick_us")?;
+    let (c, cpu_s) = coordinator_and_cpu_s(&summary)?;
+    let mut r = lockstep_record(c, cpu_s, n, steps)?;
+    r.pin = spec.pin.name().to_owned();
+    Ok(r)
+}
+
+/// A lockstep record from the coordinator's tick statistics and the run's CPU time (`cpu_s`).
+fn lockstep_record(c: &CoordinatorStats, cpu_s: f64, n: usize, steps: u64) -> Result<CaseRecord> {
     if c.ticks < 2 || c.tick_span_s <= 0.0 {
         bail!("the coordinator reports no whole ticks");
     }
-    let mut r = CaseRecord::lockstep(Transport::Iceoryx2, n, steps, tick);
+    let mut r = CaseRecord::lockstep(Transport::Iceoryx2, n, steps, &c.tick_us);
     r.ticks = c.ticks;
     // Whole ticks between the first tick's commands and the last's, as the baselines count.
     r.ticks_per_s = (c.ticks - 1) as f64 / c.tick_span_s;
-    r.cpu_us_per_tick = summary.children_cpu_s * 1e6 / c.ticks as f64;
-    r.pin = spec.pin.name().to_owned();
+    r.cpu_us_per_tick = cpu_s * 1e6 / c.ticks as f64;
     Ok(r)
 }
 
 /// A realtime case: wake-up lateness pooled over the fleet's processes.
 pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<CaseRecord> {
     let summary = run_shoal(spec)?;
-    let c = coordinator_stats(&summary)?;
+    let (c, cpu_s) = coordinator_and_cpu_s(&summary)?;
+    let mut r = realtime_record(c, &summary.processes, cpu_s, n, steps, rate_hz)?;
+    r.pin = spec.pin.name().to_owned();
+    r.time_scale = spec.realtime_time_scale;
+    Ok(r)
+}
+
+/// A realtime record from every process's wake-up lateness and missed deadlines, the
+/// coordinator's tick count and loop time, and the run's CPU time (`cpu_s`).
+fn realtime_record(
+    c: &CoordinatorStats,
+    processes: &[ProcessEntry],
+    cpu_s: f64,
+    n: usize,
+    steps: u64,
+    rate_hz: f64,
+) -> Result<CaseRecord> {
     let mut per_process: Vec<&Percentiles> = Vec::new();
     let mut missed = 0;
-    for p in &summary.processes {
+    for p in processes {
         let Some(st) = p.stats.as_ref() else {
             bail!("summary.json: no stats for {}", p.process)
         };
-        let lateness = if p.process == "coordinator" {
-            st.tick_us.as_ref()
-        } else {
-            st.lateness_us.as_ref()
+        // In realtime the coordinator's tick_us is the lateness of its ticks' wake-ups.
+        let (lateness, wake_ups) = match st {
+            ProcessStats::Coordinator(c) => (&c.tick_us, &c.wake_ups),
+            ProcessStats::Vehicle(v) => (&v.lateness_us, &v.wake_ups),
         };
-        let lateness =
-            lateness.with_context(|| format!("summary.json: no lateness for {}", p.process))?;
         per_process.push(lateness);
-        missed += st.missed_deadlines;
+        missed += wake_ups.missed_deadlines;
     }
     if per_process.len() != n + 1 {
         bail!(
@@ -208,11 +212,230 @@ pub fn realtime(spec: &RunSpec, n: usize, steps: u64, rate_hz: f64) -> Result<Ca
         0.0
     };
     r.cpu_us_per_tick = if c.ticks > 0 {
-        summary.children_cpu_s * 1e6 / c.ticks as f64
+        cpu_s * 1e6 / c.ticks as f64
     } else {
         0.0
     };
-    r.pin = spec.pin.name().to_owned();
-    r.time_scale = spec.realtime_time_scale;
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::summary::{FormationSpec, FormationSummary, Limits};
+    use shoal_core::faults::Target;
+    use shoal_ipc::sched::WakeUps;
+    use shoal_ipc::stats::VehicleStats;
+
+    /// Percentiles with `count` samples, median `p50` us, max 10 x `p50`.
+    fn lateness(count: u64, p50: f64) -> Percentiles {
+        Percentiles {
+            count,
+            p50,
+            p99: 2.0 * p50,
+            p999: 5.0 * p50,
+            max: 10.0 * p50,
+            cdf: vec![(0.0, 0.0), (p50, 0.5), (10.0 * p50, 1.0)],
+        }
+    }
+
+    fn coordinator(ticks: u64, missed: u64) -> CoordinatorStats {
+        CoordinatorStats {
+            ticks,
+            loop_wall_s: 0.5,
+            tick_span_s: 0.25,
+            tick_us: lateness(ticks, 20.0),
+            wake_ups: WakeUps {
+                missed_deadlines: missed,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+    }
+
+    fn vehicle(id: u32, p50: f64, missed: u64) -> ProcessEntry {
+        ProcessEntry {
+            process: Target::Vehicle(id),
+            pid: 100 + id as i32,
+            stats: Some(ProcessStats::Vehicle(VehicleStats {
+                vehicle_id: id,
+                lateness_us: lateness(50, p50),
+                wake_ups: WakeUps {
+                    missed_deadlines: missed,
+                    ..Default::default()
+                },
+                ..Default::default()
+            })),
+        }
+    }
+
+    /// The processes of a realtime run: the coordinator and vehicles 1 and 2.
+    fn fleet() -> Vec<ProcessEntry> {
+        vec![
+            ProcessEntry {
+                process: Target::Coordinator,
+                pid: 100,
+                stats: Some(ProcessStats::Coordinator(coordinator(51, 1))),
+            },
+            vehicle(1, 30.0, 2),
+            vehicle(2, 10.0, 0),
+        ]
+    }
+
+    /// A summary as `shoal run` writes it, with these processes.
+    fn summary(status: Status, error: Option<&str>, processes: Vec<ProcessEntry>) -> Summary {
+        Summary {
+            status,
+            error: error.map(str::to_owned),
+            scenario: "bench-n2".into(),
+            scenario_file: "lockstep-n2.toml".into(),
+            n_vehicles: 2,
+            mode: crate::cli::Mode::Realtime,
+            duration_s: 0.5,
+            dt_s: DT_S,
+            control_period_s: DT_S,
+            steps: 50,
+            formation_result: FormationSummary {
+                initial_shape_error_m: 1.0,
+                final_shape_error_m: 0.1,
+                final_center_error_m: 0.1,
+                max_center_error_after_settling_m: None,
+                shape_error_1pct_time_s: None,
+                rows: 51,
+            },
+            formation: FormationSpec {
+                jacobi: "helmert".into(),
+                phi: Vec::new(),
+                rho_d_m: Vec::new(),
+                slots_m: Vec::new(),
+            },
+            limits: Limits {
+                max_surge_force_n: None,
+                max_yaw_moment_nm: None,
+            },
+            vehicles: Vec::new(),
+            events: Vec::new(),
+            time_scale: Some(1.0),
+            processes,
+            children_cpu_s: Some(0.0255),
+            pin: crate::supervise::Pin::None,
+            launcher_pid: 1,
+            wall_time_s: 0.5,
+            startup_s: Some(0.1),
+            ticks_per_s: 102.0,
+        }
+    }
+
+    fn write(dir: &Path, s: &Summary) -> std::path::PathBuf {
+        let path = dir.join("summary.json");
+        std::fs::write(&path, serde_json::to_string(s).unwrap()).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_run_that_did_not_end_ok_is_an_error_naming_its_summary_and_its_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = write(
+            dir.path(),
+            &summary(Status::Failed, Some("vehicle 2 exited"), fleet()),
+        );
+        let e = read_summary(&path).unwrap_err();
+        assert_eq!(
+            format!("{e}"),
+            format!("{}: status failed (vehicle 2 exited)", path.display())
+        );
+        let path = write(dir.path(), &summary(Status::Interrupted, None, fleet()));
+        let e = read_summary(&path).unwrap_err();
+        assert_eq!(
+            format!("{e}"),
+            format!("{}: status interrupted (no error given)", path.display())
+        );
+    }
+
+    #[test]
+    fn an_ok_summary_reads_back_with_typed_coordinator_and_vehicle_stats() {
+        let dir = tempfile::tempdir().unwrap();
+        let written = summary(Status::Ok, None, fleet());
+        let read = read_summary(&write(dir.path(), &written)).unwrap();
+        assert_eq!(read, written);
+        let (c, cpu_s) = coordinator_and_cpu_s(&read).unwrap();
+        assert_eq!((c.ticks, cpu_s), (51, 0.0255));
+        assert!(read_summary(&dir.path().join("missing.json")).is_err());
+    }
+
+    #[test]
+    fn a_summary_without_coordinator_stats_or_cpu_time_is_an_error() {
+        let mut s = summary(Status::Ok, None, fleet());
+        s.processes[0].stats = None;
+        let e = coordinator_and_cpu_s(&s).unwrap_err();
+        assert_eq!(format!("{e}"), "summary.json: no coordinator stats");
+        let mut s = summary(Status::Ok, None, fleet());
+        s.children_cpu_s = None;
+        let e = coordinator_and_cpu_s(&s).unwrap_err();
+        assert_eq!(format!("{e}"), "summary.json: no children_cpu_s");
+    }
+
+    #[test]
+    fn a_lockstep_rate_counts_the_whole_ticks_between_the_first_and_last_commands() {
+        // 51 ticks: 50 whole ones in 0.25 s; CPU 0.0255 s over 51 ticks.
+        let r = lockstep_record(&coordinator(51, 0), 0.0255, 2, 50).unwrap();
+        assert_eq!(
+            (r.transport.as_str(), r.mode.as_str()),
+            ("iceoryx2", "lockstep")
+        );
+        assert_eq!((r.n, r.steps, r.ticks, r.samples), (2, 50, 51, 51));
+        assert!((r.ticks_per_s - 200.0).abs() < 1e-9, "{}", r.ticks_per_s);
+        assert!(
+            (r.cpu_us_per_tick - 500.0).abs() < 1e-9,
+            "{}",
+            r.cpu_us_per_tick
+        );
+        assert_eq!((r.p50_us, r.max_us), (20.0, 200.0));
+        let mut one = coordinator(1, 0);
+        let e = lockstep_record(&one, 1.0, 2, 50).unwrap_err();
+        assert_eq!(format!("{e}"), "the coordinator reports no whole ticks");
+        one.ticks = 10;
+        one.tick_span_s = 0.0;
+        assert!(lockstep_record(&one, 1.0, 2, 50).is_err());
+    }
+
+    #[test]
+    fn realtime_lateness_is_pooled_over_every_process_with_their_missed_deadlines_summed() {
+        let processes = fleet();
+        let c = coordinator(51, 1);
+        let r = realtime_record(&c, &processes, 0.0255, 2, 50, 100.0).unwrap();
+        assert_eq!(r.mode, "realtime");
+        // Worst of the coordinator's 20 us, vehicle 1's 30 us and vehicle 2's 10 us.
+        assert_eq!((r.p50_us, r.max_us), (30.0, 300.0));
+        assert_eq!(r.cycles, Some(51 + 50 + 50));
+        assert_eq!(r.missed_deadlines, Some(1 + 2));
+        assert_eq!(r.ticks, 51);
+        assert!((r.ticks_per_s - 102.0).abs() < 1e-9, "51 ticks in 0.5 s");
+        assert!((r.cpu_us_per_tick - 500.0).abs() < 1e-9);
+        assert_eq!(r.rate_hz, Some(100.0));
+    }
+
+    #[test]
+    fn a_realtime_summary_missing_a_process_or_its_stats_is_an_error() {
+        let c = coordinator(51, 0);
+        let e = realtime_record(&c, &fleet(), 0.0, 3, 50, 100.0).unwrap_err();
+        assert_eq!(format!("{e}"), "summary.json has 3 processes, expected 4");
+        let mut processes = fleet();
+        processes[2].stats = None;
+        let e = realtime_record(&c, &processes, 0.0, 2, 50, 100.0).unwrap_err();
+        assert_eq!(format!("{e}"), "summary.json: no stats for vehicle 2");
+    }
+
+    #[test]
+    fn a_generated_scenario_loads_with_its_fleet_steps_and_control_period() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.toml");
+        write_scenario(&path, 6, 600, 10).unwrap();
+        let sc = shoal_core::scenario::Scenario::load(&path).unwrap();
+        assert_eq!((sc.n(), sc.steps, sc.control_steps), (6, 600, 10));
+        assert_eq!(sc.slots_m.len(), 6);
+        // Radius max(10, 2 N) m: 12 m for N = 6.
+        let r_m = sc.slots_m[0].x.hypot(sc.slots_m[0].y);
+        assert!((r_m - 12.0).abs() < 1e-9, "{r_m}");
+    }
 }
