@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod children;
 pub mod cli;
 pub mod merge;
 pub mod namespace;

@@ -138,7 +138,12 @@ fn quick_bench_writes_every_case() {
         "latency plots missing"
     );
     // Nothing of the baselines is left behind.
-    assert!(!out.join(".scratch").exists(), "scratch directory left");
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".scratch"))
+        .collect();
+    assert!(left.is_empty(), "scratch directory left: {left:?}");
 }
 
 #[test]

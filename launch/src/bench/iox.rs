@@ -5,10 +5,12 @@
 //! statistics, each process's wake-up lateness and missed deadlines (realtime) and
 //! `children_cpu_s`.
 
-use super::procs::{self, ChildSet};
+use super::procs;
 use super::records::{CaseRecord, Transport};
+use crate::children::{ChildSet, Spawn};
 use crate::summary::{ProcessEntry, Status, Summary};
 use anyhow::{bail, Context, Result};
+use rustix::process::Signal;
 use shoal_ipc::percentiles::Percentiles;
 use shoal_ipc::stats::{CoordinatorStats, ProcessStats};
 use std::fmt::Write as _;
@@ -82,7 +84,7 @@ pub struct RunSpec<'a> {
 
 /// Runs `shoal run` for `spec` and reads its `summary.json` (see [`read_summary`]).
 fn run_shoal(spec: &RunSpec) -> Result<Summary> {
-    let mut cmd = procs::self_command(libc::SIGTERM)?;
+    let mut cmd = procs::self_command()?;
     cmd.arg("run")
         .arg(spec.scenario)
         .arg("--out")
@@ -93,8 +95,12 @@ fn run_shoal(spec: &RunSpec) -> Result<Summary> {
         None => cmd.args(["--mode", "lockstep"]),
     };
     let log = spec.case_dir.with_extension("log");
-    let mut set = ChildSet::default();
-    set.spawn("shoal run", cmd, &log, false, Some(libc::SIGTERM))?;
+    let mut set = ChildSet::new();
+    let mut how = Spawn::new("shoal run", &log);
+    // It stops its fleet and removes its namespace on SIGTERM (also when the bench dies).
+    how.soft_stop = Some(Signal::TERM);
+    how.death_signal = Signal::TERM;
+    set.spawn(cmd, how)?;
     set.wait_all(spec.timeout)?;
     let summary = read_summary(&spec.case_dir.join("summary.json"))?;
     // The CSVs are not needed for the benchmark and are large; summary.json and logs stay.

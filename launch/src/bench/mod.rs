@@ -10,7 +10,7 @@
 //! plots in `--out` (`report`).
 //!
 //! The baselines' processes are `shoal bench-child ROLE ...` of the running executable
-//! ([`child_main`]); every process is killed and reaped on every path (`procs::ChildSet`).
+//! ([`child_main`]); every process is killed and reaped on every path (`crate::children::ChildSet`).
 //!
 //! The pieces: `args` (the command lines, [`BenchArgs`] and [`ChildArgs`]), `plan` (which
 //! cases run, with how many steps), `runners` (running a plan round after round, and one case
@@ -107,10 +107,9 @@ fn to_json(r: impl Serialize) -> Result<serde_json::Value> {
 
 /// Runs one baseline child process.
 pub fn child_main(args: &ChildArgs) -> Result<()> {
-    unsafe {
-        // Die with the bench (also set by the parent before exec; kept for direct starts).
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
-    }
+    // Die with the bench (also set by the parent before exec; kept for direct starts).
+    rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL))
+        .context("PR_SET_PDEATHSIG")?;
     if let Some(cpu) = args.cpu {
         procs::pin_to_cpu(cpu)?;
     }

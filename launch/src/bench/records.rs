@@ -278,15 +278,10 @@ pub fn loadavg_1min() -> f64 {
 impl Machine {
     /// This machine, now (`loadavg_end` is filled at the end of the run).
     pub fn probe() -> Self {
-        let mut u: libc::utsname = unsafe { std::mem::zeroed() };
-        let kernel = if unsafe { libc::uname(&mut u) } == 0 {
-            // SAFETY: uname NUL-terminates its fields.
-            unsafe { std::ffi::CStr::from_ptr(u.release.as_ptr()) }
-                .to_string_lossy()
-                .into_owned()
-        } else {
-            "unknown".into()
-        };
+        let kernel = rustix::system::uname()
+            .release()
+            .to_string_lossy()
+            .into_owned();
         let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
             .ok()
             .and_then(|s| {

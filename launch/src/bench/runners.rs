@@ -8,6 +8,7 @@ use super::plan::{Case, Plan};
 use super::progress::Progress;
 use super::records::{median_round, slow_loop, CaseRecord, CoordinatorResult, Transport};
 use super::{floor, iox, procs, timer};
+use crate::children::{ChildSet, Spawn};
 use crate::output::OutputDir;
 use anyhow::{bail, Context, Result};
 use shoal_core::scenario::Scenario;
@@ -18,7 +19,7 @@ use std::time::{Duration, Instant};
 
 /// Where a bench run's cases put their files.
 pub struct CaseDirs<'a> {
-    /// The bench directory (its `.scratch` holds the baselines' row files and logs).
+    /// The bench directory (its `.scratch-*` directories hold the baselines' row files and logs).
     pub out: &'a OutputDir,
     /// Generated scenarios, one per (N, steps) shape.
     pub scenarios: PathBuf,
@@ -120,15 +121,15 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                     iox::lockstep(&spec, n, steps).map(|r| slow_loop(r, control_steps))
                 }
                 Transport::Uds => {
-                    let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
+                    let scratch = scratch_dir(dirs.out.path())?;
                     let pin = args.pin.resolve(false);
-                    let mut r = baseline(t, n, steps, &scenario, &scratch, pin, timeout)?;
+                    let mut r = baseline(t, n, steps, &scenario, scratch.path(), pin, timeout)?;
                     r.pin = pin.name().into();
                     Ok(r)
                 }
                 Transport::FloorPinned | Transport::FloorUnpinned => {
-                    let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
-                    baseline(t, n, steps, &scenario, &scratch, args.pin, timeout)
+                    let scratch = scratch_dir(dirs.out.path())?;
+                    baseline(t, n, steps, &scenario, scratch.path(), args.pin, timeout)
                 }
                 Transport::InProcess => {
                     in_process(n, steps, &scenario).map(|r| slow_loop(r, control_steps))
@@ -142,8 +143,8 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
             rate_hz,
             steps,
         } => {
-            let scratch = procs::ScratchDir::new(dirs.out.join(".scratch"))?;
-            timer_floor(n, steps, rate_hz, &scratch)
+            let scratch = scratch_dir(dirs.out.path())?;
+            timer_floor(n, steps, rate_hz, scratch.path())
         }
         Case::Realtime {
             n, rate_hz, steps, ..
@@ -174,7 +175,7 @@ fn baseline(
     n: usize,
     steps: u64,
     scenario: &Path,
-    scratch: &procs::ScratchDir,
+    scratch: &Path,
     pin: crate::supervise::Pin,
     timeout: Duration,
 ) -> Result<CaseRecord> {
@@ -194,7 +195,7 @@ fn baseline(
         _ => ("floor-coordinator", "floor-vehicle"),
     };
     let command = |role: &str, index: usize| -> Result<Command> {
-        let mut cmd = procs::self_command(libc::SIGKILL)?;
+        let mut cmd = procs::self_command()?;
         cmd.env("RUST_LOG", "warn").args([
             "bench-child",
             role,
@@ -217,7 +218,7 @@ fn baseline(
                 let rows = if index == 0 {
                     scratch.join("formation.csv")
                 } else {
-                    scratch.join(&format!("trajectory-{index}.csv"))
+                    scratch.join(format!("trajectory-{index}.csv"))
                 };
                 cmd.arg("--scenario")
                     .arg(scenario)
@@ -229,31 +230,22 @@ fn baseline(
         Ok(cmd)
     };
     let cpu_before_s = crate::supervise::children_cpu_s();
-    let mut set = procs::ChildSet::default();
-    let lines = set
-        .spawn(
-            "coordinator",
-            command(coord_role, 0)?,
-            &scratch.join("coordinator.log"),
-            true,
-            None,
-        )?
-        .context("coordinator stdout not captured")?;
-    lines
-        .expect("ready", Duration::from_secs(30), "coordinator")
-        .map_err(|e| set.with_log_tail("coordinator", e))?;
+    let mut set = ChildSet::new();
+    let mut how = Spawn::new("coordinator", scratch.join("coordinator.log"));
+    how.stdout_lines = true;
+    let coordinator = set.spawn(command(coord_role, 0)?, how)?;
+    set.expect_line(coordinator, "ready", Duration::from_secs(30))
+        .map_err(|e| set.with_log_tail(coordinator, e))?;
     for id in 1..=n {
+        let log = scratch.join(format!("vehicle-{id}.log"));
         set.spawn(
-            &format!("vehicle {id}"),
             command(vehicle_role, id)?,
-            &scratch.join(&format!("vehicle-{id}.log")),
-            false,
-            None,
+            Spawn::new(format!("vehicle {id}"), log),
         )?;
     }
-    let result = lines
-        .expect("result", timeout, "coordinator")
-        .map_err(|e| set.with_log_tail("coordinator", e))?;
+    let result = set
+        .expect_line(coordinator, "result", timeout)
+        .map_err(|e| set.with_log_tail(coordinator, e))?;
     set.wait_all(Duration::from_secs(30))?;
     drop(set);
     drop(page);
@@ -275,13 +267,8 @@ fn baseline(
 }
 
 /// The timer floor of a realtime case (`timer`), at the priority `shoal run` asks for.
-fn timer_floor(
-    n: usize,
-    steps: u64,
-    rate_hz: f64,
-    scratch: &procs::ScratchDir,
-) -> Result<CaseRecord> {
-    let mut cmd = procs::self_command(libc::SIGKILL)?;
+fn timer_floor(n: usize, steps: u64, rate_hz: f64, scratch: &Path) -> Result<CaseRecord> {
+    let mut cmd = procs::self_command()?;
     cmd.env("RUST_LOG", "warn").args([
         "bench-child",
         "timer-floor",
@@ -299,20 +286,14 @@ fn timer_floor(
         );
     }
     let cpu_before_s = crate::supervise::children_cpu_s();
-    let mut set = procs::ChildSet::default();
-    let lines = set
-        .spawn(
-            "timer-floor",
-            cmd,
-            &scratch.join("timer-floor.log"),
-            true,
-            None,
-        )?
-        .context("timer-floor stdout not captured")?;
+    let mut set = ChildSet::new();
+    let mut how = Spawn::new("timer-floor", scratch.join("timer-floor.log"));
+    how.stdout_lines = true;
+    let floor = set.spawn(cmd, how)?;
     let timeout = Duration::from_secs_f64(steps as f64 / rate_hz + 60.0);
-    let result = lines
-        .expect("result", timeout, "timer-floor")
-        .map_err(|e| set.with_log_tail("timer-floor", e))?;
+    let result = set
+        .expect_line(floor, "result", timeout)
+        .map_err(|e| set.with_log_tail(floor, e))?;
     set.wait_all(Duration::from_secs(30))?;
     drop(set);
     let cpu_s = crate::supervise::children_cpu_s() - cpu_before_s;
@@ -382,6 +363,15 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     r.ticks_per_s = ticks as f64 / wall_s;
     r.cpu_us_per_tick = cpu_s * 1e6 / (ticks + 1) as f64;
     Ok(r)
+}
+
+/// A case's scratch directory in the bench directory (the baselines' row files and logs),
+/// removed with the returned guard.
+fn scratch_dir(out: &Path) -> Result<tempfile::TempDir> {
+    tempfile::Builder::new()
+        .prefix(".scratch-")
+        .tempdir_in(out)
+        .with_context(|| format!("creating a scratch directory in {}", out.display()))
 }
 
 #[cfg(test)]

@@ -36,9 +36,7 @@ fn addr(base: &str, who: &str) -> Result<SocketAddr> {
 }
 
 fn state_bytes(msg: &VehicleStateMsg) -> &[u8] {
-    // SAFETY: VehicleStateMsg is #[repr(C)], Copy, made of u32/u64/f64 fields laid out without
-    // padding (4+4+8+4+4 then 7 x 8 bytes); viewing it as bytes reads only initialised memory.
-    unsafe { std::slice::from_raw_parts((msg as *const VehicleStateMsg).cast::<u8>(), STATE_BYTES) }
+    bytemuck::bytes_of(msg)
 }
 
 fn decode_state(buf: &[u8], n: usize) -> Result<VehicleStateMsg> {
@@ -48,8 +46,7 @@ fn decode_state(buf: &[u8], n: usize) -> Result<VehicleStateMsg> {
             buf.len()
         );
     }
-    // SAFETY: the length is checked and every bit pattern is a valid u32/u64/f64.
-    let msg = unsafe { std::ptr::read_unaligned(buf.as_ptr().cast::<VehicleStateMsg>()) };
+    let msg: VehicleStateMsg = bytemuck::pod_read_unaligned(buf);
     if msg.protocol_version != PROTOCOL_VERSION
         || msg.vehicle_id == 0
         || msg.vehicle_id as usize > n

@@ -13,20 +13,18 @@ use super::events::EventLog;
 use super::placement::pin_process;
 use super::plan::{OnFailure, Plan};
 use super::{describe, last_line, signals_received, Outcome, STOP_GRACE, TERM_GRACE};
+use crate::children::{ChildSet, News, Spawn};
 use crate::namespace;
 use anyhow::{bail, Context, Result};
-use rustix::process::{Pid, Signal};
+use rustix::process::Signal;
 use shoal_core::event::EventKind;
 use shoal_core::faults::{Action, Target};
 use shoal_ipc::control::{FromChild, ToChild};
 use shoal_ipc::protocol::{GateBell, IpcNamespace};
 use shoal_ipc::stats::ProcessStats;
 use std::ffi::OsString;
-use std::io::{BufRead, BufReader, Write};
-use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
-use std::process::{ChildStdin, Command, ExitStatus, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 /// Builds the spec of a role's process: (role, incarnation, remaining fault times).
@@ -49,29 +47,18 @@ pub struct ChildSpec {
     pub env: Vec<(String, String)>,
 }
 
-/// What the reader and waiter threads of the children tell the supervisor.
-enum News {
-    Line(usize, String),
-    /// The child's stdout closed (every line it printed has been delivered).
-    Eof(usize),
-    Exited(usize, std::io::Result<ExitStatus>, u64),
-}
-
 /// One supervised child.
 pub struct Proc {
     /// Its spec.
     pub spec: ChildSpec,
     /// Its pid.
     pub pid: i32,
-    stdin: Option<ChildStdin>,
     /// Set once it printed `ready`.
     pub ready: bool,
     /// Set once reaped.
     pub exit: Option<ExitStatus>,
     /// What its `stats` line said.
     pub stats: Option<ProcessStats>,
-    /// Its stdout has closed.
-    stdout_closed: bool,
     /// It was sent `start`.
     started: bool,
     /// CLOCK_MONOTONIC when it was reaped, ns.
@@ -86,14 +73,12 @@ pub struct Proc {
 pub struct Fleet {
     /// The children, in spawn order.
     pub procs: Vec<Proc>,
-    news: Receiver<News>,
-    tx: Sender<News>,
+    /// Their processes (index for index).
+    children: ChildSet,
     /// The run's iceoryx2 namespace.
     pub ns: IpcNamespace,
     /// The `start` line, for children started later (restarts).
     t0_line: Option<ToChild>,
-    /// Rung the instant any child exits: lockstep waiters check liveness at once.
-    bell: std::sync::Arc<GateBell>,
 }
 
 impl Fleet {
@@ -101,83 +86,39 @@ impl Fleet {
     pub fn new() -> Result<Self> {
         namespace::clean_stale();
         let ns = namespace::new_run()?;
+        // Rung the instant any child exits, before anything else: the peers waiting for it
+        // learn of it now and check liveness.
         let bell = GateBell::open(&ns).context("mapping the run's lockstep gate")?;
-        let (tx, news) = std::sync::mpsc::channel();
+        let children = ChildSet::with_exit_hook(std::sync::Arc::new(move || bell.ring()));
         Ok(Self {
             procs: Vec::new(),
-            news,
-            tx,
+            children,
             ns,
             t0_line: None,
-            bell: std::sync::Arc::new(bell),
         })
     }
 
     /// Spawns a child; returns its index.
     pub fn spawn(&mut self, spec: ChildSpec) -> Result<usize> {
-        let log = std::fs::File::create(&spec.log)
-            .with_context(|| format!("creating {}", spec.log.display()))?;
         let mut cmd = Command::new(&spec.program);
         cmd.args(&spec.args)
-            .envs(spec.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::from(log))
-            .process_group(0);
+            .envs(spec.env.iter().map(|(k, v)| (k.as_str(), v.as_str())));
+        let mut how = Spawn::new(spec.role.to_string(), spec.log.clone());
+        how.stdin = true;
+        how.stdout_lines = true;
+        how.own_group = true;
         // The fleet starts unpinned and is placed at `start` (`broadcast`): start-up is CPU
         // work (exec, scenario, iceoryx2 node and ports) that one CPU did at half the pace
         // (N = 256: 257 processes took 8 s pinned, 4 s unpinned). Later starts (restarts)
         // are placed at once.
-        let cpu = if self.t0_line.is_some() {
-            spec.cpu
-        } else {
-            None
-        };
-        // SAFETY: between fork and exec the closure makes two system calls on stack data and
-        // allocates nothing (async-signal-safe, as `pre_exec` requires).
-        unsafe {
-            cmd.pre_exec(move || {
-                // Die with the launcher even if it is SIGKILLed.
-                rustix::process::set_parent_process_death_signal(Some(Signal::KILL))?;
-                if let Some(cpu) = cpu {
-                    let _ = shoal_ipc::sched::pin_thread(0, cpu);
-                }
-                Ok(())
-            });
-        }
-        let mut child = cmd
-            .spawn()
-            .with_context(|| format!("{}: cannot start {}", spec.role, spec.program.display()))?;
-        let idx = self.procs.len();
-        let stdout = child.stdout.take().context("child stdout")?;
-        let stdin = child.stdin.take();
-        let pid = child.id() as i32;
-        let tx = self.tx.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(News::Line(idx, line)).is_err() {
-                    break;
-                }
-            }
-            let _ = tx.send(News::Eof(idx));
-        });
-        let tx = self.tx.clone();
-        let bell = self.bell.clone();
-        std::thread::spawn(move || {
-            let status = child.wait();
-            // First, before anything else: the peers waiting for this child learn of it now.
-            bell.ring();
-            let _ = tx.send(News::Exited(idx, status, shoal_ipc::clock::monotonic_ns()));
-        });
+        how.cpu = spec.cpu.filter(|_| self.t0_line.is_some());
+        let idx = self.children.spawn(cmd, how)?;
         self.procs.push(Proc {
+            pid: self.children.pid(idx),
             spec,
-            pid,
-            stdin,
             ready: false,
             exit: None,
             stats: None,
-            stdout_closed: false,
             started: false,
             exit_ns: 0,
             inbox: Vec::new(),
@@ -197,27 +138,23 @@ impl Fleet {
                     Err(e) => tracing::warn!(child = %p.spec.role, "{e}"),
                 }
             }
-            News::Eof(i) => self.procs[i].stdout_closed = true,
-            News::Exited(i, status, ns) => {
+            News::Eof(_) => {}
+            News::Exited(i) => {
                 let p = &mut self.procs[i];
-                p.exit_ns = ns;
-                p.exit =
-                    Some(status.unwrap_or_else(|_| {
-                        std::os::unix::process::ExitStatusExt::from_raw(255 << 8)
-                    }));
-                p.stdin = None;
+                p.exit = self.children.exit(i);
+                p.exit_ns = self.children.exit_ns(i);
             }
         }
     }
 
-    /// Waits for the next event (or `timeout`) and applies it; true if one arrived.
+    /// Waits for the next news (or `timeout`) and applies it; true if some arrived.
     fn pump(&mut self, timeout: Duration) -> bool {
-        match self.news.recv_timeout(timeout) {
-            Ok(ev) => {
-                self.handle(ev);
+        match self.children.next_news(timeout) {
+            Some(news) => {
+                self.handle(news);
                 true
             }
-            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => false,
+            None => false,
         }
     }
 
@@ -264,30 +201,21 @@ impl Fleet {
             }
             self.t0_line = Some(line);
         }
-        for p in self.procs.iter_mut().filter(|p| p.exit.is_none()) {
-            if let Some(stdin) = p.stdin.as_mut() {
-                if writeln!(stdin, "{line}")
-                    .and_then(|_| stdin.flush())
-                    .is_err()
-                {
-                    p.stdin = None;
-                }
+        for i in 0..self.procs.len() {
+            if self.procs[i].exit.is_none() {
+                self.children.send_line(i, &line);
             }
         }
     }
 
     /// Sends `line` to one child.
     pub fn send(&mut self, idx: usize, line: ToChild) {
-        if let Some(stdin) = self.procs[idx].stdin.as_mut() {
-            let _ = writeln!(stdin, "{line}").and_then(|_| stdin.flush());
-        }
+        self.children.send_line(idx, &line);
     }
 
     /// True once every child has been reaped and all it printed has been read.
     pub fn all_exited(&self) -> bool {
-        self.procs
-            .iter()
-            .all(|p| p.exit.is_some() && p.stdout_closed)
+        self.children.all_done()
     }
 
     /// Supervises until every child exits and no restart is pending. Faults are injected when
@@ -312,7 +240,7 @@ impl Fleet {
                 break;
             }
             self.pump(Duration::from_millis(20));
-            while let Ok(news) = self.news.try_recv() {
+            while let Some(news) = self.children.try_news() {
                 self.handle(news);
             }
             if last_tick.elapsed() > Duration::from_millis(200) {
@@ -491,28 +419,19 @@ impl Fleet {
 
     /// Sends `sig` to every child not yet reaped.
     pub fn kill_all(&self, sig: Signal) {
-        for i in 0..self.procs.len() {
-            self.kill(i, sig);
-        }
+        self.children.signal_all(sig);
     }
 
-    /// Sends `sig` to child `idx` if it is still running (not reaped: its pid is still its).
+    /// Sends `sig` to child `idx` if it has not been reaped (through its pidfd: never to a
+    /// recycled pid).
     pub fn kill(&self, idx: usize, sig: Signal) {
-        let p = &self.procs[idx];
-        if let (None, Some(pid)) = (p.exit, Pid::from_raw(p.pid)) {
-            let _ = rustix::process::kill_process(pid, sig);
-        }
+        self.children.signal(idx, sig);
     }
 
     /// Kills whatever runs, reaps everything (bounded wait).
     pub fn reap_all(&mut self) {
-        if self.all_exited() {
-            return;
-        }
-        self.kill_all(Signal::KILL);
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while !self.all_exited() && Instant::now() < deadline {
-            self.pump(Duration::from_millis(50));
+        if !self.all_exited() {
+            self.children.reap_all(Duration::from_secs(5));
         }
     }
 }

@@ -24,7 +24,7 @@ pub const COMMAND_FLAG_SYNC: u32 = 1;
 
 /// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("ShoalVehicleStateV2")]
 pub struct VehicleStateMsg {
     /// [`PROTOCOL_VERSION`] of the sender.
