@@ -12,6 +12,7 @@
 //! The baselines' processes are `shoal bench-child ROLE ...` of the running executable
 //! ([`child_main`]); every process is killed and reaped on every path (`procs::ChildSet`).
 
+mod cdf;
 mod floor;
 mod iox;
 mod procs;

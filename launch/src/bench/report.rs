@@ -469,7 +469,7 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
             .map(|r| (r.transport.clone(), resample(&r.cdf, SAMPLES)))
             .collect();
         if !series.is_empty() {
-            crate::plot::render_latency_cdfs(&dir, &format!("lockstep-n{n}"), &series)?;
+            super::cdf::render_latency_cdfs(&dir, &format!("lockstep-n{n}"), &series)?;
         }
     }
     for t in Transport::ALL {
@@ -480,7 +480,7 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
             .map(|r| (format!("N = {}", r.n), resample(&r.cdf, SAMPLES)))
             .collect();
         if !series.is_empty() {
-            crate::plot::render_latency_cdfs(&dir, &format!("lockstep-{}", t.name()), &series)?;
+            super::cdf::render_latency_cdfs(&dir, &format!("lockstep-{}", t.name()), &series)?;
         }
     }
     let series: Vec<(String, Vec<f64>)> = records
@@ -500,7 +500,7 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
         })
         .collect();
     if !series.is_empty() {
-        crate::plot::render_latency_cdfs(&dir, "realtime", &series)?;
+        super::cdf::render_latency_cdfs(&dir, "realtime", &series)?;
     }
     Ok(())
 }

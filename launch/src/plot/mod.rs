@@ -12,11 +12,9 @@
 //! * `errors`: shape and centre error on a log scale, with event lines;
 //! * `inputs`: surge force and yaw moment with the actuator limits.
 //!
-//! [`render_latency_cdfs`] draws one latency CDF per transport for the benchmarks.
-//!
 //! The parts: `load` reads the directory (the typed rows of `shoal_core::record` and the
 //! launcher's [`crate::summary::Summary`]), `figures` draws the six figures with the drawing
-//! `primitives` (shared with the benchmark's latency CDFs, `latency`) in the `style` of
+//! `primitives` (shared with the benchmark's latency CDFs, `crate::bench`) in the `style` of
 //! every figure, and `output` writes each figure.
 //!
 //! Text uses a bundled DejaVu Sans (`assets/DejaVuSans.ttf`, registered with plotters'
@@ -25,7 +23,6 @@
 //! renamed into place, so an interrupted run never leaves a file that looks complete.
 
 mod figures;
-mod latency;
 mod load;
 pub(crate) mod output;
 pub(crate) mod primitives;
@@ -39,7 +36,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use figures::RunFigure;
-pub use latency::render_latency_cdfs;
 
 /// Reads `DIR/trajectory.csv`, `DIR/formation.csv` and `DIR/summary.json` and writes the
 /// trajectories, velocities, heading, shape, errors and inputs figures as PNG and SVG to

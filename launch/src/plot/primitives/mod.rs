@@ -1,5 +1,5 @@
 //! Drawing primitives shared by the run figures and the benchmark latency CDFs
-//! (`latency`): decimation of long series, data extents and axis ranges, tick and number
+//! (`crate::bench`): decimation of long series, data extents and axis ranges, tick and number
 //! formatting, markers and curves, legends, and the figure frame and chart builders.
 
 mod chart;

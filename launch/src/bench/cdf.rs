@@ -1,6 +1,6 @@
 //! The benchmark's latency figures: one CDF per series (a transport, a fleet size, a rate) of
 //! measured latencies on a log time axis, with the p50 and p99 lines, written as PNG and SVG
-//! with the run plots' primitives and output.
+//! with the run plots' primitives and output (`crate::plot`).
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -24,7 +24,7 @@ const FLOOR_US: f64 = 1e-3;
 /// Writes `out_dir/NAME.png` and `out_dir/NAME.svg`: one CDF per `(label, samples)` pair,
 /// x = latency in microseconds (log scale), y = fraction of samples <= x. `name` must be a
 /// plain file stem (it is also the figure's title).
-pub fn render_latency_cdfs(
+pub(crate) fn render_latency_cdfs(
     out_dir: &Path,
     name: &str,
     series: &[(String, Vec<f64>)],
