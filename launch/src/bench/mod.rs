@@ -21,6 +21,7 @@
 //! together: [`bench_main`] and [`child_main`].
 
 mod args;
+mod cdf;
 mod floor;
 mod iox;
 mod plan;
