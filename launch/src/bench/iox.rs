@@ -119,20 +119,11 @@ fn read_summary(path: &Path) -> Result<Summary> {
         bail!(
             "{}: status {} ({})",
             path.display(),
-            status_name(summary.status),
+            summary.status.name(),
             summary.error.as_deref().unwrap_or("no error given")
         );
     }
     Ok(summary)
-}
-
-/// `status` as summary.json spells it.
-fn status_name(status: Status) -> &'static str {
-    match status {
-        Status::Ok => "ok",
-        Status::Failed => "failed",
-        Status::Interrupted => "interrupted",
-    }
 }
 
 /// The coordinator's counters and the CPU time of all the run's processes, s.

@@ -6,9 +6,9 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{bail, Result};
 use shoal_core::event::Event;
-use shoal_core::record::{FormationRow, ReadError, TrajectoryRow};
+use shoal_core::record::{FormationRow, TrajectoryRow};
 
 use crate::summary::Summary;
 
@@ -228,31 +228,11 @@ fn run_of(vehicles: Vec<VehicleSeries>, formation: FormationSeries, summary: Sum
     }
 }
 
-/// A record reader's error as the plots say it: "FILE: line N: what" (the reader's own
-/// `FILE:N:` form is for tools; `shoal plot` has always spelled the line out for people). An
-/// I/O error keeps its cause as the source, said once: `ReadError::Io` displays its source as
-/// well as chaining it, and `{:#}` would print it twice.
-fn csv_error(e: ReadError) -> anyhow::Error {
-    match e {
-        ReadError::Io { path, source } => {
-            anyhow::Error::new(source).context(format!("cannot read {}", path.display()))
-        }
-        ReadError::Row { path, line, detail } => {
-            anyhow!("{}: line {line}: {detail}", path.display())
-        }
-        ReadError::Header { path, expected } => anyhow!(
-            "{}: line 1: the header is not `{expected}` (header missing, or not a Shoal file?)",
-            path.display()
-        ),
-        other => other.into(),
-    }
-}
-
 /// Reads `trajectory.csv` into one series per vehicle, in id order.
 fn read_trajectory(path: &Path) -> Result<Vec<VehicleSeries>> {
     let mut by_id: BTreeMap<u32, VehicleSeries> = BTreeMap::new();
-    for row in TrajectoryRow::read(path).map_err(csv_error)? {
-        let row = row.map_err(csv_error)?;
+    for row in TrajectoryRow::read(path)? {
+        let row = row?;
         by_id
             .entry(row.vehicle_id)
             .or_insert_with(|| VehicleSeries {
@@ -274,8 +254,8 @@ fn read_trajectory(path: &Path) -> Result<Vec<VehicleSeries>> {
 /// Reads `formation.csv`.
 fn read_formation(path: &Path) -> Result<FormationSeries> {
     let mut f = FormationSeries::default();
-    for row in FormationRow::read(path).map_err(csv_error)? {
-        f.push(&row.map_err(csv_error)?);
+    for row in FormationRow::read(path)? {
+        f.push(&row?);
     }
     if f.t_s.is_empty() {
         bail!("{}: no data rows after the header", path.display());

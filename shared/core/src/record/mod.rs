@@ -31,15 +31,18 @@ fn sep_num(out: &mut String, x: f64) {
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
     /// The file could not be opened or read.
-    #[error("{path}: {source}", path = .path.display())]
+    #[error("cannot read {path}: {io}", path = .path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What failed.
-        source: std::io::Error,
+        /// What failed (shown in the message, not chained, so it is said once).
+        io: std::io::Error,
     },
     /// Its header is not the one expected.
-    #[error("{path}:1: header is not `{expected}`", path = .path.display())]
+    #[error(
+        "{path}: line 1: the header is not `{expected}` (header missing, or not a Shoal file?)",
+        path = .path.display()
+    )]
     Header {
         /// The file.
         path: PathBuf,
@@ -53,7 +56,7 @@ pub enum ReadError {
         path: PathBuf,
     },
     /// A row is not what its header says.
-    #[error("{path}:{line}: {detail}", path = .path.display())]
+    #[error("{path}: line {line}: {detail}", path = .path.display())]
     Row {
         /// The file.
         path: PathBuf,
@@ -72,9 +75,9 @@ fn open_csv(
     expected_header: &str,
 ) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), ReadError> {
     use std::io::{Read, Seek, SeekFrom};
-    let io = |source| ReadError::Io {
+    let io = |io| ReadError::Io {
         path: path.to_owned(),
-        source,
+        io,
     };
     let mut file = std::fs::File::open(path).map_err(io)?;
     let len = file.metadata().map_err(io)?.len();

@@ -140,9 +140,9 @@ fn a_bad_csv_file_is_refused_naming_the_file_and_the_line() {
     push_formation_row(&mut good, 0.0, &step(3, 3, 1.0), 3);
     let cases = [
         (good.trim_end().to_owned(), "truncated"),
-        ("t,id\n0,1\n".to_owned(), "header is not"),
-        (format!("{header}1,2,3\n"), ":2:"),
-        (good.replace("1.5", "x"), ":2:"),
+        ("t,id\n0,1\n".to_owned(), "line 1: the header is not"),
+        (format!("{header}1,2,3\n"), "line 2:"),
+        (good.replace("1.5", "x"), "line 2:"),
         (good.replace(",3\n", ",2.5\n"), "n_active"),
     ];
     for (text, want) in cases {
@@ -165,7 +165,7 @@ fn a_bad_csv_file_is_refused_naming_the_file_and_the_line() {
         .unwrap()
         .find_map(Result::err)
         .expect("a short row");
-    assert!(err.to_string().contains(":2:"), "{err}");
+    assert!(err.to_string().contains("line 2:"), "{err}");
     assert!(matches!(
         TrajectoryRow::read(&path.with_file_name("missing.csv")),
         Err(ReadError::Io { .. })
