@@ -226,3 +226,21 @@ pub fn check_command(msg: &VehicleCommandMsg) -> Result<(), ProtocolError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_messages_have_the_sizes_their_docs_and_the_bench_report_give() {
+        assert_eq!(std::mem::size_of::<VehicleStateMsg>(), 88);
+        assert_eq!(std::mem::size_of::<VehicleCommandMsg>(), 56);
+        let s = VehicleStateMsg::new(3, 7, 0.07, 1, &shoal_core::model::VehicleState::default());
+        let back: VehicleStateMsg = bytemuck::pod_read_unaligned(bytemuck::bytes_of(&s));
+        assert!(back.same_as(&s));
+        assert_eq!(
+            (back.vehicle_id, back.seq, back.pid),
+            (3, 7, std::process::id())
+        );
+    }
+}

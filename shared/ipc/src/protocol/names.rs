@@ -13,7 +13,7 @@ const SPARE_PORTS: usize = 4;
 /// `/dev/shm` segment) and a per-run root directory (node files, listener sockets).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct IpcNamespace {
-    /// Prefix, e.g. `shl_1234_0_`.
+    /// Prefix, e.g. `shl1234x0_` (launcher pid 1234, its run 0).
     pub prefix: String,
     /// Root directory, e.g. `/dev/shm/shoal/shl1234x0_/`.
     pub root: String,
