@@ -442,3 +442,98 @@ impl Drop for Fleet {
         namespace::remove(&self.ns);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervise::plan::{Restart, RestartPolicy};
+    use shoal_core::faults::Fault;
+
+    /// A child that says `ready`, waits for `start`, then runs `then` (sh).
+    fn sh_child(role: Target, dir: &std::path::Path, then: &str) -> ChildSpec {
+        let script = format!("echo ready; read start; {then}");
+        ChildSpec {
+            role,
+            program: PathBuf::from("sh"),
+            args: vec!["-c".into(), script.into()],
+            log: dir.join(format!("{}.log", role.to_string().replace(' ', "-"))),
+            cpu: None,
+            env: Vec::new(),
+        }
+    }
+
+    const ON_FAILURE: Restart = Restart {
+        policy: RestartPolicy::OnFailure,
+        max: 1,
+        backoff: Duration::from_millis(10),
+    };
+
+    #[test]
+    fn a_fleet_starts_together_reads_what_its_children_say_and_restarts_a_failed_one_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let stats = r#"stats {"ticks":3,"missed_deadlines":0,"max_lateness_us":0.0,"max_lateness_t_s":0.0,"stale_states":0,"discarded_samples":0,"vehicles_lost":0,"vehicles_rejoined":0,"stopped_early":false,"loop_wall_s":0.1,"tick_span_s":0.05,"tick_us":{"count":0,"p50":0.0,"p99":0.0,"p999":0.0,"max":0.0,"cdf":[]}}"#;
+        let coordinator_says = format!(
+            "echo 'not a control line'; echo 'at 1.5'; read go; \
+             echo 'event {{\"kind\":\"reconfigured\",\"n_active\":1,\"active\":[2],\"t_s\":1.5,\"t_sim_s\":1.5,\"source\":\"coordinator\",\"wall_ns\":5}}'; \
+             echo '{stats}'"
+        );
+        let d = dir.path().to_owned();
+        let make_spec = move |role: Target, incarnation: u32, _: &[f64]| match role {
+            // The restarted vehicle ends well.
+            Target::Vehicle(_) if incarnation > 0 => sh_child(role, &d, "exit 0"),
+            Target::Vehicle(_) => sh_child(role, &d, "exit 7"),
+            Target::Coordinator => sh_child(role, &d, &coordinator_says),
+        };
+        let mut fleet = Fleet::new().unwrap();
+        fleet.spawn(make_spec(Target::Coordinator, 0, &[])).unwrap();
+        fleet.spawn(make_spec(Target::Vehicle(2), 0, &[])).unwrap();
+        fleet.wait_ready(Duration::from_secs(20)).unwrap();
+        fleet.broadcast(ToChild::Start { t0_ns: 1 });
+        let mut log = EventLog::new(0);
+        let mut plan = Plan::new(Vec::<Fault>::new(), ON_FAILURE, ON_FAILURE);
+        let outcome = fleet.supervise(&mut plan, &mut log, &make_spec, || {});
+        assert_eq!(outcome, Outcome::Completed);
+        assert_eq!(fleet.procs.len(), 3, "the vehicle was restarted once");
+        let c = fleet.procs[0]
+            .stats
+            .as_ref()
+            .and_then(ProcessStats::coordinator);
+        assert_eq!(c.map(|c| c.ticks), Some(3));
+        assert!(fleet.procs[1].exit.is_some_and(|s| s.code() == Some(7)));
+        assert!(fleet.procs[2].exit.is_some_and(|s| s.success()));
+        let kinds: Vec<_> = log.entries.iter().map(|e| e.kind_name()).collect();
+        assert!(kinds.contains(&"reconfigured"), "{kinds:?}");
+        assert!(kinds.contains(&"process_exited") && kinds.contains(&"restarted"));
+        let child = log
+            .entries
+            .iter()
+            .find(|e| e.kind_name() == "reconfigured")
+            .unwrap();
+        assert_eq!(child.reported_by, Some(Target::Coordinator));
+        assert_eq!(
+            log.t_sim_s, 1.5,
+            "the report point moved the launcher's simulated time"
+        );
+        let ns = fleet.ns.clone();
+        drop(fleet);
+        assert!(!std::path::Path::new(ns.root.trim_end_matches('/')).exists());
+    }
+
+    #[test]
+    fn a_child_that_dies_before_connecting_is_named_with_its_last_words() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut fleet = Fleet::new().unwrap();
+        let mut spec = sh_child(Target::Vehicle(4), dir.path(), "");
+        spec.args = vec!["-c".into(), "echo 'no scenario here' >&2; exit 2".into()];
+        fleet.spawn(spec).unwrap();
+        let e = fleet
+            .wait_ready(Duration::from_secs(20))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("vehicle 4 exited (exit code 2) before connecting"),
+            "{e}"
+        );
+        assert!(e.contains("no scenario here"), "{e}");
+    }
+}
