@@ -4,14 +4,14 @@
 //! SYNC rendezvous, a report point, and a loss, rejoin or reconfiguration (each announced).
 
 use crate::io::CoordinatorIo;
-use crate::membership::Membership;
+use crate::membership::{Membership, Observed};
 use anyhow::Result;
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, LossCause, Source};
 use shoal_core::record::FormationRecord;
 use shoal_core::scenario::Scenario;
-use shoal_ipc::clock::Clock;
-use shoal_ipc::protocol::COMMAND_FLAG_SYNC;
+use shoal_ipc::clock::{Clock, LazyInstant};
+use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::stats::CoordinatorStats;
 use std::time::{Duration, Instant};
 
@@ -34,6 +34,8 @@ pub struct Coordinator<'a, Io> {
     /// Layout of the formation records, and the one being written.
     layout: FormationRecord,
     record: Vec<u8>,
+    /// Senders a drain found whose processes are to be watched (vehicle index, pid).
+    new_senders: Vec<(usize, u32)>,
 }
 
 impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
@@ -52,6 +54,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             stats: CoordinatorStats::default(),
             layout,
             record: Vec::with_capacity(layout.bytes()),
+            new_senders: Vec::new(),
         }
     }
 
@@ -125,12 +128,35 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         Ok(())
     }
 
-    /// Watches the processes the last drain found new senders of.
-    pub(crate) fn watch_new_senders(&mut self, new: &mut Vec<(usize, u32)>) {
-        for (i, pid) in new.drain(..) {
+    /// Takes in every vehicle state that changed since the last drain (a vehicle's last,
+    /// "done" message aside): the fleet observes each, `f` sees it with what was observed and
+    /// the fleet, and the processes of new senders are watched. The clock is read once per
+    /// drain, at its first fresh state.
+    pub(crate) fn drain_observed(
+        &mut self,
+        mut f: impl FnMut(&VehicleStateMsg, Observed, &Membership),
+    ) -> Result<()> {
+        let clock = self.io.clock();
+        let fleet = &mut self.fleet;
+        let new_senders = &mut self.new_senders;
+        let mut now = LazyInstant::default();
+        self.io.drain_states(|m| {
+            if m.flags & STATE_FLAG_DONE != 0 {
+                return;
+            }
+            let o = fleet.observe(m, || now.get(&clock));
+            if let Some(pid) = o.watch {
+                new_senders.push((m.vehicle_id as usize - 1, pid));
+            }
+            f(m, o, fleet);
+        })?;
+        for k in 0..self.new_senders.len() {
+            let (i, pid) = self.new_senders[k];
             let opened = self.io.watch(i, pid);
             self.fleet.watching(i, pid, opened);
         }
+        self.new_senders.clear();
+        Ok(())
     }
 
     /// Vehicle i is lost at `t_s` (its process exited, or it is silent past the deadline).

@@ -35,7 +35,6 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
-        let mut new_senders: Vec<(usize, u32)> = Vec::new();
         let idle = idle_timeout(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
@@ -59,17 +58,9 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             let mut jump_to = None;
             let mut changed = false;
             loop {
-                let fleet = &mut self.fleet;
                 let mut discarded = 0;
-                let mut now = LazyInstant::default();
-                self.io.drain_states(|m| {
+                self.drain_observed(|m, _, fleet| {
                     let i = m.vehicle_id as usize - 1;
-                    if m.flags & STATE_FLAG_DONE != 0 {
-                        return;
-                    }
-                    if let Some(pid) = fleet.observe(m, || now.get(&clock)).watch {
-                        new_senders.push((i, pid));
-                    }
                     if m.seq == k {
                         held[i] = true;
                     } else if m.seq > k && fleet.members[i].active {
@@ -79,7 +70,6 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                         discarded += 1;
                     }
                 })?;
-                self.watch_new_senders(&mut new_senders);
                 self.stats.discarded_samples += discarded;
                 if jump_to.is_some() {
                     break;
@@ -177,23 +167,12 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         let listen = Duration::from_secs_f64((5.0 * self.period_s).clamp(0.05, 1.0));
         let until = clock.now() + listen;
         let mut max_seq = 0;
-        let mut new_senders: Vec<(usize, u32)> = Vec::new();
         while clock.now() < until && !self.io.stop_requested() {
-            let fleet = &mut self.fleet;
-            let mut now = LazyInstant::default();
-            self.io.drain_states(|m| {
-                if m.flags & STATE_FLAG_DONE != 0 {
-                    return;
-                }
-                let o = fleet.observe(m, || now.get(&clock));
-                if let Some(pid) = o.watch {
-                    new_senders.push((m.vehicle_id as usize - 1, pid));
-                }
+            self.drain_observed(|m, o, _| {
                 if o.fresh {
                     max_seq = max_seq.max(m.seq);
                 }
             })?;
-            self.watch_new_senders(&mut new_senders);
             let _ = self.io.wait_state(Duration::from_millis(2))?;
         }
         let t_s = self.sc.time_s(max_seq);

@@ -9,9 +9,8 @@ use crate::coordinator::Coordinator;
 use crate::io::CoordinatorIo;
 use anyhow::{Context, Result};
 use shoal_core::event::LossCause;
-use shoal_ipc::clock::{Clock, LazyInstant};
+use shoal_ipc::clock::Clock;
 use shoal_ipc::percentiles::{histogram, Percentiles};
-use shoal_ipc::protocol::STATE_FLAG_DONE;
 use shoal_ipc::sched::{due_ns, Periodic};
 
 impl<Io: CoordinatorIo> Coordinator<'_, Io> {
@@ -33,7 +32,6 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         } else {
             self.sc.next_control_step(first)
         };
-        let mut new_senders: Vec<(usize, u32)> = Vec::new();
         for k in (first..=self.sc.steps).step_by(self.sc.control_steps as usize) {
             // Half a period in: the states of tick k are in (`sched::due_ns`).
             let due = due_ns(Periodic::Coordinator, t0_ns, period_ns, k);
@@ -63,25 +61,15 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                 self.stats.stopped_early = true;
                 return Ok(());
             }
-            let fleet = &mut self.fleet;
             let mut discarded = 0;
             let mut fresh_from = vec![false; self.sc.n()];
-            let mut now = LazyInstant::default();
-            self.io.drain_states(|m| {
-                if m.flags & STATE_FLAG_DONE != 0 {
-                    return;
-                }
-                let o = fleet.observe(m, || now.get(&clock));
-                if let Some(pid) = o.watch {
-                    new_senders.push((m.vehicle_id as usize - 1, pid));
-                }
+            self.drain_observed(|m, o, _| {
                 if o.fresh {
                     fresh_from[m.vehicle_id as usize - 1] = true;
                 } else {
                     discarded += 1;
                 }
             })?;
-            self.watch_new_senders(&mut new_senders);
             self.stats.discarded_samples += discarded;
             let watched = self.fleet.watched_active();
             let exited = self.io.exited(&watched, None);
