@@ -19,18 +19,9 @@ use std::time::{Duration, Instant};
 /// The triangle scenario cut to `steps` steps, a formation loop every `control_steps`, with
 /// `n` vehicles (the triangle's 3).
 pub fn scenario(steps: u64, control_steps: u64, n: usize) -> Scenario {
-    assert_eq!(n, 3, "the tests use the triangle");
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/triangle.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let text = text.replace(
-        "duration_s = 300.0\ndt_s = 0.01\n",
-        &format!(
-            "duration_s = {}\ndt_s = 0.01\ncontrol_period_s = {}\n",
-            steps as f64 * 0.01,
-            control_steps as f64 * 0.01
-        ),
-    );
-    Scenario::from_toml_str(&text, &path).unwrap()
+    let sc = Scenario::triangle_cut(steps, control_steps).unwrap();
+    assert_eq!(sc.n(), n, "the tests use the triangle");
+    sc
 }
 
 /// Vehicle `id`'s state of tick `seq` from incarnation `incarnation`, process `pid`.

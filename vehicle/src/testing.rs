@@ -16,17 +16,7 @@ use std::time::{Duration, Instant};
 
 /// The triangle scenario cut to `steps` steps, with a formation loop every `control_steps`.
 pub fn scenario(steps: u64, control_steps: u64) -> Scenario {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/triangle.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let text = text.replace(
-        "duration_s = 300.0\ndt_s = 0.01\n",
-        &format!(
-            "duration_s = {}\ndt_s = 0.01\ncontrol_period_s = {}\n",
-            steps as f64 * 0.01,
-            control_steps as f64 * 0.01
-        ),
-    );
-    let sc = Scenario::from_toml_str(&text, &path).unwrap();
+    let sc = Scenario::triangle_cut(steps, control_steps).unwrap();
     assert_eq!(sc.steps, steps);
     sc
 }

@@ -606,6 +606,21 @@ impl Scenario {
         })
     }
 
+    /// The paper's first scenario (`scenarios/triangle.toml`) cut to `steps` steps, with a
+    /// formation loop every `control_steps`: the fleet the process loops' unit tests drive.
+    #[cfg(feature = "test-support")]
+    pub fn triangle_cut(steps: u64, control_steps: u64) -> Result<Self, ScenarioError> {
+        let text = include_str!("../../../scenarios/triangle.toml").replace(
+            "duration_s = 300.0\ndt_s = 0.01\n",
+            &format!(
+                "duration_s = {}\ndt_s = 0.01\ncontrol_period_s = {}\n",
+                steps as f64 * 0.01,
+                control_steps as f64 * 0.01
+            ),
+        );
+        Self::from_toml_str(&text, Path::new("scenarios/triangle.toml"))
+    }
+
     /// Number of vehicles N.
     pub fn n(&self) -> usize {
         self.vehicles.len()
