@@ -1,13 +1,42 @@
-//! `shoal check`: validate a scenario and show the formation it asks for.
+//! `shoal check`: validate a scenario and show the formation it asks for; and
+//! [`refuse_for_mode`], what a valid scenario still cannot do in a mode — one function, so that
+//! `shoal check` refuses exactly what `shoal run` would.
 
+use crate::cli::Mode;
+use crate::BadInput;
 use anyhow::Result;
 use shoal_core::scenario::Scenario;
+use shoal_ipc::protocol::MAX_VEHICLES;
 use std::fmt::Write as _;
 
-/// Prints the derived formation of a scenario (slots, pairwise distances) to stdout.
-pub fn check(path: &std::path::Path) -> Result<()> {
+/// Prints the derived formation of a scenario (slots, pairwise distances) to stdout, after
+/// refusing what `shoal run --mode mode` would refuse.
+pub fn check(path: &std::path::Path, mode: Mode) -> Result<()> {
     let sc = Scenario::load(path)?;
+    refuse_for_mode(&sc, mode, !sc.faults.is_empty())?;
     print!("{}", describe(&sc));
+    Ok(())
+}
+
+/// Why a valid scenario cannot run in `mode` (`faults`: it has faults to inject, from the
+/// scenario or the command line): a fleet larger than the messages carry, or faults in one
+/// process.
+pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), BadInput> {
+    let multi = mode != Mode::InProcess;
+    if multi && sc.n() > MAX_VEHICLES {
+        return Err(BadInput(format!(
+            "{}: `vehicles`: {} vehicles; --mode {} carries at most {MAX_VEHICLES} \
+             (--mode in-process has no such limit)",
+            sc.source.display(),
+            sc.n(),
+            mode.name()
+        )));
+    }
+    if faults && !multi {
+        return Err(BadInput(
+            "faults need separate processes: use --mode lockstep or --mode realtime".into(),
+        ));
+    }
     Ok(())
 }
 

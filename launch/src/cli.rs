@@ -126,6 +126,9 @@ pub enum Command {
     Check {
         /// Scenario file (TOML).
         scenario: PathBuf,
+        /// Check it for this execution mode (what `shoal run --mode` would refuse).
+        #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+        mode: Mode,
     },
     /// Benchmark the exchange: lockstep ticks/s and latency for iceoryx2, Unix sockets, a futex
     /// floor and in-process; realtime jitter. Writes bench.json and bench.md.

@@ -88,7 +88,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
                 plots: !no_plots,
             })
         }
-        cli::Command::Check { scenario } => check::check(&scenario),
+        cli::Command::Check { scenario, mode } => check::check(&scenario, mode),
         cli::Command::Bench(args) => bench::bench_main(&args),
         cli::Command::BenchChild(args) => bench::child_main(&args),
         cli::Command::Clean => {

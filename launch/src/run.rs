@@ -74,12 +74,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         );
     }
     opts.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    if !opts.faults.is_empty() && opts.mode == Mode::InProcess {
-        return Err(BadInput(
-            "faults need separate processes: use --mode lockstep or --mode realtime".into(),
-        )
-        .into());
-    }
+    crate::check::refuse_for_mode(&sc, opts.mode, !opts.faults.is_empty())?;
     let opts = &opts;
     let out_path = opts
         .out

@@ -257,3 +257,78 @@ fn each_bad_input_exits_2_with_a_one_line_message_and_no_results() {
         missing.stderr
     );
 }
+
+/// A ring of `n` ODINs (Helmert transform, slots on a circle), 1 s long.
+fn ring_scenario(path: &std::path::Path, n: usize, extra: &str) {
+    let r = 2.0 * n as f64;
+    let angle = |i: usize| 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+    let slots: Vec<String> = (0..n)
+        .map(|i| format!("[{:?}, {:?}]", r * angle(i).cos(), r * angle(i).sin()))
+        .collect();
+    let mut s = format!(
+        "name = \"ring\"\nduration_s = 1.0\ndt_s = 0.01\n{extra}\n[vehicle_model]\npreset = \"odin\"\n\n\
+         [formation]\njacobi = \"helmert\"\nslots_m = [{}]\n\n\
+         [trajectory]\nkind = \"line\"\nstart_m = [0.0, 0.0]\nvelocity_mps = [1.0, 0.0]\n",
+        slots.join(", ")
+    );
+    for i in 0..n {
+        s.push_str(&format!(
+            "\n[[vehicles]]\nid = {}\nx_m = {:?}\ny_m = {:?}\n",
+            i + 1,
+            r * angle(i).cos() + 0.5,
+            r * angle(i).sin()
+        ));
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn check_refuses_exactly_what_run_refuses_naming_the_fleet_limit() {
+    let dir = TempDir::new("limit");
+    let big = dir.join("big.toml");
+    ring_scenario(&big, 300, "");
+    let big_arg = big.to_str().unwrap();
+    for args in [
+        vec!["check", big_arg],
+        vec!["check", big_arg, "--mode", "realtime"],
+        vec!["run", big_arg, "--out", dir.join("out").to_str().unwrap()],
+    ] {
+        let f = shoal(&args, DEADLINE);
+        assert_eq!(f.code(), Some(2), "{args:?}: {}", f.stderr);
+        assert_eq!(f.stderr.trim().lines().count(), 1, "one line: {}", f.stderr);
+        assert!(
+            f.stderr.contains("300 vehicles") && f.stderr.contains("at most 256"),
+            "{args:?}: {}",
+            f.stderr
+        );
+    }
+    assert!(!dir.join("out").exists(), "no results directory");
+    // One process carries any fleet.
+    shoal(&["check", big_arg, "--mode", "in-process"], DEADLINE).assert_success();
+    // Faults need processes: check refuses them in-process as run does.
+    let faulty = dir.join("faulty.toml");
+    ring_scenario(&faulty, 3, "faults = [\"kill:2@0.5\"]\n");
+    let faulty_arg = faulty.to_str().unwrap();
+    shoal(&["check", faulty_arg], DEADLINE).assert_success();
+    let o2 = dir.join("o2");
+    for args in [
+        vec!["check", faulty_arg, "--mode", "in-process"],
+        vec![
+            "run",
+            faulty_arg,
+            "--mode",
+            "in-process",
+            "--out",
+            o2.to_str().unwrap(),
+        ],
+    ] {
+        let f = shoal(&args, DEADLINE);
+        assert_eq!(f.code(), Some(2), "{args:?}: {}", f.stderr);
+        assert!(
+            f.stderr.contains("faults need separate processes"),
+            "{args:?}: {}",
+            f.stderr
+        );
+    }
+    assert!(!o2.exists());
+}
