@@ -15,6 +15,10 @@ use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::stats::CoordinatorStats;
 use std::time::{Duration, Instant};
 
+/// Least [`Coordinator::alone_deadline`]: time for a restarted or thawed vehicle to come back
+/// (the launcher's restarts back off 100 ms, doubled per restart).
+pub const ALONE_DEADLINE_MIN: Duration = Duration::from_secs(10);
+
 /// The coordinator's loop: its world (`io`), the fleet, and what it decided so far.
 pub struct Coordinator<'a, Io> {
     /// The scenario.
@@ -36,6 +40,12 @@ pub struct Coordinator<'a, Io> {
     record: Vec<u8>,
     /// Senders a drain found whose processes are to be watched (vehicle index, pid).
     new_senders: Vec<(usize, u32)>,
+    /// Messages a drain refused: (the vehicle whose board they were on, why).
+    refused: Vec<(u32, String)>,
+    /// With no vehicle left in the formation, the run ends after this long (wall time).
+    pub alone_deadline: Duration,
+    /// A vehicle was lost or rejoined since the controller was last derived.
+    pub(crate) changed: bool,
 }
 
 impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
@@ -55,6 +65,9 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             layout,
             record: Vec::with_capacity(layout.bytes()),
             new_senders: Vec::new(),
+            refused: Vec::new(),
+            alone_deadline: ALONE_DEADLINE_MIN.max(hang * 40),
+            changed: false,
         }
     }
 
@@ -129,18 +142,30 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     }
 
     /// Takes in every vehicle state that changed since the last drain (a vehicle's last,
-    /// "done" message aside): the fleet observes each, `f` sees it with what was observed and
-    /// the fleet, and the processes of new senders are watched. The clock is read once per
-    /// drain, at its first fresh state.
+    /// "done" message aside): each is validated first (the protocol's checks, then the
+    /// fleet's: a sequence that only grows, from the process of its incarnation); the fleet
+    /// observes each valid one, `f` sees it with what was observed and the fleet, and the
+    /// processes of new senders are watched. A vehicle of the formation that sent a refused
+    /// message is quarantined at simulation time `t_s`: lost, with an event naming why; its
+    /// message reaches nothing. The clock is read once per drain, at its first fresh state.
     pub(crate) fn drain_observed(
         &mut self,
+        t_s: f64,
         mut f: impl FnMut(&VehicleStateMsg, Observed, &Membership),
     ) -> Result<()> {
         let clock = self.io.clock();
         let fleet = &mut self.fleet;
         let new_senders = &mut self.new_senders;
+        let refused = &mut self.refused;
         let mut now = LazyInstant::default();
-        self.io.drain_states(|m| {
+        self.io.drain_states(|board, m, verdict| {
+            let verdict = verdict
+                .map_err(|e| e.to_string())
+                .and_then(|()| fleet.check_sender(m));
+            if let Err(why) = verdict {
+                refused.push((board, why));
+                return;
+            }
             if m.flags & STATE_FLAG_DONE != 0 {
                 return;
             }
@@ -150,6 +175,9 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             }
             f(m, o, fleet);
         })?;
+        if !self.refused.is_empty() {
+            self.quarantine_refused(t_s);
+        }
         for k in 0..self.new_senders.len() {
             let (i, pid) = self.new_senders[k];
             let opened = self.io.watch(i, pid);
@@ -159,17 +187,32 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         Ok(())
     }
 
-    /// Vehicle i is lost at `t_s` (its process exited, or it is silent past the deadline).
-    pub(crate) fn lose(&mut self, i: usize, why: LossCause, t_s: f64) {
+    /// Acts on the messages the last drain refused: each is counted; its vehicle, if it names
+    /// one of the formation, is quarantined.
+    fn quarantine_refused(&mut self, t_s: f64) {
+        let mut refused = std::mem::take(&mut self.refused);
+        for (id, why) in refused.drain(..) {
+            self.stats.rejected_samples += 1;
+            let i = (id as usize).wrapping_sub(1);
+            if self.fleet.members.get(i).is_some_and(|m| m.active) {
+                self.lose(i, LossCause::Invalid, t_s, Some(why));
+            } else {
+                tracing::debug!(vehicle_id = id, why, "refused a message");
+            }
+        }
+        self.refused = refused;
+    }
+
+    /// Vehicle i is lost at `t_s` (its process exited, it is silent past the deadline, or it
+    /// sent garbage: `detail` says what).
+    pub(crate) fn lose(&mut self, i: usize, why: LossCause, t_s: f64, detail: Option<String>) {
         self.fleet.lose(i);
         self.io.unwatch(i);
+        self.changed = true;
         self.stats.vehicles_lost += 1;
-        tracing::warn!(vehicle_id = i + 1, cause = ?why, t_s, "vehicle lost");
-        self.event(
-            EventKind::FaultDetected { cause: why },
-            t_s,
-            Some(i as u32 + 1),
-        );
+        tracing::warn!(vehicle_id = i + 1, cause = ?why, detail, t_s, "vehicle lost");
+        let kind = EventKind::FaultDetected { cause: why, detail };
+        self.event(kind, t_s, Some(i as u32 + 1));
     }
 
     /// True if vehicle i may rejoin: the process that sent its latest state is alive (a state
@@ -184,6 +227,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// Vehicle i flies again from `t_s`.
     pub(crate) fn rejoin(&mut self, i: usize, t_s: f64) {
         self.fleet.rejoin(i);
+        self.changed = true;
         self.stats.vehicles_rejoined += 1;
         tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");
         let incarnation = self.fleet.members[i].incarnation;
@@ -193,6 +237,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// Re-derives the controller for the active vehicles (keep-slots) at `t_s`.
     pub(crate) fn reconfigure(&mut self, t_s: f64) -> Result<()> {
         let ids = self.fleet.reconfigure(self.sc)?;
+        self.changed = false;
         tracing::info!(?ids, t_s, "formation reconfigured");
         let kind = EventKind::Reconfigured {
             n_active: ids.len(),

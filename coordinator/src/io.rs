@@ -10,7 +10,7 @@ use shoal_core::event::Event;
 use shoal_ipc::clock::{monotonic_ns, Clock, SystemClock};
 use shoal_ipc::control::{announce, Control, FromChild};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
-use shoal_ipc::protocol::{CoordinatorPorts, VehicleStateMsg};
+use shoal_ipc::protocol::{CoordinatorPorts, ProtocolError, VehicleStateMsg};
 use shoal_ipc::rowfile::RowFile;
 use std::time::Duration;
 
@@ -23,8 +23,13 @@ pub trait CoordinatorIo {
     fn clock(&self) -> Self::Clock;
     /// Maps every vehicle's state board now (before the first tick or period).
     fn connect(&mut self) -> Result<()>;
-    /// Calls `f` with every vehicle's state that changed since the last call.
-    fn drain_states(&mut self, f: impl FnMut(&VehicleStateMsg)) -> Result<()>;
+    /// Calls `f` with every vehicle's state that changed since the last call: the vehicle
+    /// whose board it was on, the message, and its verdict (`check_state`, and that it names
+    /// its board's vehicle): a refused state is never to be used.
+    fn drain_states(
+        &mut self,
+        f: impl FnMut(u32, &VehicleStateMsg, Result<(), ProtocolError>),
+    ) -> Result<()>;
     /// Blocks until a state notification or `timeout`; true if one arrived (false: timed out,
     /// or woken to check the vehicles' liveness).
     fn wait_state(&mut self, timeout: Duration) -> Result<bool>;
@@ -87,7 +92,10 @@ impl CoordinatorIo for ProcessIo<'_> {
         Ok(self.ports.connect()?)
     }
 
-    fn drain_states(&mut self, f: impl FnMut(&VehicleStateMsg)) -> Result<()> {
+    fn drain_states(
+        &mut self,
+        f: impl FnMut(u32, &VehicleStateMsg, Result<(), ProtocolError>),
+    ) -> Result<()> {
         Ok(self.ports.drain_states(f)?)
     }
 

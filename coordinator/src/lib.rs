@@ -27,6 +27,7 @@ mod testing;
 use anyhow::{Context, Result};
 use coordinator::Coordinator;
 use io::ProcessIo;
+use shoal_core::bounds::StateBounds;
 use shoal_core::record;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::control::{announce, Control, FromChild, StartError, Timing};
@@ -54,7 +55,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation)
+    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation, StateBounds::of(&sc))
         .context("opening the coordinator's iceoryx2 ports")?;
     // The values, not their text: the launcher formats them when it merges the parts.
     let layout = record::FormationRecord::new(sc.n());

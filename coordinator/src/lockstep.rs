@@ -8,7 +8,7 @@
 
 use crate::coordinator::Coordinator;
 use crate::io::CoordinatorIo;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use shoal_ipc::clock::{Clock, LazyInstant};
 use shoal_ipc::percentiles::{histogram, Percentiles};
 use shoal_ipc::protocol::STATE_FLAG_DONE;
@@ -52,14 +52,14 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             // last liveness check and the last SYNC, each from its first use in this tick.
             let mut collect_started = LazyInstant::default();
             let mut last_sync = LazyInstant::default();
+            let mut alone_since = LazyInstant::default();
             let mut last_check = LazyInstant::default();
             let mut check_liveness = false;
             let mut woken = false;
             let mut jump_to = None;
-            let mut changed = false;
             loop {
                 let mut discarded = 0;
-                self.drain_observed(|m, _, fleet| {
+                self.drain_observed(t_s, |m, _, fleet| {
                     let i = m.vehicle_id as usize - 1;
                     if m.seq == k {
                         held[i] = true;
@@ -82,8 +82,7 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                         self.fleet
                             .find_lost(self.sc, &exited, &|i| held[i], since, clock.now());
                     for (i, why) in lost {
-                        self.lose(i, why, t_s);
-                        changed = true;
+                        self.lose(i, why, t_s, None);
                     }
                     last_check.mark_now(&clock);
                 }
@@ -106,9 +105,16 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                     return Ok(());
                 }
                 if !any_active && last_sync.elapsed(&clock) > Duration::from_millis(100) {
-                    // Nobody left: invite whoever comes back to this tick.
+                    // Nobody left: invite whoever comes back to this tick...
                     self.sync(k)?;
                     last_sync.mark_now(&clock);
+                }
+                // ... for a while: a run whose fleet is gone ends, it does not wait forever.
+                if !any_active && alone_since.elapsed(&clock) > self.alone_deadline {
+                    bail!(
+                        "no vehicle left in the formation for {:?} (since t = {t_s} s): the run cannot go on",
+                        self.alone_deadline
+                    );
                 }
                 let woke = self.io.wait_state(idle)?;
                 check_liveness = !woke;
@@ -123,10 +129,9 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             for (i, &h) in held.iter().enumerate() {
                 if h && !self.fleet.members[i].active && self.can_rejoin(i) {
                     self.rejoin(i, t_s);
-                    changed = true;
                 }
             }
-            if changed {
+            if self.changed {
                 self.reconfigure(t_s)?;
             }
             let written = self.step(k, true)?.unwrap_or_else(|| clock.now());
@@ -147,8 +152,8 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         let mut done = vec![false; n];
         let deadline = clock.now() + Duration::from_secs(2);
         while clock.now() < deadline && !self.io.stop_requested() {
-            self.io.drain_states(|m| {
-                if m.flags & STATE_FLAG_DONE != 0 {
+            self.io.drain_states(|_, m, verdict| {
+                if verdict.is_ok() && m.flags & STATE_FLAG_DONE != 0 {
                     done[m.vehicle_id as usize - 1] = true;
                 }
             })?;
@@ -168,7 +173,8 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         let until = clock.now() + listen;
         let mut max_seq = 0;
         while clock.now() < until && !self.io.stop_requested() {
-            self.drain_observed(|m, o, _| {
+            let t_s = self.sc.time_s(max_seq);
+            self.drain_observed(t_s, |m, o, _| {
                 if o.fresh {
                     max_seq = max_seq.max(m.seq);
                 }
@@ -238,7 +244,8 @@ mod tests {
         assert_eq!(
             lost.kind,
             EventKind::FaultDetected {
-                cause: LossCause::Exited
+                cause: LossCause::Exited,
+                detail: None,
             }
         );
         assert_eq!((lost.vehicle_id, lost.t_s), (Some(2), sc.time_s(6)));
@@ -271,7 +278,8 @@ mod tests {
         assert_eq!(
             e[0].kind,
             EventKind::FaultDetected {
-                cause: LossCause::Deadline
+                cause: LossCause::Deadline,
+                detail: None,
             }
         );
         assert_eq!((e[0].vehicle_id, e[0].t_s), (Some(3), sc.time_s(5)));
@@ -364,5 +372,109 @@ mod tests {
             syncs.len() >= 5 && syncs.iter().all(|&s| s == 4),
             "{syncs:?}"
         );
+    }
+
+    fn lost_with(c: &Coordinator<'_, FakeFleet>) -> Vec<(Option<u32>, LossCause, String, f64)> {
+        c.io.events
+            .iter()
+            .filter_map(|e| match &e.kind {
+                EventKind::FaultDetected { cause, detail } => Some((
+                    e.vehicle_id,
+                    *cause,
+                    detail.clone().unwrap_or_default(),
+                    e.t_s,
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_vehicle_sending_garbage_is_quarantined_and_never_reaches_another_vehicles_command() {
+        let sc = scenario(30, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        fleet.vehicles[2].garbage_from = Some(10);
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        let lost = lost_with(&c);
+        assert_eq!(lost.len(), 1, "{lost:?}");
+        let (id, cause, why, t_s) = &lost[0];
+        assert_eq!(
+            (*id, *cause, *t_s),
+            (Some(3), LossCause::Invalid, sc.time_s(10))
+        );
+        assert!(
+            why.contains("vehicle 3 sent `x_m` = NaN is not finite"),
+            "{why}"
+        );
+        assert_eq!(c.stats.ticks, 31, "the others fly to the end");
+        assert!(c.stats.rejected_samples >= 21, "every later state refused");
+        for w in &c.io.written {
+            assert!(w
+                .commands
+                .iter()
+                .flatten()
+                .all(|u| u.x.is_finite() && u.y.is_finite()));
+        }
+        assert!(c.io.written[10..].iter().all(|w| w.commands[2].is_none()));
+        assert_eq!(
+            c.io.clock_advanced(),
+            Duration::ZERO,
+            "refused at once, no deadline"
+        );
+    }
+
+    #[test]
+    fn a_state_from_another_process_or_a_sequence_going_back_is_refused() {
+        let sc = scenario(30, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        fleet.vehicles[0].impostor_from = Some(8);
+        fleet.vehicles[1].stale_at = Some(12);
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        let lost = lost_with(&c);
+        let impostor = lost
+            .iter()
+            .find(|l| l.0 == Some(1))
+            .expect("vehicle 1 quarantined");
+        assert!(
+            impostor.2.contains("from pid 1101, whose process is 101"),
+            "{impostor:?}"
+        );
+        assert_eq!(impostor.3, sc.time_s(8));
+        let stale = lost
+            .iter()
+            .find(|l| l.0 == Some(2))
+            .expect("vehicle 2 quarantined");
+        assert!(stale.2.contains("sent tick 2 after tick 11"), "{stale:?}");
+        // The stale one is back with its next state; the impostor's states are all refused.
+        let rejoined: Vec<_> =
+            c.io.events
+                .iter()
+                .filter(|e| e.kind_name() == "rejoined")
+                .collect();
+        assert_eq!(rejoined.len(), 1);
+        assert_eq!(rejoined[0].vehicle_id, Some(2));
+        assert!(c.io.written.last().unwrap().commands[0].is_none());
+    }
+
+    #[test]
+    fn with_nobody_left_the_run_ends_with_an_error_after_the_alone_deadline() {
+        let sc = scenario(100, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        for v in &mut fleet.vehicles {
+            v.dies_after = Some(3);
+        }
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.alone_deadline = Duration::from_secs(2);
+        let e = c.lockstep().unwrap_err().to_string();
+        assert!(e.contains("no vehicle left in the formation"), "{e}");
+        assert!(e.contains("since t = 0.04 s"), "{e}");
+        let waited = c.io.clock_advanced();
+        assert!(
+            waited > Duration::from_secs(2) && waited < Duration::from_secs(3),
+            "{waited:?}"
+        );
+        assert!(!c.stats.stopped_early);
     }
 }

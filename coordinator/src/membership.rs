@@ -90,6 +90,31 @@ impl Membership {
         Observed { fresh, watch }
     }
 
+    /// The fleet's own checks of a message that passed the protocol's: within one incarnation
+    /// its sequence only grows, and it comes from the process that incarnation's messages came
+    /// from. The error says what is wrong.
+    pub fn check_sender(&self, m: &VehicleStateMsg) -> Result<(), String> {
+        let Some(member) = self.members.get((m.vehicle_id as usize).wrapping_sub(1)) else {
+            return Err(format!("a state naming vehicle {}", m.vehicle_id));
+        };
+        let Some(latest) = member.latest.filter(|l| l.incarnation == m.incarnation) else {
+            return Ok(());
+        };
+        if latest.pid != m.pid {
+            return Err(format!(
+                "vehicle {} sent incarnation {} from pid {}, whose process is {}",
+                m.vehicle_id, m.incarnation, m.pid, latest.pid
+            ));
+        }
+        if m.seq < latest.seq {
+            return Err(format!(
+                "vehicle {} sent tick {} after tick {}: its sequence went back",
+                m.vehicle_id, m.seq, latest.seq
+            ));
+        }
+        Ok(())
+    }
+
     /// Vehicle i's process `pid` is watched (`opened`: its pidfd could be opened).
     pub fn watching(&mut self, i: usize, pid: u32, opened: bool) {
         self.members[i].watched_pid = opened.then_some(pid);

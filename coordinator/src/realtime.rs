@@ -36,7 +36,6 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             // Half a period in: the states of tick k are in (`sched::due_ns`).
             let due = due_ns(Periodic::Coordinator, t0_ns, period_ns, k);
             let t_s = self.sc.time_s(k);
-            let mut changed = false;
             // Sleep until due, waking at once if a vehicle process dies.
             loop {
                 let watched = self.fleet.watched_active();
@@ -50,8 +49,7 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                     break;
                 }
                 for i in exited {
-                    self.lose(i, LossCause::Exited, t_s);
-                    changed = true;
+                    self.lose(i, LossCause::Exited, t_s, None);
                 }
             }
             let late_ns = self.io.monotonic_ns().saturating_sub(due);
@@ -63,7 +61,7 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             }
             let mut discarded = 0;
             let mut fresh_from = vec![false; self.sc.n()];
-            self.drain_observed(|m, o, _| {
+            self.drain_observed(t_s, |m, o, _| {
                 if o.fresh {
                     fresh_from[m.vehicle_id as usize - 1] = true;
                 } else {
@@ -77,16 +75,14 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                 .fleet
                 .find_lost(self.sc, &exited, &|_| false, None, clock.now())
             {
-                self.lose(i, why, t_s);
-                changed = true;
+                self.lose(i, why, t_s, None);
             }
             for (i, fresh) in fresh_from.iter().enumerate() {
                 if *fresh && !self.fleet.members[i].active && self.can_rejoin(i) {
                     self.rejoin(i, t_s);
-                    changed = true;
                 }
             }
-            if changed {
+            if self.changed {
                 self.reconfigure(t_s)?;
             }
             let active = self.fleet.active_ids();
@@ -154,7 +150,7 @@ mod tests {
             c.io.events
                 .iter()
                 .filter_map(|e| match e.kind {
-                    EventKind::FaultDetected { cause } => Some((e.vehicle_id, cause, e.t_s)),
+                    EventKind::FaultDetected { cause, .. } => Some((e.vehicle_id, cause, e.t_s)),
                     _ => None,
                 })
                 .collect();

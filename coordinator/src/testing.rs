@@ -6,11 +6,14 @@
 use crate::io::CoordinatorIo;
 use anyhow::Result;
 use nalgebra::Vector2;
+use shoal_core::bounds::StateBounds;
 use shoal_core::event::Event;
 use shoal_core::model::VehicleState;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::Clock;
-use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
+use shoal_ipc::protocol::{
+    check_state, ProtocolError, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE,
+};
 use std::cell::Cell;
 use std::ops::Range;
 use std::rc::Rc;
@@ -59,6 +62,12 @@ pub struct FakeVehicle {
     pub silent: Range<u64>,
     /// It dies after sending its state of this tick.
     pub dies_after: Option<u64>,
+    /// From this tick on, its states are garbage (x = NaN).
+    pub garbage_from: Option<u64>,
+    /// From this tick on, another process sends its states (same incarnation, pid + 1000).
+    pub impostor_from: Option<u64>,
+    /// At this tick it sends an old tick (10 back) instead.
+    pub stale_at: Option<u64>,
     dead: bool,
     board: Option<VehicleStateMsg>,
 }
@@ -80,6 +89,7 @@ pub struct FakeFleet {
     base_ns: u64,
     control_steps: u64,
     steps: u64,
+    bounds: StateBounds,
     /// The vehicles, vehicle i + 1 at index i.
     pub vehicles: Vec<FakeVehicle>,
     /// Commands written, in order.
@@ -107,6 +117,9 @@ impl FakeFleet {
                 pid: 100 + id,
                 silent: 0..0,
                 dies_after: None,
+                garbage_from: None,
+                impostor_from: None,
+                stale_at: None,
                 dead: false,
                 board: Some(state(id, at, 0, 100 + id)),
             })
@@ -119,6 +132,7 @@ impl FakeFleet {
             base_ns: 1_000_000_000,
             control_steps: sc.control_steps,
             steps: sc.steps,
+            bounds: StateBounds::of(sc),
             vehicles,
             written: Vec::new(),
             records: 0,
@@ -152,9 +166,22 @@ impl FakeFleet {
         if v.dead || v.silent.contains(&seq) {
             return;
         }
-        let mut m = state(i as u32 + 1, seq.min(self.steps + 1), 0, v.pid);
+        let sent = if v.stale_at == Some(seq) {
+            seq.saturating_sub(10)
+        } else {
+            seq
+        };
+        let pid = if v.impostor_from.is_some_and(|t| seq >= t) {
+            v.pid + 1000
+        } else {
+            v.pid
+        };
+        let mut m = state(i as u32 + 1, sent.min(self.steps + 1), 0, pid);
         if seq > self.steps {
             m.flags |= STATE_FLAG_DONE;
+        }
+        if v.garbage_from.is_some_and(|t| seq >= t) {
+            m.x_m = f64::NAN;
         }
         v.board = Some(m);
         if v.dies_after.is_some_and(|d| seq >= d) {
@@ -174,10 +201,14 @@ impl CoordinatorIo for FakeFleet {
         Ok(())
     }
 
-    fn drain_states(&mut self, mut f: impl FnMut(&VehicleStateMsg)) -> Result<()> {
-        for v in &mut self.vehicles {
+    fn drain_states(
+        &mut self,
+        mut f: impl FnMut(u32, &VehicleStateMsg, Result<(), ProtocolError>),
+    ) -> Result<()> {
+        let n = self.vehicles.len();
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
             if let Some(m) = v.board.take() {
-                f(&m);
+                f(i as u32 + 1, &m, check_state(&m, n, &self.bounds));
             }
         }
         Ok(())

@@ -9,7 +9,7 @@ use shoal_core::record::TrajectoryRecord;
 use shoal_ipc::clock::{monotonic_ns, sleep_until_ns, Clock};
 use shoal_ipc::control::{announce, Control, FromChild};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
-use shoal_ipc::protocol::{VehicleCommandMsg, VehiclePorts, VehicleStateMsg};
+use shoal_ipc::protocol::{ProtocolError, VehicleCommandMsg, VehiclePorts, VehicleStateMsg};
 use shoal_ipc::rowfile::RowFile;
 use std::time::{Duration, Instant};
 
@@ -20,8 +20,11 @@ pub trait VehicleIo: Clock {
     /// Publishes a state; with `wake`, also notifies the coordinator (lockstep).
     fn send_state(&mut self, msg: &VehicleStateMsg, wake: bool) -> Result<()>;
     /// Calls `f` with this vehicle's command if the coordinator wrote a new one since the last
-    /// call.
-    fn drain_commands(&mut self, f: impl FnMut(&VehicleCommandMsg)) -> Result<()>;
+    /// call, and its verdict (`check_command`): a refused command is never to be applied.
+    fn drain_commands(
+        &mut self,
+        f: impl FnMut(&VehicleCommandMsg, Result<(), ProtocolError>),
+    ) -> Result<()>;
     /// Blocks until a command notification or `timeout`; true if one arrived (false: timed
     /// out, or woken to check the coordinator's liveness).
     fn wait_command(&mut self, timeout: Duration) -> Result<bool>;
@@ -73,11 +76,11 @@ impl VehicleIo for ProcessIo<'_> {
         Ok(self.ports.send_state(msg, wake)?)
     }
 
-    fn drain_commands(&mut self, mut f: impl FnMut(&VehicleCommandMsg)) -> Result<()> {
-        Ok(self.ports.drain_commands(|m| {
-            f(m);
-            Ok(())
-        })?)
+    fn drain_commands(
+        &mut self,
+        f: impl FnMut(&VehicleCommandMsg, Result<(), ProtocolError>),
+    ) -> Result<()> {
+        Ok(self.ports.drain_commands(f)?)
     }
 
     fn wait_command(&mut self, timeout: Duration) -> Result<bool> {

@@ -17,6 +17,7 @@ pub mod vehicle;
 
 use anyhow::{Context, Result};
 use io::ProcessIo;
+use shoal_core::bounds::StateBounds;
 use shoal_core::record;
 use shoal_core::scenario::Scenario;
 use shoal_core::vehicle::VehicleCore;
@@ -56,7 +57,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation)
+    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, StateBounds::of(&sc))
         .context("opening the vehicle's iceoryx2 ports")?;
     let mut core = VehicleCore::new(spec, sc.orientation);
     // A restarted vehicle continues its own file and resumes from its last logged state: its

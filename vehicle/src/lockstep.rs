@@ -59,12 +59,19 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             let mut woken = false;
             let order = loop {
                 let mut got: Option<Newest> = None;
-                self.io.drain_commands(|m| {
-                    let sync = m.flags & COMMAND_FLAG_SYNC != 0;
-                    if got.is_none_or(|g| m.seq >= g.0) {
-                        got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
+                let mut refused = None;
+                self.io.drain_commands(|m, verdict| match verdict {
+                    Ok(()) => {
+                        let sync = m.flags & COMMAND_FLAG_SYNC != 0;
+                        if got.is_none_or(|g| m.seq >= g.0) {
+                            got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
+                        }
                     }
+                    Err(e) => refused = Some(e),
                 })?;
+                if let Some(e) = refused {
+                    self.refuse_command(k, &e);
+                }
                 if let Some((seq, inc, o, sync, pid)) = got {
                     let new = last_cmd_seen != Some((inc, seq));
                     last_cmd_seen = Some((inc, seq));
@@ -341,5 +348,40 @@ mod tests {
         assert_eq!(v.io.states[0].seq, 13);
         assert_eq!(v.io.states[0].incarnation, 1);
         assert_eq!(v.stats.rows, 30 - 12);
+    }
+
+    #[test]
+    fn a_garbage_command_is_never_applied_and_puts_the_vehicle_in_safe_mode_until_a_good_one() {
+        let sc = scenario(40, 1);
+        // Ticks 10..20 come with NaN commands.
+        let io = FakeIo::answering(|state| {
+            let u1 = if (10..20).contains(&state.seq) {
+                f64::NAN
+            } else {
+                1.0
+            };
+            Some(command(state.seq, u1, 0.0))
+        });
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert!(v
+            .io
+            .rows
+            .iter()
+            .all(|r| r.u1_mps2.is_finite() && r.surge_force_n.is_finite()));
+        let changes = v.io.safe_mode_changes();
+        assert!(
+            changes[0].0 && changes[0].2.contains("invalid command"),
+            "{changes:?}"
+        );
+        assert!(changes[0].2.contains("`u1_mps2` = NaN"), "{changes:?}");
+        assert_eq!(changes[0].1, sc.time_s(10));
+        assert!(!changes.last().unwrap().0, "back when a valid command came");
+        assert_eq!(v.stats.rejected_commands, 10);
+        assert!(
+            v.io.rows[10..20].iter().all(|r| r.u1_mps2 == 0.0),
+            "held, not followed"
+        );
+        assert!(v.io.rows[20..].iter().all(|r| r.u1_mps2 == 1.0));
     }
 }

@@ -61,13 +61,22 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                 return Ok(());
             }
             let mut newest: Option<(u64, u32, f64, Order, u32)> = None;
-            self.io.drain_commands(|m| {
-                if m.flags & COMMAND_FLAG_SYNC == 0
-                    && newest.is_none_or(|n| m.seq > n.0 || m.incarnation != n.1)
-                {
-                    newest = Some((m.seq, m.incarnation, m.t_s, Order::of(m), m.pid));
+            let mut refused = None;
+            self.io.drain_commands(|m, verdict| match verdict {
+                Ok(()) => {
+                    if m.flags & COMMAND_FLAG_SYNC == 0
+                        && newest.is_none_or(|n| m.seq > n.0 || m.incarnation != n.1)
+                    {
+                        newest = Some((m.seq, m.incarnation, m.t_s, Order::of(m), m.pid));
+                    }
                 }
+                Err(e) => refused = Some(e),
             })?;
+            if let Some(e) = refused {
+                self.refuse_command(k, &e);
+                // What it held before is no longer to be trusted either.
+                latest = None;
+            }
             if let Some((seq, inc, t, o, pid)) = newest {
                 if latest.is_none_or(|l| seq > l.0 || inc != l.1) {
                     latest = Some((seq, inc, t, o, self.io.now()));
@@ -153,7 +162,7 @@ mod tests {
         let io = FakeIo::answering(|s| {
             (s.seq < 5).then(|| {
                 let mut c = command(s.seq, 1.0, 0.0);
-                c.t_s -= 0.005;
+                c.t_s = (c.t_s - 0.005).max(0.0);
                 c
             })
         });

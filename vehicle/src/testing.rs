@@ -4,12 +4,14 @@
 
 use crate::io::VehicleIo;
 use anyhow::Result;
+use shoal_core::bounds::StateBounds;
 use shoal_core::event::{Event, EventKind};
 use shoal_core::record::TrajectoryRecord;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::Clock;
 use shoal_ipc::protocol::{
-    VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC, PROTOCOL_VERSION,
+    check_command, ProtocolError, VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC,
+    PROTOCOL_VERSION,
 };
 use std::cell::Cell;
 use std::time::{Duration, Instant};
@@ -88,6 +90,8 @@ pub struct FakeIo {
     pub rows: Vec<TrajectoryRecord>,
     /// Events announced.
     pub said: Vec<Said>,
+    /// What a command may be (the triangle's envelope).
+    bounds: StateBounds,
 }
 
 impl FakeIo {
@@ -109,6 +113,7 @@ impl FakeIo {
             states: Vec::new(),
             rows: Vec::new(),
             said: Vec::new(),
+            bounds: StateBounds::of(&scenario(300, 1)),
         }
     }
 
@@ -157,9 +162,12 @@ impl VehicleIo for FakeIo {
         Ok(())
     }
 
-    fn drain_commands(&mut self, mut f: impl FnMut(&VehicleCommandMsg)) -> Result<()> {
+    fn drain_commands(
+        &mut self,
+        mut f: impl FnMut(&VehicleCommandMsg, Result<(), ProtocolError>),
+    ) -> Result<()> {
         if let Some(c) = self.board.take() {
-            f(&c);
+            f(&c, check_command(&c, 1, &self.bounds));
         }
         Ok(())
     }

@@ -9,7 +9,9 @@ use shoal_core::event::{Event, EventKind, Source};
 use shoal_core::record::TrajectoryRecord;
 use shoal_core::scenario::Scenario;
 use shoal_core::vehicle::VehicleCore;
-use shoal_ipc::protocol::{VehicleCommandMsg, VehicleStateMsg, STATE_FLAG_SAFE_MODE};
+use shoal_ipc::protocol::{
+    ProtocolError, VehicleCommandMsg, VehicleStateMsg, STATE_FLAG_SAFE_MODE,
+};
 use shoal_ipc::stats::VehicleStats;
 use std::time::Duration;
 
@@ -116,6 +118,17 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
                 self.io.forget_coordinator();
             }
         }
+    }
+
+    /// A command that failed validation arrived at step k: it is not applied, and the vehicle
+    /// goes to safe mode (it leaves it at the next valid command).
+    pub(crate) fn refuse_command(&mut self, k: u64, e: &ProtocolError) {
+        self.stats.rejected_commands += 1;
+        let why = format!("invalid command: {e}");
+        if self.safe {
+            tracing::debug!(why, "refused a command");
+        }
+        self.set_safe(true, self.sc.time_s(k), &why);
     }
 
     /// Logs the row of step k and integrates to k + 1 (not after the last step).

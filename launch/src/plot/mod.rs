@@ -115,6 +115,7 @@ mod tests {
             ev(
                 EventKind::FaultDetected {
                     cause: LossCause::Exited,
+                    detail: None,
                 },
                 Source::Coordinator,
                 42.5,

@@ -94,7 +94,7 @@ impl EventLog {
                     injected.insert(who, t);
                     continue;
                 }
-                EventKind::FaultDetected { cause } => (true, *cause == LossCause::Exited),
+                EventKind::FaultDetected { cause, .. } => (true, *cause == LossCause::Exited),
                 EventKind::SafeMode { on: true, .. } => (false, true),
                 _ => continue,
             };
@@ -141,7 +141,10 @@ mod tests {
 
     fn detected(log: &mut EventLog, vehicle: u32, cause: LossCause, wall_ns: u64) {
         let e = Event::new(
-            EventKind::FaultDetected { cause },
+            EventKind::FaultDetected {
+                cause,
+                detail: None,
+            },
             Source::Coordinator,
             61.0,
             wall_ns,

@@ -26,6 +26,9 @@ pub enum LossCause {
     Exited,
     /// It was silent past the hang deadline.
     Deadline,
+    /// It sent a message that failed validation (a value out of bounds, another vehicle's
+    /// id, a sequence number going back, a process not its own): quarantined.
+    Invalid,
 }
 
 /// What happened, with the fields of its kind (`kind` in the JSON).
@@ -58,6 +61,9 @@ pub enum EventKind {
     FaultDetected {
         /// How it noticed.
         cause: LossCause,
+        /// What was wrong with its message (`invalid`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        detail: Option<String>,
     },
     /// The coordinator re-derived the formation for the active vehicles.
     Reconfigured {
@@ -208,6 +214,11 @@ mod tests {
             },
             EventKind::FaultDetected {
                 cause: LossCause::Deadline,
+                detail: None,
+            },
+            EventKind::FaultDetected {
+                cause: LossCause::Invalid,
+                detail: Some("vehicle 3 sent `x_m` = NaN is not finite".into()),
             },
             EventKind::Reconfigured {
                 n_active: 2,
@@ -263,6 +274,7 @@ mod tests {
         let lost = Event::new(
             EventKind::FaultDetected {
                 cause: LossCause::Exited,
+                detail: None,
             },
             Source::Coordinator,
             0.0,

@@ -462,6 +462,7 @@ mod tests {
         let event = Event::new(
             EventKind::FaultDetected {
                 cause: LossCause::Exited,
+                detail: None,
             },
             Source::Coordinator,
             60.01,

@@ -25,6 +25,9 @@ pub struct VehicleStats {
     pub safe_steps: u64,
     /// Lockstep ticks skipped to catch up with the coordinator (after a stop or restart).
     pub skipped_ticks: u64,
+    /// Commands refused by validation (each one put the vehicle in safe mode).
+    #[serde(default)]
+    pub rejected_commands: u64,
     /// Realtime: lateness of each step's wake-up after its due time, us.
     pub lateness_us: Percentiles,
 }
@@ -41,6 +44,10 @@ pub struct CoordinatorStats {
     pub stale_states: u64,
     /// Samples discarded (not of the tick being collected, or out of order).
     pub discarded_samples: u64,
+    /// Samples refused by validation (a value out of bounds, a foreign id, a sequence going
+    /// back, a process not the incarnation's); their senders are quarantined.
+    #[serde(default)]
+    pub rejected_samples: u64,
     /// Vehicles lost (exits and deadlines).
     pub vehicles_lost: u64,
     /// Vehicles that rejoined.

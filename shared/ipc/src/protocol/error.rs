@@ -21,6 +21,15 @@ pub enum ProtocolError {
         /// Fleet size.
         n: usize,
     },
+    /// A message carries a value no vehicle of the scenario could have, or is addressed to
+    /// another than the entry it sits in.
+    #[error("{peer} sent {detail}")]
+    Invalid {
+        /// Who sent it.
+        peer: String,
+        /// What is wrong with it.
+        detail: String,
+    },
     /// The fleet is larger than the messages carry.
     #[error("{n} vehicles: the protocol carries at most {MAX_VEHICLES}")]
     FleetTooLarge {

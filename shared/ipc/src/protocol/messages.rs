@@ -4,6 +4,7 @@
 
 use super::error::ProtocolError;
 use iceoryx2::prelude::*;
+use shoal_core::bounds::StateBounds;
 
 /// Version of the message layouts below; a peer with another version is refused.
 pub const PROTOCOL_VERSION: u32 = 2;
@@ -199,8 +200,14 @@ pub(crate) fn own_pid() -> u32 {
     *PID.get_or_init(std::process::id)
 }
 
-/// Checks a received state: version and vehicle id.
-pub fn check_state(msg: &VehicleStateMsg, n: usize) -> Result<(), ProtocolError> {
+/// Checks a received state before anything uses it: its protocol version, a vehicle id of the
+/// fleet, and values within the scenario's `bounds` (finite, physically possible). The error
+/// names the sender and the field.
+pub fn check_state(
+    msg: &VehicleStateMsg,
+    n: usize,
+    bounds: &StateBounds,
+) -> Result<(), ProtocolError> {
     if msg.protocol_version != PROTOCOL_VERSION {
         return Err(ProtocolError::VersionMismatch {
             peer: format!("vehicle {}", msg.vehicle_id),
@@ -213,16 +220,48 @@ pub fn check_state(msg: &VehicleStateMsg, n: usize) -> Result<(), ProtocolError>
             n,
         });
     }
-    Ok(())
+    bounds
+        .check_state(msg.t_s, &msg.state())
+        .map_err(|e| ProtocolError::Invalid {
+            peer: format!("vehicle {}", msg.vehicle_id),
+            detail: e.to_string(),
+        })
 }
 
-/// Checks a received command's version.
-pub fn check_command(msg: &VehicleCommandMsg) -> Result<(), ProtocolError> {
+/// Checks a command received on vehicle `vehicle_id`'s entry before it is applied: its
+/// protocol version, the entry's own vehicle id, a finite time within the run and (when it
+/// addresses the vehicle as active) commands within the scenario's `bounds`.
+pub fn check_command(
+    msg: &VehicleCommandMsg,
+    vehicle_id: u32,
+    bounds: &StateBounds,
+) -> Result<(), ProtocolError> {
+    let invalid = |detail: String| ProtocolError::Invalid {
+        peer: "the coordinator".into(),
+        detail,
+    };
     if msg.protocol_version != PROTOCOL_VERSION {
         return Err(ProtocolError::VersionMismatch {
             peer: "the coordinator".into(),
             got: msg.protocol_version,
         });
+    }
+    if msg.vehicle_id != vehicle_id {
+        return Err(invalid(format!(
+            "a command for vehicle {} on vehicle {vehicle_id}'s entry",
+            msg.vehicle_id
+        )));
+    }
+    if !(msg.t_s.is_finite() && (0.0..=bounds.time_s).contains(&msg.t_s)) {
+        return Err(invalid(format!(
+            "a command at t = {} s, outside the run",
+            msg.t_s
+        )));
+    }
+    if msg.active != 0 {
+        bounds
+            .check_command(nalgebra::Vector2::new(msg.u1_mps2, msg.u2_mps2))
+            .map_err(|e| invalid(e.to_string()))?;
     }
     Ok(())
 }
@@ -242,5 +281,110 @@ mod tests {
             (back.vehicle_id, back.seq, back.pid),
             (3, 7, std::process::id())
         );
+    }
+
+    fn bounds() -> StateBounds {
+        StateBounds {
+            position_m: 1e4,
+            heading_rad: 1e3,
+            speed_mps: 100.0,
+            yaw_rate_radps: 20.0,
+            time_s: 300.01,
+            command_mps2: 1e4,
+        }
+    }
+
+    fn command(vehicle_id: u32) -> VehicleCommandMsg {
+        VehicleCommandMsg {
+            protocol_version: PROTOCOL_VERSION,
+            vehicle_id,
+            seq: 5,
+            t_s: 0.05,
+            incarnation: 0,
+            pid: 1,
+            flags: 0,
+            active: 1,
+            u1_mps2: 0.5,
+            u2_mps2: -0.5,
+        }
+    }
+
+    #[test]
+    fn a_state_is_refused_for_its_version_its_id_or_a_value_out_of_bounds_naming_it() {
+        let ok = VehicleStateMsg::new(3, 7, 0.07, 0, &shoal_core::model::VehicleState::default());
+        check_state(&ok, 6, &bounds()).unwrap();
+        let e = check_state(
+            &VehicleStateMsg {
+                protocol_version: 1,
+                ..ok
+            },
+            6,
+            &bounds(),
+        );
+        assert!(matches!(
+            e,
+            Err(ProtocolError::VersionMismatch { got: 1, .. })
+        ));
+        let e = check_state(
+            &VehicleStateMsg {
+                vehicle_id: 9,
+                ..ok
+            },
+            6,
+            &bounds(),
+        );
+        assert!(matches!(
+            e,
+            Err(ProtocolError::UnknownVehicle {
+                vehicle_id: 9,
+                n: 6
+            })
+        ));
+        for (bad, field) in [
+            (
+                VehicleStateMsg {
+                    x_m: f64::NAN,
+                    ..ok
+                },
+                "`x_m` = NaN is not finite",
+            ),
+            (VehicleStateMsg { u_mps: 1e6, ..ok }, "`u_mps` = 1000000"),
+            (
+                VehicleStateMsg {
+                    t_s: f64::INFINITY,
+                    ..ok
+                },
+                "`t_s` = inf",
+            ),
+        ] {
+            let e = check_state(&bad, 6, &bounds()).unwrap_err().to_string();
+            assert!(e.starts_with("vehicle 3 sent ") && e.contains(field), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_command_is_refused_off_its_entry_out_of_the_run_or_out_of_bounds_when_active() {
+        check_command(&command(2), 2, &bounds()).unwrap();
+        let e = check_command(&command(3), 2, &bounds())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("a command for vehicle 3 on vehicle 2's entry"),
+            "{e}"
+        );
+        let late = VehicleCommandMsg {
+            t_s: 1e9,
+            ..command(2)
+        };
+        assert!(check_command(&late, 2, &bounds()).is_err());
+        let nan = VehicleCommandMsg {
+            u1_mps2: f64::NAN,
+            ..command(2)
+        };
+        let e = check_command(&nan, 2, &bounds()).unwrap_err().to_string();
+        assert!(e.starts_with("the coordinator sent `u1_mps2` = NaN"), "{e}");
+        // An excluded vehicle's command values are not used: not judged.
+        let excluded = VehicleCommandMsg { active: 0, ..nan };
+        check_command(&excluded, 2, &bounds()).unwrap();
     }
 }

@@ -9,6 +9,7 @@ use super::messages::own_pid;
 use super::messages::*;
 use super::names::{self, IpcNamespace, Limits, STATE_KEY};
 use iceoryx2::prelude::*;
+use shoal_core::bounds::StateBounds;
 use std::cell::{Cell, RefCell};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -28,6 +29,8 @@ pub struct VehiclePorts {
     /// Gate bell rings acted on.
     exits_seen: Cell<u32>,
     n: usize,
+    /// What a received command may be.
+    bounds: StateBounds,
     node: Node<ipc::Service>,
 }
 
@@ -40,6 +43,7 @@ impl VehiclePorts {
         n: usize,
         vehicle_id: u32,
         incarnation: u32,
+        bounds: StateBounds,
     ) -> Result<Self, ProtocolError> {
         if n > MAX_VEHICLES {
             return Err(ProtocolError::FleetTooLarge { n });
@@ -68,6 +72,7 @@ impl VehiclePorts {
             command_seen: Cell::new(0),
             exits_seen: Cell::new(exits_seen),
             n,
+            bounds,
             node,
         })
     }
@@ -111,10 +116,11 @@ impl VehiclePorts {
     }
 
     /// Calls `f` with this vehicle's command if the coordinator wrote a new one since the last
-    /// call (a board holds the latest command only).
+    /// call (a board holds the latest command only), and the verdict of [`check_command`] on
+    /// it: a refused command is the caller's to act on (safe mode), never to apply.
     pub fn drain_commands(
         &self,
-        mut f: impl FnMut(&VehicleCommandMsg) -> Result<(), ProtocolError>,
+        mut f: impl FnMut(&VehicleCommandMsg, Result<(), ProtocolError>),
     ) -> Result<(), ProtocolError> {
         self.command_seen
             .set(self.gate.page().command.load(Ordering::SeqCst));
@@ -125,8 +131,7 @@ impl VehiclePorts {
             .as_mut()
             .and_then(|b| b.fresh(VehicleCommandMsg::same_as));
         if let Some(m) = fresh {
-            check_command(&m)?;
-            f(&m)?;
+            f(&m, check_command(&m, self.vehicle_id, &self.bounds));
         }
         Ok(())
     }
@@ -158,6 +163,8 @@ pub struct CoordinatorPorts {
     /// Gate bell rings acted on.
     exits_seen: Cell<u32>,
     n: usize,
+    /// What a received state may be.
+    bounds: StateBounds,
     node: Node<ipc::Service>,
 }
 
@@ -165,7 +172,12 @@ impl CoordinatorPorts {
     /// Opens the coordinator side (incarnation `incarnation`) for a fleet of `n`: creates the
     /// command board and announces it. A restarted process reaps its dead predecessor's
     /// resources (see [`IpcNamespace::node`]).
-    pub fn open(ns: &IpcNamespace, n: usize, incarnation: u32) -> Result<Self, ProtocolError> {
+    pub fn open(
+        ns: &IpcNamespace,
+        n: usize,
+        incarnation: u32,
+        bounds: StateBounds,
+    ) -> Result<Self, ProtocolError> {
         if n > MAX_VEHICLES {
             return Err(ProtocolError::FleetTooLarge { n });
         }
@@ -193,6 +205,7 @@ impl CoordinatorPorts {
             arrived_seen: Cell::new(0),
             exits_seen: Cell::new(exits_seen),
             n,
+            bounds,
             node,
         })
     }
@@ -223,17 +236,36 @@ impl CoordinatorPorts {
         Ok(())
     }
 
-    /// Calls `f` with every vehicle's state that changed since the last call (checked); a
-    /// board holds each vehicle's latest state only.
-    pub fn drain_states(&self, mut f: impl FnMut(&VehicleStateMsg)) -> Result<(), ProtocolError> {
+    /// Calls `f` with every vehicle's state that changed since the last call: the id of the
+    /// vehicle whose board it was on, the message, and its verdict ([`check_state`], and that
+    /// it names its own board's vehicle). A refused state is the caller's to act on
+    /// (quarantine of the board's vehicle), never to use.
+    pub fn drain_states(
+        &self,
+        mut f: impl FnMut(u32, &VehicleStateMsg, Result<(), ProtocolError>),
+    ) -> Result<(), ProtocolError> {
         self.arrived_seen
             .set(self.gate.page().arrived.load(Ordering::SeqCst));
         self.follow_vehicles();
-        for board in self.states.borrow_mut().iter_mut().flatten() {
-            if let Some(m) = board.fresh(VehicleStateMsg::same_as) {
-                check_state(&m, self.n)?;
-                f(&m);
-            }
+        for (i, board) in self.states.borrow_mut().iter_mut().enumerate() {
+            let Some(m) = board
+                .as_mut()
+                .and_then(|b| b.fresh(VehicleStateMsg::same_as))
+            else {
+                continue;
+            };
+            let board_id = i as u32 + 1;
+            let verdict = check_state(&m, self.n, &self.bounds).and_then(|()| {
+                if m.vehicle_id == board_id {
+                    Ok(())
+                } else {
+                    Err(ProtocolError::Invalid {
+                        peer: format!("vehicle {board_id}"),
+                        detail: format!("a state naming vehicle {}", m.vehicle_id),
+                    })
+                }
+            });
+            f(board_id, &m, verdict);
         }
         Ok(())
     }
@@ -310,6 +342,16 @@ mod tests {
         Ok(())
     }
     use nalgebra::Vector2;
+
+    /// Bounds no test message comes near.
+    const WIDE: StateBounds = StateBounds {
+        position_m: 1e6,
+        heading_rad: 1e6,
+        speed_mps: 1e3,
+        yaw_rate_radps: 1e3,
+        time_s: 1e6,
+        command_mps2: 1e6,
+    };
     use std::sync::atomic::AtomicUsize;
 
     /// A namespace of its own for one test, removed (root and `/dev/shm` segments) on drop.
@@ -351,9 +393,9 @@ mod tests {
 
     fn drain_commands(v: &VehiclePorts) -> Vec<VehicleCommandMsg> {
         let mut got = Vec::new();
-        v.drain_commands(|m| {
+        v.drain_commands(|m, verdict| {
+            verdict.unwrap();
             got.push(*m);
-            Ok(())
         })
         .unwrap();
         got
@@ -361,16 +403,21 @@ mod tests {
 
     fn drain_states(c: &CoordinatorPorts) -> Vec<VehicleStateMsg> {
         let mut got = Vec::new();
-        c.drain_states(|m| got.push(*m)).unwrap();
+        c.drain_states(|board, m, verdict| {
+            verdict.unwrap();
+            assert_eq!(board, m.vehicle_id);
+            got.push(*m);
+        })
+        .unwrap();
         got
     }
 
     #[test]
     fn each_vehicle_reads_its_own_command_once_per_write() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 2, 0).unwrap();
-        let v1 = VehiclePorts::open(&ns.0, 2, 1, 0).unwrap();
-        let v2 = VehiclePorts::open(&ns.0, 2, 2, 0).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 2, 0, WIDE).unwrap();
+        let v1 = VehiclePorts::open(&ns.0, 2, 1, 0, WIDE).unwrap();
+        let v2 = VehiclePorts::open(&ns.0, 2, 2, 0, WIDE).unwrap();
         v1.connect().unwrap();
         assert!(drain_commands(&v1).is_empty(), "nothing written yet");
         let u = [Some(Vector2::new(0.5, -0.25)), None];
@@ -389,9 +436,9 @@ mod tests {
     #[test]
     fn the_coordinator_reads_every_new_state_once() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 3, 0).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 3, 0, WIDE).unwrap();
         let vs: Vec<_> = (1..=3)
-            .map(|id| VehiclePorts::open(&ns.0, 3, id, 0).unwrap())
+            .map(|id| VehiclePorts::open(&ns.0, 3, id, 0, WIDE).unwrap())
             .collect();
         c.connect().unwrap();
         assert!(drain_states(&c).is_empty());
@@ -410,14 +457,14 @@ mod tests {
     #[test]
     fn a_vehicle_restarted_over_a_dead_writers_board_is_followed_to_a_new_one() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 1, 0).unwrap();
-        let dead = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
+        let dead = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         dead.send_state(&state(1, 3, 0), true).unwrap();
         assert_eq!(drain_states(&c)[0].seq, 3);
         // A killed process never releases its board entry: leak it as one would be.
         std::mem::forget(dead);
         // Started again with the same incarnation, it cannot have that board back...
-        let again = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
+        let again = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         again.send_state(&state(1, 4, 0), true).unwrap();
         // ...and the coordinator follows the gate's announcement to the next generation.
         let got = drain_states(&c);
@@ -428,12 +475,12 @@ mod tests {
     #[test]
     fn vehicles_follow_a_restarted_coordinator_to_its_board() {
         let ns = TestNs::new();
-        let first = CoordinatorPorts::open(&ns.0, 1, 0).unwrap();
-        let v = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
+        let first = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
+        let v = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         send(&first, 1, 0.01, 0, &[Some(Vector2::new(1.0, 0.0))]).unwrap();
         assert_eq!(drain_commands(&v)[0].incarnation, 0);
         std::mem::forget(first);
-        let second = CoordinatorPorts::open(&ns.0, 1, 1).unwrap();
+        let second = CoordinatorPorts::open(&ns.0, 1, 1, WIDE).unwrap();
         send(&second, 9, 0.09, 1, &[Some(Vector2::new(2.0, 0.0))]).unwrap();
         let got = drain_commands(&v);
         assert_eq!(
@@ -445,10 +492,10 @@ mod tests {
     #[test]
     fn a_bell_ring_ends_a_wait_without_news_even_one_rung_before_it() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 1, 0).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
         let bell = super::super::GateBell::open(&ns.0).unwrap();
         let long = Duration::from_secs(30);
-        c.drain_states(|_| {}).unwrap();
+        c.drain_states(|_, _, _| {}).unwrap();
         // Rung while nobody waits: the next wait returns at once, as "check liveness".
         bell.ring();
         let t = std::time::Instant::now();
@@ -465,7 +512,7 @@ mod tests {
             assert!(t.elapsed() < Duration::from_secs(10));
         });
         // News still reads as news.
-        let v = VehiclePorts::open(&ns.0, 1, 1, 0).unwrap();
+        let v = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         send(&c, 0, 0.0, 0, &[Some(Vector2::zeros())]).unwrap();
         v.send_state(&state(1, 0, 0), true).unwrap();
         assert!(c.wait_state(long).unwrap());
