@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use nalgebra::Vector2;
 use shoal_core::event::Event;
 use shoal_ipc::clock::{monotonic_ns, Clock, SystemClock};
-use shoal_ipc::control::{announce, Control, FromChild};
+use shoal_ipc::control::{announce, Control, FromChild, Misbehave};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
 use shoal_ipc::protocol::{CoordinatorPorts, ProtocolError, VehicleStateMsg};
 use shoal_ipc::rowfile::RowFile;
@@ -79,6 +79,8 @@ pub struct ProcessIo<'a> {
     pub control: &'a Control,
     /// Entry i: vehicle i + 1's process, watched.
     pub pidfds: Vec<Option<Pidfd>>,
+    /// Test fixture: the garbage it sends (`--misbehave`), and room for its commands.
+    pub misbehave: Option<(Misbehave, Vec<Option<Vector2<f64>>>)>,
 }
 
 impl CoordinatorIo for ProcessIo<'_> {
@@ -112,6 +114,14 @@ impl CoordinatorIo for ProcessIo<'_> {
         flags: u32,
         arm: bool,
     ) -> Result<()> {
+        let commands = match &mut self.misbehave {
+            None => commands,
+            Some((m, bad)) => {
+                bad.clear();
+                bad.extend(commands.iter().map(|u| u.map(|u| m.command(t_s, u))));
+                bad
+            }
+        };
         Ok(self
             .ports
             .write_commands(seq, t_s, incarnation, commands, flags, arm)?)

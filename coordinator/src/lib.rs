@@ -30,7 +30,7 @@ use io::ProcessIo;
 use shoal_core::bounds::StateBounds;
 use shoal_core::record;
 use shoal_core::scenario::Scenario;
-use shoal_ipc::control::{announce, Control, FromChild, StartError, Timing};
+use shoal_ipc::control::{announce, Control, FromChild, MisbehaveKind, StartError, Timing};
 use shoal_ipc::protocol::{CoordinatorPorts, IpcNamespace};
 use shoal_ipc::rowfile::RowFile;
 use shoal_ipc::sched;
@@ -49,6 +49,14 @@ pub fn run(args: &Args) -> Result<Stats> {
     let sc = Scenario::load(&args.run.scenario)?;
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
         return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
+    }
+    if let Some(m) = args.misbehave {
+        if !matches!(m.kind, MisbehaveKind::Nan | MisbehaveKind::Inf) {
+            return Err(BadArgs(format!(
+                "--misbehave {m}: the coordinator's fixture sends nan or inf commands only"
+            ))
+            .into());
+        }
     }
     let control = Control::from_stdin()?;
     let ns = IpcNamespace {
@@ -91,6 +99,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         rows: &mut rows,
         control: &control,
         pidfds: (0..sc.n()).map(|_| None).collect(),
+        misbehave: args.misbehave.map(|m| (m, Vec::new())),
     };
     let mut c = Coordinator::new(&sc, io, args.run.incarnation, hang);
     c.report_at = args.report_at.clone();

@@ -81,6 +81,11 @@ pub enum Command {
         /// Adds to the scenario's `faults` list.
         #[arg(long = "fault", value_name = "SPEC")]
         faults: Vec<String>,
+        /// Test fixture (repeatable): WHO:KIND@T makes vehicle WHO (or `coordinator`) send
+        /// garbage from simulated time T: nan, inf, wrong-id or stale-seq (coordinator: nan
+        /// or inf commands).
+        #[arg(long, value_name = "WHO:KIND@T", hide = true)]
+        misbehave: Vec<String>,
         /// Restart policy for vehicle processes.
         #[arg(long, value_enum, default_value_t = crate::supervise::RestartPolicy::Never)]
         restart_vehicles: crate::supervise::RestartPolicy,

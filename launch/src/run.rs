@@ -34,6 +34,8 @@ pub struct RunOptions {
     pub faults: Vec<Fault>,
     /// Fault specifications from the command line (parsed against the scenario in `run`).
     pub fault_specs: Vec<String>,
+    /// Test fixtures: `WHO:KIND@T` (a vehicle id or `coordinator`, see `--misbehave`).
+    pub misbehave: Vec<String>,
     /// Vehicles' restart settings.
     pub restart_vehicles: crate::supervise::Restart,
     /// The coordinator's restart settings.
@@ -75,6 +77,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     }
     opts.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     crate::check::refuse_for_mode(&sc, opts.mode, !opts.faults.is_empty())?;
+    parse_misbehave(&opts.misbehave, sc.n())?;
+    if !opts.misbehave.is_empty() && opts.mode == Mode::InProcess {
+        return Err(BadInput("--misbehave needs separate processes".into()).into());
+    }
     let opts = &opts;
     let out_path = opts
         .out
@@ -148,6 +154,30 @@ struct MultiEnd {
     startup_s: Option<f64>,
 }
 
+/// The `--misbehave WHO:KIND@T` test fixtures of a fleet of `n`.
+fn parse_misbehave(
+    specs: &[String],
+    n: usize,
+) -> Result<Vec<(Target, shoal_ipc::control::Misbehave)>, BadInput> {
+    specs
+        .iter()
+        .map(|spec| {
+            let bad = |why: String| BadInput(format!("--misbehave {spec}: {why}"));
+            let (who, what) = spec
+                .split_once(':')
+                .ok_or_else(|| bad("expected WHO:KIND@T".into()))?;
+            let who = match who {
+                "coordinator" => Target::Coordinator,
+                id => match id.parse::<u32>() {
+                    Ok(id) if (1..=n as u32).contains(&id) => Target::Vehicle(id),
+                    _ => return Err(bad(format!("`{id}` is neither `coordinator` nor 1..={n}"))),
+                },
+            };
+            Ok((who, what.parse().map_err(bad)?))
+        })
+        .collect()
+}
+
 /// Lockstep or realtime: N vehicle processes and a coordinator. Errors before the start (a
 /// child that cannot start or connect) leave no CSV; after the start, whatever the processes
 /// wrote is merged into the results, even when the run failed or was interrupted.
@@ -188,6 +218,13 @@ fn run_multi(
             logs.join(format!("{base}-{inc}.log"))
         }
     };
+    let fixtures = parse_misbehave(&opts.misbehave, sc.n())?;
+    let misbehave_of = |role: Target| {
+        fixtures
+            .iter()
+            .find(|(who, _)| *who == role)
+            .map(|(_, m)| *m)
+    };
     let make_spec = |role: Target, incarnation: u32, report_at: &[f64]| -> ChildSpec {
         let run = ChildArgs {
             scenario: scenario_copy.clone(),
@@ -209,6 +246,7 @@ fn run_multi(
                     run,
                     hang_deadline_ms: opts.hang_deadline_ms,
                     report_at: report_at.to_vec(),
+                    misbehave: misbehave_of(role),
                 }
                 .to_args(),
                 log_name("coordinator".into(), incarnation),
@@ -220,6 +258,7 @@ fn run_multi(
                     run,
                     id,
                     coordinator_deadline_ms: opts.coordinator_deadline_ms,
+                    misbehave: misbehave_of(role),
                 }
                 .to_args(),
                 log_name(format!("vehicle-{id}"), incarnation),

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use shoal_core::event::Event;
 use shoal_core::record::TrajectoryRecord;
 use shoal_ipc::clock::{monotonic_ns, sleep_until_ns, Clock};
-use shoal_ipc::control::{announce, Control, FromChild};
+use shoal_ipc::control::{announce, Control, FromChild, Misbehave};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
 use shoal_ipc::protocol::{ProtocolError, VehicleCommandMsg, VehiclePorts, VehicleStateMsg};
 use shoal_ipc::rowfile::RowFile;
@@ -59,6 +59,8 @@ pub struct ProcessIo<'a> {
     pub control: &'a Control,
     /// The coordinator process we follow, watched through a pidfd.
     pub coordinator: Option<Pidfd>,
+    /// Test fixture: the garbage it sends, and the fleet size (`--misbehave`).
+    pub misbehave: Option<(Misbehave, usize)>,
 }
 
 impl Clock for ProcessIo<'_> {
@@ -73,7 +75,10 @@ impl VehicleIo for ProcessIo<'_> {
     }
 
     fn send_state(&mut self, msg: &VehicleStateMsg, wake: bool) -> Result<()> {
-        Ok(self.ports.send_state(msg, wake)?)
+        match self.misbehave {
+            None => Ok(self.ports.send_state(msg, wake)?),
+            Some((m, n)) => Ok(self.ports.send_state(&m.state(msg, n), wake)?),
+        }
     }
 
     fn drain_commands(

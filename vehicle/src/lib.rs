@@ -96,6 +96,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         rows: &mut rows,
         control: &control,
         coordinator: None,
+        misbehave: args.misbehave.map(|m| (m, n)),
     };
     let mut v = Vehicle::new(&sc, io, core, args.run.incarnation);
     v.period = Duration::from_secs_f64(sc.dt_s / args.run.time_scale);

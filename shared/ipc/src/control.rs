@@ -11,6 +11,7 @@
 //! when simulated time reaches a report point, `event {json}` (an [`Event`]) and, at the end,
 //! `stats {json}` (its [`ProcessStats`]).
 
+use crate::protocol::VehicleStateMsg;
 use crate::stats::ProcessStats;
 use shoal_core::event::Event;
 use std::ffi::OsString;
@@ -115,6 +116,10 @@ pub struct VehicleArgs {
     /// coordinator whose process exits is noticed at once through a pidfd.
     #[arg(long)]
     pub coordinator_deadline_ms: Option<f64>,
+    /// Test fixture: send garbage from a simulated time on (`nan@T`, `inf@T`, `wrong-id@T`,
+    /// `stale-seq@T`).
+    #[arg(long, hide = true)]
+    pub misbehave: Option<Misbehave>,
 }
 
 impl VehicleArgs {
@@ -124,6 +129,9 @@ impl VehicleArgs {
         a.extend(["--id".into(), self.id.to_string().into()]);
         if let Some(ms) = self.coordinator_deadline_ms {
             a.extend(["--coordinator-deadline-ms".into(), ms.to_string().into()]);
+        }
+        if let Some(m) = self.misbehave {
+            a.extend(["--misbehave".into(), m.to_string().into()]);
         }
         a
     }
@@ -148,6 +156,9 @@ pub struct CoordinatorArgs {
     /// injection; in lockstep the coordinator then waits for `go`.
     #[arg(long, value_delimiter = ',')]
     pub report_at: Vec<f64>,
+    /// Test fixture: send garbage commands from a simulated time on (`nan@T`, `inf@T`).
+    #[arg(long, hide = true)]
+    pub misbehave: Option<Misbehave>,
 }
 
 impl CoordinatorArgs {
@@ -161,7 +172,97 @@ impl CoordinatorArgs {
             let times: Vec<String> = self.report_at.iter().map(f64::to_string).collect();
             a.extend(["--report-at".into(), times.join(",").into()]);
         }
+        if let Some(m) = self.misbehave {
+            a.extend(["--misbehave".into(), m.to_string().into()]);
+        }
         a
+    }
+}
+
+/// What a misbehaving child (a test fixture) sends wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MisbehaveKind {
+    /// A NaN position (vehicle) or command (coordinator).
+    Nan,
+    /// An infinite speed (vehicle) or command (coordinator).
+    Inf,
+    /// Another vehicle's id (vehicle).
+    WrongId,
+    /// Ticks 10 behind its own (vehicle).
+    StaleSeq,
+}
+
+/// A test fixture of the child binaries (`--misbehave KIND@T`): from simulated time `from_s`
+/// on, the child sends garbage of `kind`, so the tests can show what the receivers make of it
+/// through the real processes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Misbehave {
+    /// What goes wrong.
+    pub kind: MisbehaveKind,
+    /// From when, s (simulation time).
+    pub from_s: f64,
+}
+
+impl Misbehave {
+    const KINDS: [(&'static str, MisbehaveKind); 4] = [
+        ("nan", MisbehaveKind::Nan),
+        ("inf", MisbehaveKind::Inf),
+        ("wrong-id", MisbehaveKind::WrongId),
+        ("stale-seq", MisbehaveKind::StaleSeq),
+    ];
+
+    /// `msg` of a fleet of `n` as this fixture sends it (unchanged before `from_s`).
+    pub fn state(&self, msg: &VehicleStateMsg, n: usize) -> VehicleStateMsg {
+        let mut m = *msg;
+        if m.t_s >= self.from_s {
+            match self.kind {
+                MisbehaveKind::Nan => m.x_m = f64::NAN,
+                MisbehaveKind::Inf => m.u_mps = f64::INFINITY,
+                MisbehaveKind::WrongId => m.vehicle_id = m.vehicle_id % n.max(1) as u32 + 1,
+                MisbehaveKind::StaleSeq => m.seq = m.seq.saturating_sub(10),
+            }
+        }
+        m
+    }
+
+    /// A command u_i of tick time `t_s` as this fixture sends it.
+    pub fn command(&self, t_s: f64, u: nalgebra::Vector2<f64>) -> nalgebra::Vector2<f64> {
+        match self.kind {
+            _ if t_s < self.from_s => u,
+            MisbehaveKind::Nan => nalgebra::Vector2::new(f64::NAN, u.y),
+            MisbehaveKind::Inf => nalgebra::Vector2::new(u.x, f64::INFINITY),
+            MisbehaveKind::WrongId | MisbehaveKind::StaleSeq => u,
+        }
+    }
+}
+
+impl std::fmt::Display for Misbehave {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = Self::KINDS
+            .iter()
+            .find(|(_, k)| *k == self.kind)
+            .map_or("?", |(n, _)| *n);
+        write!(f, "{name}@{}", self.from_s)
+    }
+}
+
+impl std::str::FromStr for Misbehave {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, at) = s
+            .split_once('@')
+            .ok_or_else(|| format!("`{s}`: expected KIND@T (nan, inf, wrong-id, stale-seq)"))?;
+        let kind = Self::KINDS
+            .iter()
+            .find(|(n, _)| *n == kind)
+            .map(|(_, k)| *k)
+            .ok_or_else(|| format!("`{kind}`: not one of nan, inf, wrong-id, stale-seq"))?;
+        let from_s: f64 = at.parse().map_err(|_| format!("`{at}`: not a time"))?;
+        if !from_s.is_finite() {
+            return Err(format!("`{at}`: not a finite time"));
+        }
+        Ok(Self { kind, from_s })
     }
 }
 
@@ -440,10 +541,11 @@ mod tests {
             deadline in proptest::option::of(0.0..1e6f64),
             report_at in proptest::collection::vec(0.0..1e4f64, 0..4),
         ) {
-            let v = VehicleArgs { run: run.clone(), id, coordinator_deadline_ms: deadline };
+            let misbehave = Some(Misbehave { kind: MisbehaveKind::StaleSeq, from_s: 12.5 });
+            let v = VehicleArgs { run: run.clone(), id, coordinator_deadline_ms: deadline, misbehave };
             let parsed = VehicleArgs::try_parse_from(with_program("shoal-vehicle", v.to_args()));
             prop_assert_eq!(parsed.unwrap(), v);
-            let c = CoordinatorArgs { run, hang_deadline_ms: deadline, report_at };
+            let c = CoordinatorArgs { run, hang_deadline_ms: deadline, report_at, misbehave: None };
             let parsed =
                 CoordinatorArgs::try_parse_from(with_program("shoal-coordinator", c.to_args()));
             prop_assert_eq!(parsed.unwrap(), c);
@@ -513,5 +615,27 @@ mod tests {
         }
         let long = "x".repeat(10_000);
         assert!(long.parse::<ToChild>().unwrap_err().line.len() <= 200);
+    }
+
+    #[test]
+    fn a_misbehaving_fixture_reads_back_what_it_prints_and_corrupts_only_from_its_time() {
+        for text in ["nan@50", "inf@0.5", "wrong-id@3", "stale-seq@7"] {
+            let m: Misbehave = text.parse().unwrap();
+            assert_eq!(m.to_string(), text);
+        }
+        for bad in ["nan", "zap@1", "nan@x", "nan@inf"] {
+            assert!(bad.parse::<Misbehave>().is_err(), "{bad}");
+        }
+        let s = VehicleStateMsg::new(2, 100, 1.0, 0, &shoal_core::model::VehicleState::default());
+        let at = |text: &str| text.parse::<Misbehave>().unwrap().state(&s, 6);
+        assert!(at("nan@1").x_m.is_nan());
+        assert_eq!(at("nan@2").x_m, 0.0, "not yet");
+        assert!(at("inf@0").u_mps.is_infinite());
+        assert_eq!(at("wrong-id@0").vehicle_id, 3);
+        assert_eq!(at("stale-seq@0").seq, 90);
+        let u = nalgebra::Vector2::new(1.0, 2.0);
+        let nan: Misbehave = "nan@5".parse().unwrap();
+        assert_eq!(nan.command(4.99, u), u);
+        assert!(nan.command(5.0, u).x.is_nan());
     }
 }
