@@ -97,7 +97,11 @@ impl Membership {
         let Some(member) = self.members.get((m.vehicle_id as usize).wrapping_sub(1)) else {
             return Err(format!("a state naming vehicle {}", m.vehicle_id));
         };
-        let Some(latest) = member.latest.filter(|l| l.incarnation == m.incarnation) else {
+        let Some(latest) = member
+            .latest
+            .as_ref()
+            .filter(|l| l.incarnation == m.incarnation)
+        else {
             return Ok(());
         };
         if latest.pid != m.pid {

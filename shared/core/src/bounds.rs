@@ -125,7 +125,28 @@ impl StateBounds {
     }
 
     /// Checks a vehicle state at simulation time `t_s`.
+    #[inline]
     pub fn check_state(&self, t_s: f64, s: &VehicleState) -> Result<(), OutOfBounds> {
+        // Every received message goes through here, on the tick's path: the common case is
+        // one expression (a NaN fails every comparison, an infinity every finite bound); only
+        // a refused value pays for finding which field it was.
+        let ok = (0.0..=self.time_s).contains(&t_s)
+            && s.x_m.abs() <= self.position_m
+            && s.y_m.abs() <= self.position_m
+            && s.psi_rad.abs() <= self.heading_rad
+            && s.u_mps.abs() <= self.speed_mps
+            && s.v_mps.abs() <= self.speed_mps
+            && s.r_radps.abs() <= self.yaw_rate_radps;
+        if ok {
+            Ok(())
+        } else {
+            self.explain_state(t_s, s)
+        }
+    }
+
+    /// Which field of a refused state is wrong.
+    #[cold]
+    fn explain_state(&self, t_s: f64, s: &VehicleState) -> Result<(), OutOfBounds> {
         Self::check("t_s", t_s, self.time_s)?;
         if t_s < 0.0 {
             return Err(OutOfBounds {
@@ -143,7 +164,11 @@ impl StateBounds {
     }
 
     /// Checks a formation command u_i = (u_i1, u_i2).
+    #[inline]
     pub fn check_command(&self, u: Vector2<f64>) -> Result<(), OutOfBounds> {
+        if u.x.abs() <= self.command_mps2 && u.y.abs() <= self.command_mps2 {
+            return Ok(());
+        }
         Self::check("u1_mps2", u.x, self.command_mps2)?;
         Self::check("u2_mps2", u.y, self.command_mps2)
     }
