@@ -167,6 +167,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                 return;
             }
             if m.flags & STATE_FLAG_DONE != 0 {
+                fleet.members[board as usize - 1].done = true;
                 return;
             }
             let o = fleet.observe(m, || now.get(&clock));

@@ -11,7 +11,6 @@ use crate::io::CoordinatorIo;
 use anyhow::{bail, Context, Result};
 use shoal_ipc::clock::{Clock, LazyInstant};
 use shoal_ipc::percentiles::{histogram, Percentiles};
-use shoal_ipc::protocol::STATE_FLAG_DONE;
 use shoal_ipc::sched::idle_timeout;
 use std::time::{Duration, Instant};
 
@@ -91,7 +90,10 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                 for (m, &h) in self.fleet.members.iter().zip(held.iter()) {
                     if m.active {
                         any_active = true;
-                        all_held &= h;
+                        // A vehicle that has left after its last step (pacing on its own, it
+                        // may have overwritten this tick's state with its done message before
+                        // this drain) sends nothing more: not waited for.
+                        all_held &= h || m.done;
                     }
                 }
                 if any_active && all_held {
@@ -149,15 +151,12 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         self.stats.tick_us = Percentiles::from_ns(&hist);
         // Stay until every active vehicle has taken its last command (a vanished publisher
         // could take an unread sample with it).
-        let mut done = vec![false; n];
         let deadline = clock.now() + Duration::from_secs(2);
+        let t_end = self.sc.duration_s;
         while clock.now() < deadline && !self.io.stop_requested() {
-            self.io.drain_states(|_, m, verdict| {
-                if verdict.is_ok() && m.flags & STATE_FLAG_DONE != 0 {
-                    done[m.vehicle_id as usize - 1] = true;
-                }
-            })?;
-            if self.fleet.active_ids().iter().all(|&i| done[i]) {
+            self.drain_observed(t_end, |_, _, _| {})?;
+            let fleet = &self.fleet;
+            if fleet.active_ids().iter().all(|&i| fleet.members[i].done) {
                 break;
             }
             let _ = self.io.wait_state(Duration::from_millis(5))?;
@@ -476,5 +475,20 @@ mod tests {
             "{waited:?}"
         );
         assert!(!c.stats.stopped_early);
+    }
+
+    #[test]
+    fn vehicles_that_paced_on_to_the_end_and_left_are_not_waited_for_nor_lost() {
+        let sc = scenario(30, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        for v in &mut fleet.vehicles {
+            // Their state of tick 25 never comes: their done message took its place.
+            v.leaves_at = Some(25);
+        }
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.lockstep().unwrap();
+        assert_eq!(c.stats.ticks, 31);
+        assert!(c.io.events.is_empty(), "{:?}", c.io.events);
+        assert_eq!(c.io.clock_advanced(), Duration::ZERO, "nobody waited for");
     }
 }

@@ -26,6 +26,8 @@ pub struct Member {
     pub last_heard: Instant,
     /// Its latest fresh state.
     pub latest: Option<VehicleStateMsg>,
+    /// It said it logged its last row and left (its done message): it sends nothing more.
+    pub done: bool,
 }
 
 /// The fleet, and the controller for its active part.
@@ -59,6 +61,7 @@ impl Membership {
                 last_seq: None,
                 last_heard: now,
                 latest: None,
+                done: false,
             })
             .collect();
         Self {
@@ -173,10 +176,11 @@ impl Membership {
         self.members[i].active = true;
     }
 
-    /// True if vehicle i has sent (one of) its last states: of the last step, or (lockstep)
-    /// of the last control step.
+    /// True if vehicle i has finished: it said so (its done message), or it sent (one of) its
+    /// last states: of the last step, or (lockstep) of the last control step.
     pub fn finished(&self, sc: &Scenario, i: usize) -> bool {
-        self.members[i].last_seq.is_some_and(|s| sc.ends_at(s, 1))
+        let m = &self.members[i];
+        m.done || m.last_seq.is_some_and(|s| sc.ends_at(s, 1))
     }
 
     /// Re-derives the controller for the active vehicles (keep-slots); returns their ids.

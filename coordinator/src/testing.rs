@@ -68,6 +68,9 @@ pub struct FakeVehicle {
     pub impostor_from: Option<u64>,
     /// At this tick it sends an old tick (10 back) instead.
     pub stale_at: Option<u64>,
+    /// Asked for this tick or a later one, it paces on to the end on its own instead, sends
+    /// its done message and exits.
+    pub leaves_at: Option<u64>,
     dead: bool,
     board: Option<VehicleStateMsg>,
 }
@@ -120,6 +123,7 @@ impl FakeFleet {
                 garbage_from: None,
                 impostor_from: None,
                 stale_at: None,
+                leaves_at: None,
                 dead: false,
                 board: Some(state(id, at, 0, 100 + id)),
             })
@@ -166,6 +170,12 @@ impl FakeFleet {
         if v.dead || v.silent.contains(&seq) {
             return;
         }
+        let seq = if v.leaves_at.is_some_and(|t| seq >= t) {
+            v.dead = true;
+            self.steps + 1
+        } else {
+            seq
+        };
         let sent = if v.stale_at == Some(seq) {
             seq.saturating_sub(10)
         } else {
