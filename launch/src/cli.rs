@@ -142,7 +142,7 @@ pub enum Command {
     /// (internal) a process of a benchmark baseline.
     #[command(hide = true)]
     BenchChild(crate::bench::ChildArgs),
-    /// Remove iceoryx2 leftovers (/dev/shm segments, /dev/shm/shoal roots) of runs that died.
+    /// Remove iceoryx2 leftovers (/dev/shm segments, /dev/shm/shoal-UID roots) of your runs that died.
     Clean,
     /// Redraw the plots of a results directory from its CSV files.
     #[command(after_help = "Example:\n  shoal plot out/triangle")]

@@ -78,6 +78,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     opts.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     crate::check::refuse_for_mode(&sc, opts.mode, !opts.faults.is_empty())?;
     parse_misbehave(&opts.misbehave, sc.n())?;
+    if opts.mode != Mode::InProcess {
+        // Before anything is written: a refused run root leaves no results directory.
+        crate::namespace::check_private_dir(&crate::namespace::roots_dir())?;
+    }
     if !opts.misbehave.is_empty() && opts.mode == Mode::InProcess {
         return Err(BadInput("--misbehave needs separate processes".into()).into());
     }

@@ -81,7 +81,7 @@ pub struct Summary {
     pub children_cpu_s: Option<f64>,
     /// CPU placement.
     pub pin: Pin,
-    /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<pid>x<n>_`).
+    /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<uid>u<pid>x<n>_`).
     pub launcher_pid: u32,
     /// Wall time of the simulation itself, s.
     pub wall_time_s: f64,

@@ -262,11 +262,14 @@ pub fn processes_mentioning(needle: &str) -> Vec<i32> {
     pids
 }
 
-/// `/dev/shm` entries and `/dev/shm/shoal` roots belonging to the launcher with this pid.
+/// `/dev/shm` entries and `/dev/shm/shoal-<uid>` roots belonging to the launcher with this pid
+/// (run by this user).
 pub fn ipc_leftovers_of(launcher_pid: i32) -> Vec<String> {
-    let tag = format!("shl{launcher_pid}x");
+    let uid = rustix::process::geteuid().as_raw();
+    let tag = format!("shl{uid}u{launcher_pid}x");
     let mut found = Vec::new();
-    for dir in ["/dev/shm", "/dev/shm/shoal"] {
+    let roots = format!("/dev/shm/shoal-{uid}");
+    for dir in ["/dev/shm", roots.as_str()] {
         if let Ok(entries) = std::fs::read_dir(dir) {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
