@@ -144,6 +144,13 @@ pub enum Command {
     BenchChild(crate::bench::ChildArgs),
     /// Remove iceoryx2 leftovers (/dev/shm segments, /dev/shm/shoal-UID roots) of your runs that died.
     Clean,
+    /// Turn the parts left by a run whose launcher died (killed) into its results: CSV files,
+    /// summary.json (status recovered) and plots.
+    #[command(after_help = "Example:\n  shoal recover out/hexagon")]
+    Recover {
+        /// The run's results directory (holding `.parts/`).
+        dir: PathBuf,
+    },
     /// Redraw the plots of a results directory from its CSV files.
     #[command(after_help = "Example:\n  shoal plot out/triangle")]
     Plot {

@@ -103,6 +103,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        cli::Command::Recover { dir } => run::recover(&dir),
         cli::Command::Plot { dir } => {
             let written = plot::render_run(&dir)?;
             for p in written {

@@ -7,6 +7,7 @@
 use crate::output::OutputDir;
 use anyhow::{Context, Result};
 use shoal_core::record::{push_trajectory_row, FormationRecord, TrajectoryRecord};
+use shoal_core::scenario::Scenario;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::path::Path;
@@ -115,4 +116,43 @@ pub fn merge_formation(
     }
     file.commit()?;
     Ok(rows)
+}
+
+/// Vehicle `id`'s part file in a run's `.parts` directory.
+pub fn vehicle_part(parts: &Path, id: u32) -> std::path::PathBuf {
+    parts.join(format!("vehicle-{id}.rows"))
+}
+
+/// The part file of the coordinator's incarnation `incarnation`.
+pub fn formation_part(parts: &Path, incarnation: u32) -> std::path::PathBuf {
+    parts.join(format!("formation-{incarnation}.rows"))
+}
+
+/// Merges a run's parts (`parts`: its `.parts` directory) into `DIR/trajectory.csv` and
+/// `DIR/formation.csv`.
+pub fn merge_parts(out: &OutputDir, parts: &Path, sc: &Scenario) -> Result<()> {
+    let vehicle_parts: Vec<_> = sc
+        .vehicles
+        .iter()
+        .map(|v| vehicle_part(parts, v.vehicle_id))
+        .collect();
+    let mut formation_parts: Vec<_> = (0..)
+        .map(|inc| formation_part(parts, inc))
+        .take_while(|p| p.exists())
+        .collect();
+    formation_parts.truncate(1000);
+    merge_trajectory(
+        out,
+        "trajectory.csv",
+        shoal_core::record::TRAJECTORY_HEADER,
+        &vehicle_parts,
+    )?;
+    merge_formation(
+        out,
+        "formation.csv",
+        &shoal_core::record::formation_header(sc.n()),
+        shoal_core::record::FormationRecord::new(sc.n()),
+        &formation_parts,
+    )?;
+    Ok(())
 }

@@ -31,6 +31,16 @@ impl OutputDir {
             let mut entries =
                 std::fs::read_dir(path).with_context(|| format!("reading {}", path.display()))?;
             if entries.next().is_some() {
+                if path.join(".parts").is_dir() {
+                    if !force {
+                        bail!(
+                            "--out {}: holds the parts of a run whose launcher died: `shoal recover {}` turns them into results (--force discards them)",
+                            path.display(),
+                            path.display()
+                        );
+                    }
+                    tracing::warn!(dir = %path.display(), "--force: discarding the parts of a run whose launcher died");
+                }
                 if !force {
                     bail!(
                         "--out {}: directory is not empty (use --force to overwrite)",

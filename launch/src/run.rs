@@ -100,12 +100,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             children_cpu_s: None,
             events: Vec::new(),
             startup_s: None,
+            recovered: false,
         },
         Mode::Lockstep | Mode::Realtime => run_multi(&sc, &out, opts, &progress)?,
     };
     let wall = started.elapsed();
     progress.finish();
-    let summary = write_summary(&sc, &out, opts, wall, &end)?;
+    let summary = write_summary(&sc, &out, &opts.how(), wall, &end)?;
     end.outcome?;
     if opts.plots {
         crate::plot::render_run(out.path())
@@ -156,6 +157,73 @@ struct MultiEnd {
     events: Vec<Event>,
     /// Spawn of the first process to every process ready, s (None: never all ready).
     startup_s: Option<f64>,
+    /// Recovered from a dead launcher's parts (`shoal recover`): no wall time, no counters.
+    recovered: bool,
+}
+
+/// The file in `.parts/` that says how a run was started.
+const RUN_RECORD: &str = "run.json";
+
+/// How a multi-process run was started: what its summary needs that its parts do not say.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct How {
+    /// Its mode.
+    pub mode: Mode,
+    /// Its time scale.
+    pub time_scale: f64,
+    /// Its placement.
+    pub pin: crate::supervise::Pin,
+}
+
+impl RunOptions {
+    /// How this run is started.
+    fn how(&self) -> How {
+        How {
+            mode: self.mode,
+            time_scale: self.time_scale,
+            pin: self.pin,
+        }
+    }
+}
+
+/// `shoal recover DIR`: turns the parts a run left when its launcher died (killed) into its
+/// results: the CSV files, `summary.json` (status `recovered`), an empty `events.jsonl` (the
+/// launcher's log died with it) and plots.
+pub fn recover(dir: &std::path::Path) -> Result<()> {
+    let parts = dir.join(".parts");
+    let record = parts.join(RUN_RECORD);
+    let how: How = match std::fs::read(&record) {
+        Ok(bytes) => serde_json::from_slice(&bytes).map_err(|e| {
+            BadInput(format!("{}: not a Shoal run record: {e}", record.display()))
+        })?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(BadInput(format!(
+                "{}: nothing to recover (no .parts/run.json: not the parts of a run whose launcher died)",
+                dir.display()
+            ))
+            .into())
+        }
+        Err(e) => return Err(e).with_context(|| format!("reading {}", record.display())),
+    };
+    let sc = Scenario::load(&dir.join("scenario.toml"))?;
+    // The dead launcher's iceoryx2 leftovers go too (as at any run's start).
+    crate::namespace::clean_stale();
+    let out = OutputDir::existing(dir);
+    crate::merge::merge_parts(&out, &parts, &sc)?;
+    out.write("events.jsonl", b"")?;
+    let end = MultiEnd {
+        outcome: Ok(()),
+        processes: Vec::new(),
+        children_cpu_s: None,
+        events: Vec::new(),
+        startup_s: None,
+        recovered: true,
+    };
+    let summary = write_summary(&sc, &out, &how, Duration::ZERO, &end)?;
+    std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    crate::plot::render_run(dir).context("drawing plots (redraw with `shoal plot DIR`)")?;
+    print!("{}", summary.table(dir));
+    Ok(())
 }
 
 /// The `--misbehave WHO:KIND@T` test fixtures of a fleet of `n`.
@@ -213,8 +281,11 @@ fn run_multi(
     let cpu_before = supervise::children_cpu_s();
     let mut fleet = Fleet::new()?;
     let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
-    let vehicle_part = |id: u32| parts.join(format!("vehicle-{id}.rows"));
-    let formation_part = |inc: u32| parts.join(format!("formation-{inc}.rows"));
+    let vehicle_part = |id: u32| crate::merge::vehicle_part(&parts, id);
+    let formation_part = |inc: u32| crate::merge::formation_part(&parts, inc);
+    // How the run was started, for `shoal recover` if this launcher dies.
+    let record = serde_json::to_vec_pretty(&opts.how()).context("serialising run.json")?;
+    std::fs::write(parts.join(RUN_RECORD), record).context("writing .parts/run.json")?;
     let log_name = |base: String, inc: u32| {
         if inc == 0 {
             logs.join(format!("{base}.log"))
@@ -334,29 +405,7 @@ fn run_multi(
     drop(plan);
     drop(fleet);
     let children_cpu_s = Some(supervise::children_cpu_s() - cpu_before);
-    let vehicle_parts: Vec<PathBuf> = sc
-        .vehicles
-        .iter()
-        .map(|v| vehicle_part(v.vehicle_id))
-        .collect();
-    let mut formation_parts: Vec<PathBuf> = (0..)
-        .map(formation_part)
-        .take_while(|p| p.exists())
-        .collect();
-    formation_parts.truncate(1000);
-    crate::merge::merge_trajectory(
-        out,
-        "trajectory.csv",
-        shoal_core::record::TRAJECTORY_HEADER,
-        &vehicle_parts,
-    )?;
-    crate::merge::merge_formation(
-        out,
-        "formation.csv",
-        &shoal_core::record::formation_header(sc.n()),
-        shoal_core::record::FormationRecord::new(sc.n()),
-        &formation_parts,
-    )?;
+    crate::merge::merge_parts(out, &parts, sc)?;
     log.finish();
     let jsonl = log.jsonl().context("serialising events.jsonl")?;
     out.write("events.jsonl", jsonl.as_bytes())?;
@@ -372,13 +421,14 @@ fn run_multi(
         children_cpu_s,
         events: log.entries,
         startup_s: Some(startup_s),
+        recovered: false,
     })
 }
 
 fn write_summary(
     sc: &Scenario,
     out: &OutputDir,
-    opts: &RunOptions,
+    opts: &How,
     wall: Duration,
     end: &MultiEnd,
 ) -> Result<Summary> {
@@ -393,6 +443,7 @@ fn write_summary(
     let wall_time_s = wall.as_secs_f64();
     let summary = Summary {
         status: match error {
+            None if end.recovered => Status::Recovered,
             None => Status::Ok,
             Some(e) if e.is::<crate::Interrupted>() => Status::Interrupted,
             Some(_) => Status::Failed,
@@ -406,7 +457,12 @@ fn write_summary(
         dt_s: sc.dt_s,
         control_period_s: sc.control_period_s(),
         steps: sc.steps,
-        ticks_per_s: formation_result.rows as f64 / wall_time_s.max(1e-9),
+        // A recovered run's wall time died with its launcher.
+        ticks_per_s: if end.recovered {
+            0.0
+        } else {
+            formation_result.rows as f64 / wall_time_s.max(1e-9)
+        },
         formation_result,
         formation: FormationSpec {
             jacobi: format!("{:?}", sc.config.formation.jacobi).to_lowercase(),

@@ -25,6 +25,9 @@ pub enum Status {
     Failed,
     /// SIGINT/SIGTERM to `shoal`.
     Interrupted,
+    /// Its launcher died; `shoal recover` made the results from the processes' parts (no wall
+    /// time, no process counters, no events).
+    Recovered,
 }
 
 impl Status {
@@ -34,6 +37,7 @@ impl Status {
             Status::Ok => "ok",
             Status::Failed => "failed",
             Status::Interrupted => "interrupted",
+            Status::Recovered => "recovered",
         }
     }
 }

@@ -378,3 +378,64 @@ fn realtime_with_a_formation_loop_10_steps_long_converges() {
     assert!((950..=1001).contains(&ticks), "{ticks} coordinator ticks");
     assert!(s["final_shape_error_m"].as_f64().unwrap() < 0.5, "{s}");
 }
+
+#[test]
+fn a_killed_launchers_parts_are_recovered_into_results_and_a_run_into_them_says_so() {
+    let _heavy = heavy();
+    let dir = TempDir::new("recover");
+    let out = dir.join("out");
+    let out_arg = out.to_str().unwrap().to_owned();
+    let mut cmd = Command::new(bin("shoal"));
+    cmd.args(["run", "scenarios/hexagon.toml", "--out", &out_arg])
+        .args([
+            "--mode",
+            "realtime",
+            "--time-scale",
+            "10",
+            "--quiet",
+            "--no-plots",
+        ])
+        .current_dir(repo_root())
+        .env("RUST_LOG", "warn");
+    let guard = ChildGuard::spawn(&mut cmd);
+    let launcher = guard.pid();
+    let part = out.join(".parts/formation-0.rows");
+    wait_until("300 formation records", Duration::from_secs(60), || {
+        formation_records(&part, 6) > 300
+    });
+    guard.signal(Signal::KILL);
+    wait_until("the children gone with it", Duration::from_secs(20), || {
+        processes_mentioning(&out_arg).is_empty()
+    });
+    drop(guard);
+    assert!(!out.join("trajectory.csv").exists(), "nothing merged them");
+    // A run into that directory says what is there instead of discarding it.
+    let f = shoal(
+        &["run", "scenarios/triangle.toml", "--out", &out_arg],
+        Duration::from_secs(60),
+    );
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
+    assert!(f.stderr.contains("shoal recover"), "{}", f.stderr);
+    // Recovered: CSV files, a summary saying so, plots, and nothing left behind.
+    shoal(&["recover", &out_arg], Duration::from_secs(60)).assert_success();
+    let s = summary(&out);
+    assert_eq!(s["status"], "recovered");
+    let formation = formation_rows(&out.join("formation.csv"));
+    assert!(formation.len() > 300, "{} formation rows", formation.len());
+    let rows = trajectory_rows(&out.join("trajectory.csv"));
+    for id in 1..=6 {
+        let n = rows.iter().filter(|r| r.vehicle_id == id).count();
+        assert!(n > 300, "vehicle {id}: {n} rows");
+    }
+    assert!(out.join("plots/trajectories.png").exists());
+    assert!(!out.join(".parts").exists());
+    assert!(
+        ipc_leftovers_of(launcher).is_empty(),
+        "{:?}",
+        ipc_leftovers_of(launcher)
+    );
+    // Nothing more to recover.
+    let f = shoal(&["recover", &out_arg], Duration::from_secs(60));
+    assert_eq!(f.code(), Some(2));
+    assert!(f.stderr.contains("nothing to recover"), "{}", f.stderr);
+}
