@@ -1,0 +1,86 @@
+//! Fuzzing on the stable toolchain (proptest) of what crosses a process boundary: any bytes
+//! as a state or command message, and any line on the control channel, are judged without a
+//! panic, every refusal is one line, and whatever is accepted is what the checks promise. The
+//! suite runs a short smoke (256 cases per property); for 10^6 inputs per property:
+//! `PROPTEST_CASES=1000000 cargo test --release -p shoal-ipc --test fuzz`.
+
+use proptest::prelude::*;
+use shoal_core::bounds::StateBounds;
+use shoal_ipc::control::{FromChild, ToChild};
+use shoal_ipc::protocol::{check_command, check_state, VehicleCommandMsg, VehicleStateMsg};
+
+const BOUNDS: StateBounds = StateBounds {
+    position_m: 1e5,
+    heading_rad: 1e4,
+    speed_mps: 100.0,
+    yaw_rate_radps: 20.0,
+    time_s: 1e4,
+    command_mps2: 1e4,
+};
+
+fn one_line(e: &dyn std::fmt::Display) -> bool {
+    !e.to_string().trim().contains('\n')
+}
+
+proptest! {
+    #[test]
+    fn any_88_bytes_as_a_state_are_judged_and_an_accepted_one_is_sound(
+        bytes in proptest::collection::vec(any::<u8>(), 88),
+        n in 1usize..=256,
+    ) {
+        let m: VehicleStateMsg = bytemuck::pod_read_unaligned(&bytes);
+        match check_state(&m, n, &BOUNDS) {
+            Ok(()) => {
+                prop_assert!((1..=n as u32).contains(&m.vehicle_id));
+                let s = m.state();
+                prop_assert!([m.t_s, s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps]
+                    .iter()
+                    .all(|x| x.is_finite()));
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+    }
+
+    #[test]
+    fn any_command_is_judged_and_an_accepted_active_one_is_finite(
+        seq in any::<u64>(), t_bits in any::<u64>(), u1 in any::<u64>(), u2 in any::<u64>(),
+        version in prop_oneof![Just(2u32), any::<u32>()], id in 0u32..300, active in 0u32..3,
+    ) {
+        let m = VehicleCommandMsg {
+            protocol_version: version, vehicle_id: id, seq, t_s: f64::from_bits(t_bits),
+            incarnation: 0, pid: 1, flags: 0, active,
+            u1_mps2: f64::from_bits(u1), u2_mps2: f64::from_bits(u2),
+        };
+        match check_command(&m, 7, &BOUNDS) {
+            Ok(()) => {
+                prop_assert_eq!(m.vehicle_id, 7);
+                prop_assert!(m.t_s.is_finite());
+                if active != 0 {
+                    prop_assert!(m.u1_mps2.is_finite() && m.u2_mps2.is_finite());
+                }
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+    }
+
+    #[test]
+    fn any_control_line_is_parsed_or_refused_in_one_line_and_an_accepted_one_prints_back(
+        line in prop_oneof![
+            "\\PC{0,200}",
+            "(ready|at|event|stats|start|go|stop) \\PC{0,120}",
+            "event \\{\"kind\":\"[a-z_]{0,20}\"\\PC{0,80}",
+        ],
+    ) {
+        match line.parse::<FromChild>() {
+            Ok(m) => {
+                let again: FromChild = m.to_string().parse().unwrap();
+                prop_assert_eq!(again, m);
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+        match line.parse::<ToChild>() {
+            Ok(m) => prop_assert_eq!(m.to_string().parse::<ToChild>().unwrap(), m),
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+    }
+}
