@@ -78,7 +78,12 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                 self.lose(i, why, t_s, None);
             }
             for (i, fresh) in fresh_from.iter().enumerate() {
-                if *fresh && !self.fleet.members[i].active && self.can_rejoin(i) {
+                // Not from the past: a vehicle that was frozen replays the steps it missed
+                // (in safe mode) before its states are of the fleet's time again.
+                let current = self.fleet.members[i]
+                    .latest
+                    .is_some_and(|m| t_s - m.t_s <= stale_after_s);
+                if *fresh && current && !self.fleet.members[i].active && self.can_rejoin(i) {
                     self.rejoin(i, t_s);
                 }
             }
@@ -162,5 +167,23 @@ mod tests {
         // Its state grew stale (older than 3 steps) from tick 23 until it was lost.
         assert_eq!(c.stats.stale_states, 2);
         assert_eq!(c.stats.ticks, 41);
+    }
+
+    #[test]
+    fn a_vehicle_whose_states_come_from_the_past_is_not_rejoined_until_they_are_current() {
+        let sc = scenario(60, 1, 3);
+        let mut f = fleet(&sc);
+        // Silent (frozen) over ticks 10..20, then its states lag 5 ticks behind.
+        f.vehicles[2].silent = 10..20;
+        f.vehicles[2].lags_from = Some((20, 5));
+        let mut c = Coordinator::new(&sc, f, 0, Duration::from_millis(50));
+        c.realtime(T0_NS).unwrap();
+        assert_eq!(c.io.event_kinds()[..2], ["fault_detected", "reconfigured"]);
+        assert!(
+            !c.io.event_kinds().contains(&"rejoined"),
+            "{:?}",
+            c.io.event_kinds()
+        );
+        assert_eq!(c.stats.vehicles_rejoined, 0);
     }
 }

@@ -71,6 +71,9 @@ pub struct FakeVehicle {
     /// Asked for this tick or a later one, it paces on to the end on its own instead, sends
     /// its done message and exits.
     pub leaves_at: Option<u64>,
+    /// From this tick on, its states are this many ticks old (it was frozen and is catching
+    /// up, at the fleet's pace).
+    pub lags_from: Option<(u64, u64)>,
     dead: bool,
     board: Option<VehicleStateMsg>,
 }
@@ -124,6 +127,7 @@ impl FakeFleet {
                 impostor_from: None,
                 stale_at: None,
                 leaves_at: None,
+                lags_from: None,
                 dead: false,
                 board: Some(state(id, at, 0, 100 + id)),
             })
@@ -175,6 +179,10 @@ impl FakeFleet {
             self.steps + 1
         } else {
             seq
+        };
+        let seq = match v.lags_from {
+            Some((from, lag)) if seq >= from => seq.saturating_sub(lag),
+            _ => seq,
         };
         let sent = if v.stale_at == Some(seq) {
             seq.saturating_sub(10)

@@ -228,6 +228,50 @@ pub fn formation_rows(path: &Path) -> Vec<FormationRow> {
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Re-integrates every row of a results directory's `trajectory.csv` over one step with its
+/// logged inputs (the scenario's model, `DIR/scenario.toml`) and compares with the vehicle's
+/// next row when that is the next step: the largest difference of any state value, and the
+/// number of consecutive pairs compared. Exact f64 in the CSV, so a log that tells the truth
+/// agrees to rounding (1e-9).
+pub fn reintegration_error(dir: &Path) -> (f64, usize) {
+    use shoal_core::model::{step, Inputs};
+    let sc = shoal_core::scenario::Scenario::load(&dir.join("scenario.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut last: Vec<Option<TrajectoryRow>> = vec![None; sc.n()];
+    let (mut worst, mut pairs) = (0.0f64, 0);
+    for row in trajectory_rows(&dir.join("trajectory.csv")) {
+        let i = row.vehicle_id as usize - 1;
+        if let Some(prev) = last[i] {
+            if ((row.t_s - prev.t_s) - sc.dt_s).abs() < 1e-9 {
+                let inputs = Inputs {
+                    surge_force_n: prev.surge_force_n,
+                    yaw_moment_nm: prev.yaw_moment_nm,
+                };
+                let next = step(
+                    &sc.vehicles[i].params,
+                    &prev.vehicle_state(),
+                    &inputs,
+                    sc.dt_s,
+                );
+                let got = row.vehicle_state();
+                for (a, b) in [
+                    (next.x_m, got.x_m),
+                    (next.y_m, got.y_m),
+                    (next.psi_rad, got.psi_rad),
+                    (next.u_mps, got.u_mps),
+                    (next.v_mps, got.v_mps),
+                    (next.r_radps, got.r_radps),
+                ] {
+                    worst = worst.max((a - b).abs());
+                }
+                pairs += 1;
+            }
+        }
+        last[i] = Some(row);
+    }
+    (worst, pairs)
+}
+
 /// The header line of a CSV file.
 pub fn header(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

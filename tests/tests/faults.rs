@@ -438,3 +438,69 @@ fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formati
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], 0.5);
     assert_clean(&out);
 }
+
+/// Peak |u| and |v| of the rows `pick` selects.
+fn peak_speeds(out: &Path, pick: impl Fn(&TrajectoryRow) -> bool) -> (f64, f64) {
+    trajectory_rows(&out.join("trajectory.csv"))
+        .iter()
+        .filter(|r| pick(r))
+        .fold((0.0f64, 0.0f64), |(u, v), r| {
+            (u.max(r.u_mps.abs()), v.max(r.v_mps.abs()))
+        })
+}
+
+#[test]
+fn realtime_a_frozen_vehicle_replays_its_missed_time_in_safe_mode_and_every_row_reintegrates() {
+    let _heavy = heavy();
+    let dir = TempDir::new("thaw");
+    let out = dir.join("out");
+    // 20 s of simulated time frozen: 2 s of wall time at the tests' time scale (10).
+    run_faulted(&out, "realtime", &["--fault", "stop:3@40-60"]).assert_success();
+    let ev = events(&out);
+    let safe: Vec<&Value> = of_kind(&ev, "safe_mode")
+        .into_iter()
+        .filter(|e| e["vehicle_id"] == 3)
+        .collect();
+    assert!(safe.len() >= 2, "{safe:?}");
+    assert_eq!(safe[0]["on"], true);
+    assert!(safe[0]["detail"].as_str().unwrap().contains("deadline"));
+    let on_at = safe[0]["t_s"].as_f64().unwrap();
+    assert!((40.0..41.0).contains(&on_at), "safe from {on_at}");
+    let rejoin = of_kind(&ev, "rejoined")
+        .into_iter()
+        .find(|e| e["vehicle_id"] == 3)
+        .expect("vehicle 3 rejoined");
+    assert!(rejoin["t_s"].as_f64().unwrap() >= 59.0, "{rejoin}");
+    // It logged every step (the frozen time replayed, held), and the log tells the truth.
+    let (_, count) = last_positions(&out);
+    assert_eq!(count[2], 20001, "vehicle 3's rows");
+    let (worst, pairs) = reintegration_error(&out);
+    assert!(pairs > 6 * 19_000, "{pairs} consecutive rows");
+    assert!(
+        worst < 1e-9,
+        "a logged input is not the one applied: off by {worst}"
+    );
+    // No runaway: the fleet's own start-up transient (fault-free, in one process) sets the
+    // scale; before, the thawed vehicle reached 35 m/s surge and 30 m/s sway.
+    let free = dir.join("free");
+    shoal(
+        &[
+            "run",
+            "scenarios/hexagon.toml",
+            "--out",
+            free.to_str().unwrap(),
+            "--mode",
+            "in-process",
+            "--quiet",
+            "--no-plots",
+        ],
+        DEADLINE,
+    )
+    .assert_success();
+    let (u0, v0) = peak_speeds(&free, |_| true);
+    let (u3, v3) = peak_speeds(&out, |r| r.vehicle_id == 3 && r.t_s > 40.0);
+    assert!(
+        u3 < 2.0 * u0 && v3 < 2.0 * v0,
+        "thawed: {u3}, {v3} m/s; start-up: {u0}, {v0}"
+    );
+}

@@ -23,6 +23,8 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
         let index = self.core.vehicle_id as usize - 1;
         let period_ns = self.period.as_secs_f64() * 1e9;
         let stale_after_s = 3.0 * self.sc.control_period_s();
+        // The command deadline in simulated time (the wall deadline at this time scale).
+        let deadline_sim_s = self.deadline.as_secs_f64() * self.sc.dt_s / self.period.as_secs_f64();
         let mut latest: Option<Held> = None;
         let mut hist = histogram().context("creating a latency histogram")?;
         // Map the peers' segments now, in the lead before t0, not in the first periods.
@@ -81,28 +83,34 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                 if latest.is_none_or(|l| seq > l.0 || inc != l.1) {
                     latest = Some((seq, inc, t, o, self.io.now()));
                     self.io.watch_coordinator(pid);
-                    self.set_safe(false, self.sc.time_s(k), "coordinator present");
                 }
             }
             let t_s = self.sc.time_s(k);
             let m = self.state_msg(k);
             self.io.send_state(&m, false)?;
-            let finished = latest.is_some_and(|l| self.last_command(l.0));
+            // The watchdog, in simulated time: a command further than the deadline from this
+            // step is not this step's, whoever was late — the coordinator (an old command) or
+            // this vehicle (a command from ahead: it was frozen and is replaying the steps it
+            // missed, in safe mode, as fast as it can). Only a command of its own time leaves
+            // safe mode.
             let order = match latest {
-                Some((_, _, _, o, _)) if finished => o,
-                Some((_, _, _, _, at))
-                    if self.io.now().saturating_duration_since(at) > self.deadline =>
-                {
-                    self.set_safe(true, t_s, "no command within the deadline");
-                    Order::Hold
-                }
-                _ if self.safe => Order::Hold,
-                Some((_, _, t_cmd, o, _)) => {
+                Some((_, _, t_cmd, o, _)) if (t_s - t_cmd).abs() <= deadline_sim_s => {
+                    self.set_safe(false, t_s, "coordinator present");
                     if t_s - t_cmd > stale_after_s {
                         self.stats.stale_commands += 1;
                     }
                     o
                 }
+                Some((_, _, t_cmd, _, _)) => {
+                    if !self.safe {
+                        let why = format!(
+                            "no command within the deadline: the latest is of t = {t_cmd} s"
+                        );
+                        self.set_safe(true, t_s, &why);
+                    }
+                    Order::Hold
+                }
+                None if self.safe => Order::Hold,
                 None => {
                     // No command yet: safe inputs (no surge, hold the heading).
                     self.stats.steps_without_command += 1;
@@ -168,15 +176,54 @@ mod tests {
         });
         let mut v = vehicle(&sc, io);
         v.realtime(T0_NS).unwrap();
-        // The command of tick 4 (t = 0.035 s) arrived at step 5 (50 ms): stale from t = 0.07 s
-        // (older than 3 periods), lost once older than the 50 ms deadline (step 11).
-        assert_eq!(v.stats.stale_commands, 4);
+        // The command of tick 4 (t = 0.035 s) arrived at step 5: stale (older than 3 periods)
+        // from t = 0.07 s, and no longer followed once older than the 50 ms deadline (at this
+        // time scale 0.05 s of simulated time): from step 9.
+        assert_eq!(v.stats.stale_commands, 2);
         let on = v.io.safe_mode_changes();
         assert_eq!(on.len(), 1);
         assert!(on[0].0 && on[0].2.contains("deadline"), "{on:?}");
-        assert_eq!(on[0].1, sc.time_s(11));
-        assert!(v.io.rows[11..].iter().all(|r| r.u1_mps2 == 0.0));
-        assert_eq!(v.stats.safe_steps, 1 + 30, "step 0 and steps 11..=40 held");
+        assert!(on[0].2.contains("t = 0.035 s"), "{on:?}");
+        assert_eq!(on[0].1, sc.time_s(9));
+        assert!(v.io.rows[9..].iter().all(|r| r.u1_mps2 == 0.0));
+        assert_eq!(v.stats.safe_steps, 1 + 32, "step 0 and steps 9..=40 held");
+    }
+
+    #[test]
+    fn a_vehicle_that_was_frozen_replays_its_missed_steps_in_safe_mode_not_on_commands_from_ahead()
+    {
+        let sc = scenario(400, 1);
+        // The coordinator's command of a step answers the state the vehicle sent; after a
+        // freeze it is the fleet's time, far ahead of the vehicle's own steps.
+        let io = FakeIo::answering(|s| Some(command(s.seq, 1.0, 0.0)));
+        let mut v = vehicle(&sc, io);
+        // Frozen from its step 100 for 2 s of wall time (200 steps): it wakes late for every
+        // step, and the commands it finds come from 200 steps ahead.
+        v.io.freeze_at = Some((100, Duration::from_secs(2)));
+        v.io.answer_ahead_after_freeze = 200;
+        v.realtime(T0_NS).unwrap();
+        let rows = &v.io.rows;
+        assert_eq!(rows.len(), 401, "every step logged");
+        // While catching up, it holds: no command from ahead is applied.
+        let caught_up = rows
+            .iter()
+            .position(|r| r.t_s > 1.0 && r.u1_mps2 == 1.0)
+            .expect("it follows commands again once at the fleet's time");
+        assert!(rows[101..caught_up].iter().all(|r| r.u1_mps2 == 0.0));
+        // The fleet is at step 300 when it thaws; the 50 ms deadline is 5 steps here.
+        assert_eq!(
+            caught_up, 295,
+            "held until within the deadline of the fleet's time"
+        );
+        let changes = v.io.safe_mode_changes();
+        assert!(
+            changes[0].0 && changes[0].2.contains("deadline"),
+            "{changes:?}"
+        );
+        assert!(
+            !changes.last().unwrap().0,
+            "out of safe mode at the end: {changes:?}"
+        );
     }
 
     #[test]

@@ -83,6 +83,12 @@ pub struct FakeIo {
     pub stop_after_waits: Option<u32>,
     /// Each sleep (to an instant still ahead) ends this late.
     pub lateness: Duration,
+    /// Realtime: the process is frozen (SIGSTOP) this long when it wakes for this step.
+    pub freeze_at: Option<(u64, Duration)>,
+    /// After the freeze, the coordinator answers with the fleet's own tick: the steps of
+    /// 10 ms the fake clock has moved since t0 (when ahead of the state answered).
+    pub answer_ahead_after_freeze: u64,
+    frozen: bool,
     waits: u32,
     /// States sent, in order.
     pub states: Vec<VehicleStateMsg>,
@@ -90,7 +96,7 @@ pub struct FakeIo {
     pub rows: Vec<TrajectoryRecord>,
     /// Events announced.
     pub said: Vec<Said>,
-    /// What a command may be (the triangle's envelope).
+    /// What a command may be (the envelope of a long triangle run).
     bounds: StateBounds,
 }
 
@@ -109,11 +115,14 @@ impl FakeIo {
             coordinator_exits_after: None,
             stop_after_waits: None,
             lateness: Duration::ZERO,
+            freeze_at: None,
+            answer_ahead_after_freeze: 0,
+            frozen: false,
             waits: 0,
             states: Vec::new(),
             rows: Vec::new(),
             said: Vec::new(),
-            bounds: StateBounds::of(&scenario(300, 1)),
+            bounds: StateBounds::of(&scenario(100_000, 1)),
         }
     }
 
@@ -156,7 +165,14 @@ impl VehicleIo for FakeIo {
 
     fn send_state(&mut self, msg: &VehicleStateMsg, _wake: bool) -> Result<()> {
         self.states.push(*msg);
-        if let Some(c) = (self.respond)(msg) {
+        if let Some(mut c) = (self.respond)(msg) {
+            if self.frozen && self.answer_ahead_after_freeze > 0 {
+                let fleet_tick = (self.monotonic_ns() - self.base_ns) / 10_000_000;
+                if fleet_tick > c.seq {
+                    c.seq = fleet_tick;
+                    c.t_s = fleet_tick as f64 * 0.01;
+                }
+            }
             self.board = Some(c);
         }
         Ok(())
@@ -197,6 +213,13 @@ impl VehicleIo for FakeIo {
     }
 
     fn sleep_until_or_coordinator_exit(&mut self, due_ns: u64) -> bool {
+        if let Some((step, how_long)) = self.freeze_at {
+            let next = self.states.last().map_or(0, |s| s.seq + 1);
+            if next == step && !self.frozen {
+                self.frozen = true;
+                self.advance(how_long);
+            }
+        }
         if self.coordinator_exited() {
             return true;
         }
