@@ -168,6 +168,14 @@ fn each_bad_input_exits_2_with_a_one_line_message_and_no_results() {
             &["string.toml:", "vehicles[0].y_m", "string"],
         ),
         (
+            "huge",
+            base.replace(
+                "rho_d_m = [[0.0, 10.0]",
+                "rho_d_m = [[0.0, 7.07367571591834e170]",
+            ),
+            &["formation.rho_d_m", "beyond any physical size"],
+        ),
+        (
             "singular",
             base.replace(
                 "jacobi = \"paper3\"",

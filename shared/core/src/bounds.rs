@@ -88,7 +88,11 @@ impl StateBounds {
             .iter()
             .map(|v| v.initial.x_m.hypot(v.initial.y_m))
             .fold(0.0, f64::max);
-        let slot_reach = sc.slots_m.iter().map(|d| d.norm()).fold(0.0, f64::max);
+        let slot_reach = sc
+            .slots_m
+            .iter()
+            .map(|d| d.x.hypot(d.y))
+            .fold(0.0, f64::max);
         let time_s = sc.duration_s + sc.dt_s;
         let position_m = start_reach.max(path_reach + slot_reach) + speed_mps * time_s + slot_reach;
         let heading0 = sc

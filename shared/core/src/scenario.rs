@@ -12,6 +12,9 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Largest magnitude of any number of a scenario, in its own unit (m, s, m/s, kg, ...).
+pub const MAX_MAGNITUDE: f64 = 1e9;
+
 /// Why a scenario could not be loaded. Each variant displays as one line.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -317,9 +320,19 @@ impl Scenario {
             field: field.to_owned(),
             message,
         };
+        // Every number of a scenario is finite and of a physical size: a magnitude beyond
+        // MAX_MAGNITUDE (found by fuzzing: a slot of 7e170 m) overflows the squares of the
+        // geometry and makes every bound infinite.
         let finite = |field: &str, x: f64| {
-            if x.is_finite() {
+            if x.is_finite() && x.abs() <= MAX_MAGNITUDE {
                 Ok(x)
+            } else if x.is_finite() {
+                Err(invalid(
+                    field,
+                    format!(
+                        "{x:e} is beyond any physical size (at most {MAX_MAGNITUDE:e} in its unit)"
+                    ),
+                ))
             } else {
                 Err(invalid(field, format!("must be a finite number, got {x}")))
             }

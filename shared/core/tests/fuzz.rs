@@ -1,7 +1,8 @@
 //! Fuzzing on the stable toolchain (proptest): the scenario parser and the received-value
 //! bounds never panic, and every refusal is one line. The suite runs a short smoke (256 cases
-//! per property); for 10^6 inputs per property:
-//! `PROPTEST_CASES=1000000 cargo test --release -p shoal-core --test fuzz`.
+//! per property, from a fixed seed so that CI is
+//! reproducible); for 10^6 inputs per property, from a fresh seed each time:
+//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --release -p shoal-core --test fuzz`.
 
 use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;
@@ -53,7 +54,21 @@ fn one_line(e: &dyn std::fmt::Display) -> bool {
     !e.to_string().trim().contains('\n')
 }
 
+/// The suite's runs draw from one fixed seed, so that a CI run is reproducible; a campaign
+/// names its own seed with `PROPTEST_RNG_SEED` (and its length with `PROPTEST_CASES`).
+fn config() -> ProptestConfig {
+    let mut config = ProptestConfig::default();
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        config.rng_seed = proptest::test_runner::RngSeed::Fixed(0x5_40a1);
+    }
+    // The seed and the minimal input are printed on failure; there is no lib.rs beside a
+    // test file to persist regressions next to.
+    config.failure_persistence = None;
+    config
+}
+
 proptest! {
+    #![proptest_config(config())]
     #[test]
     fn an_edited_scenario_is_accepted_or_refused_in_one_line_never_a_panic(
         edits in proptest::collection::vec(edit(), 1..4),

@@ -1,8 +1,9 @@
 //! Fuzzing on the stable toolchain (proptest) of what crosses a process boundary: any bytes
 //! as a state or command message, and any line on the control channel, are judged without a
 //! panic, every refusal is one line, and whatever is accepted is what the checks promise. The
-//! suite runs a short smoke (256 cases per property); for 10^6 inputs per property:
-//! `PROPTEST_CASES=1000000 cargo test --release -p shoal-ipc --test fuzz`.
+//! suite runs a short smoke (256 cases per property, from a fixed seed so that CI is
+//! reproducible); for 10^6 inputs per property, from a fresh seed each time:
+//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --release -p shoal-ipc --test fuzz`.
 
 use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;
@@ -22,7 +23,21 @@ fn one_line(e: &dyn std::fmt::Display) -> bool {
     !e.to_string().trim().contains('\n')
 }
 
+/// The suite's runs draw from one fixed seed, so that a CI run is reproducible; a campaign
+/// names its own seed with `PROPTEST_RNG_SEED` (and its length with `PROPTEST_CASES`).
+fn config() -> ProptestConfig {
+    let mut config = ProptestConfig::default();
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        config.rng_seed = proptest::test_runner::RngSeed::Fixed(0x5_40a1);
+    }
+    // The seed and the minimal input are printed on failure; there is no lib.rs beside a
+    // test file to persist regressions next to.
+    config.failure_persistence = None;
+    config
+}
+
 proptest! {
+    #![proptest_config(config())]
     #[test]
     fn any_88_bytes_as_a_state_are_judged_and_an_accepted_one_is_sound(
         bytes in proptest::collection::vec(any::<u8>(), 88),
