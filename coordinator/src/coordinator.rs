@@ -31,6 +31,11 @@ pub struct Coordinator<'a, Io> {
     pub fleet: Membership,
     /// Simulated times still to report to the launcher (ascending).
     pub report_at: Vec<f64>,
+    /// Lockstep: the vehicles the run's faults bring back (index, simulated time; ascending
+    /// in time), waited for at the first tick at or after their time.
+    pub rejoin_at: Vec<(usize, f64)>,
+    /// How long (wall) the fleet waits for a vehicle due back before it goes on without it.
+    pub rejoin_deadline: Duration,
     /// Wall seconds per simulation step.
     pub period_s: f64,
     /// Its counters.
@@ -60,6 +65,8 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             incarnation,
             fleet,
             report_at: Vec::new(),
+            rejoin_at: Vec::new(),
+            rejoin_deadline: ALONE_DEADLINE_MIN,
             period_s: sc.dt_s,
             stats: CoordinatorStats::default(),
             layout,
@@ -72,7 +79,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     }
 
     /// Reports an event at simulation time `t_s` to the launcher.
-    fn event(&mut self, kind: EventKind, t_s: f64, vehicle_id: Option<u32>) {
+    pub(crate) fn event(&mut self, kind: EventKind, t_s: f64, vehicle_id: Option<u32>) {
         let wall_ns = self.io.monotonic_ns();
         let e = Event::new(kind, Source::Coordinator, t_s, wall_ns, vehicle_id);
         self.io.announce(e);
@@ -124,6 +131,22 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                 tracing::warn!(t, "no go from the launcher; continuing");
             }
         }
+    }
+
+    /// The vehicles due back by tick k (taken: each is waited for once) that are not in the
+    /// formation: the ones to wait for at this tick.
+    pub(crate) fn due_back(&mut self, k: u64) -> Vec<usize> {
+        let t_s = self.sc.time_s(k);
+        let due = self.rejoin_at.partition_point(|&(_, t)| t <= t_s + 1e-9);
+        let mut back: Vec<usize> = self
+            .rejoin_at
+            .drain(..due)
+            .map(|(i, _)| i)
+            .filter(|&i| !self.fleet.members[i].active)
+            .collect();
+        back.sort_unstable();
+        back.dedup();
+        back
     }
 
     /// Invites the fleet to a rendezvous at tick k (no commands, SYNC).

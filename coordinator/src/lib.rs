@@ -58,6 +58,18 @@ pub fn run(args: &Args) -> Result<Stats> {
             .into());
         }
     }
+    let mut rejoin_at = Vec::with_capacity(args.rejoin_at.len());
+    for r in &args.rejoin_at {
+        if r.vehicle_id == 0 || r.vehicle_id as usize > sc.n() {
+            return Err(BadArgs(format!(
+                "--rejoin-at {r}: the scenario's vehicles are 1..={}",
+                sc.n()
+            ))
+            .into());
+        }
+        rejoin_at.push((r.vehicle_id as usize - 1, r.t_s));
+    }
+    rejoin_at.sort_by(|a, b| a.1.total_cmp(&b.1));
     let control = Control::from_stdin()?;
     let ns = IpcNamespace {
         prefix: args.run.prefix.clone(),
@@ -104,6 +116,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let mut c = Coordinator::new(&sc, io, args.run.incarnation, hang);
     c.report_at = args.report_at.clone();
     c.report_at.sort_by(f64::total_cmp);
+    c.rejoin_at = rejoin_at;
     c.period_s = period_s;
     match args.run.timing {
         Timing::Lockstep => c.lockstep()?,

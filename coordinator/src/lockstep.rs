@@ -9,13 +9,29 @@
 use crate::coordinator::Coordinator;
 use crate::io::CoordinatorIo;
 use anyhow::{bail, Context, Result};
+use shoal_core::event::EventKind;
 use shoal_ipc::clock::{Clock, LazyInstant};
 use shoal_ipc::percentiles::{histogram, Percentiles};
 use shoal_ipc::sched::idle_timeout;
 use std::time::{Duration, Instant};
 
+/// How collecting the states of a tick ended.
+enum Collected {
+    /// Every vehicle waited for sent its state (or was lost, or given up on).
+    Held,
+    /// The fleet is ahead of us (we were stopped or restarted): follow it from this tick.
+    Ahead(u64),
+    /// A stop was asked for.
+    Stopped,
+}
+
 impl<Io: CoordinatorIo> Coordinator<'_, Io> {
     /// Runs the lockstep loop to the end of the scenario (or a stop).
+    ///
+    /// A tick: collect the active vehicles' states, stop at the tick's report points (the
+    /// launcher injects its faults between the states of a tick and its commands, so that a
+    /// fault has the same simulated effect in every run), wait for the vehicles the faults
+    /// bring back at this tick (a thawed or restarted vehicle rejoins exactly there), step.
     pub fn lockstep(&mut self) -> Result<()> {
         let n = self.sc.n();
         let clock = self.io.clock();
@@ -34,98 +50,30 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         }
         let mut reported_to = None;
         let mut held: Vec<bool> = Vec::with_capacity(n);
-        let idle = idle_timeout(n);
         while k <= self.sc.steps {
             let t_s = self.sc.time_s(k);
-            if reported_to != Some(k) {
-                self.report(k, true);
-                reported_to = Some(k);
-            }
-            // Collect the states of tick k from every active vehicle. Liveness (a ppoll over
-            // the pidfds, deadlines) is checked only when a wait returned without news or a
-            // timeout's worth of time passed since the last check, not on every wake-up.
             held.clear();
             held.resize(n, false);
-            // Clocks read only off the every-tick path (see `LazyInstant`): the wait's
-            // start as of its first liveness check (at most one idle timeout late), the
-            // last liveness check and the last SYNC, each from its first use in this tick.
-            let mut collect_started = LazyInstant::default();
-            let mut last_sync = LazyInstant::default();
-            let mut alone_since = LazyInstant::default();
-            let mut last_check = LazyInstant::default();
-            let mut check_liveness = false;
-            let mut woken = false;
-            let mut jump_to = None;
-            loop {
-                let mut discarded = 0;
-                self.drain_observed(t_s, |m, _, fleet| {
-                    let i = m.vehicle_id as usize - 1;
-                    if m.seq == k {
-                        held[i] = true;
-                    } else if m.seq > k && fleet.members[i].active {
-                        // This vehicle went on without us (we were stopped or restarted): follow.
-                        jump_to = Some(jump_to.map_or(m.seq, |j: u64| j.max(m.seq)));
-                    } else {
-                        discarded += 1;
-                    }
-                })?;
-                self.stats.discarded_samples += discarded;
-                if jump_to.is_some() {
-                    break;
+            let mut collected = self.collect(k, &mut held, &[])?;
+            if let Collected::Held = collected {
+                if reported_to != Some(k) {
+                    self.report(k, true);
+                    reported_to = Some(k);
                 }
-                if check_liveness || (woken && last_check.elapsed(&clock) >= idle) {
-                    let watched = self.fleet.watched_active();
-                    let exited = self.io.exited(&watched, None);
-                    let since = Some(collect_started.get(&clock));
-                    let lost =
-                        self.fleet
-                            .find_lost(self.sc, &exited, &|i| held[i], since, clock.now());
-                    for (i, why) in lost {
-                        self.lose(i, why, t_s, None);
-                    }
-                    last_check.mark_now(&clock);
-                }
-                let mut any_active = false;
-                let mut all_held = true;
-                for (m, &h) in self.fleet.members.iter().zip(held.iter()) {
-                    if m.active {
-                        any_active = true;
-                        // A vehicle that has left after its last step (pacing on its own, it
-                        // may have overwritten this tick's state with its done message before
-                        // this drain) sends nothing more: not waited for.
-                        all_held &= h || m.done;
-                    }
-                }
-                if any_active && all_held {
-                    break;
-                }
-                if !any_active && held.iter().any(|h| *h) {
-                    break;
-                }
-                if self.io.stop_requested() {
-                    self.stats.stopped_early = true;
-                    return Ok(());
-                }
-                if !any_active && last_sync.elapsed(&clock) > Duration::from_millis(100) {
-                    // Nobody left: invite whoever comes back to this tick...
+                let due = self.due_back(k);
+                if !due.is_empty() {
                     self.sync(k)?;
-                    last_sync.mark_now(&clock);
+                    collected = self.collect(k, &mut held, &due)?;
                 }
-                // ... for a while: a run whose fleet is gone ends, it does not wait forever.
-                if !any_active && alone_since.elapsed(&clock) > self.alone_deadline {
-                    bail!(
-                        "no vehicle left in the formation for {:?} (since t = {t_s} s): the run cannot go on",
-                        self.alone_deadline
-                    );
-                }
-                let woke = self.io.wait_state(idle)?;
-                check_liveness = !woke;
-                woken |= woke;
             }
-            if let Some(j) = jump_to {
-                k = self.sc.next_control_step(j);
-                self.sync(k)?;
-                continue;
+            match collected {
+                Collected::Held => {}
+                Collected::Ahead(j) => {
+                    k = self.sc.next_control_step(j);
+                    self.sync(k)?;
+                    continue;
+                }
+                Collected::Stopped => return Ok(()),
             }
             // Rejoin: an excluded vehicle that sent a fresh state of this very tick.
             for (i, &h) in held.iter().enumerate() {
@@ -162,6 +110,119 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             let _ = self.io.wait_state(Duration::from_millis(5))?;
         }
         Ok(())
+    }
+
+    /// Collects the states of tick k into `held`: from every active vehicle, and from the
+    /// vehicles `due` back at this tick (invited with a SYNC every 100 ms, which also tells the
+    /// waiting fleet that we are alive; given up on after the rejoin deadline). Liveness (a
+    /// ppoll over the pidfds, deadlines) is checked only when a wait returned without news or
+    /// a timeout's worth of time passed since the last check, not on every wake-up.
+    fn collect(&mut self, k: u64, held: &mut [bool], due: &[usize]) -> Result<Collected> {
+        let clock = self.io.clock();
+        let t_s = self.sc.time_s(k);
+        let idle = idle_timeout(self.sc.n());
+        // Clocks read only off the every-tick path (see `LazyInstant`): the wait's start as of
+        // its first liveness check (at most one idle timeout late), the last liveness check
+        // and the last SYNC, each from its first use in this tick.
+        let mut collect_started = LazyInstant::default();
+        let mut last_sync = LazyInstant::default();
+        let mut alone_since = LazyInstant::default();
+        let mut last_check = LazyInstant::default();
+        let mut due_since = LazyInstant::default();
+        let mut waiting_due = !due.is_empty();
+        if waiting_due {
+            last_sync.mark_now(&clock);
+            due_since.mark_now(&clock);
+        }
+        let mut check_liveness = false;
+        let mut woken = false;
+        let mut jump_to = None;
+        loop {
+            let mut discarded = 0;
+            self.drain_observed(t_s, |m, _, fleet| {
+                let i = m.vehicle_id as usize - 1;
+                if m.seq == k {
+                    held[i] = true;
+                } else if m.seq > k && fleet.members[i].active {
+                    // This vehicle went on without us (we were stopped or restarted): follow.
+                    jump_to = Some(jump_to.map_or(m.seq, |j: u64| j.max(m.seq)));
+                } else {
+                    discarded += 1;
+                }
+            })?;
+            self.stats.discarded_samples += discarded;
+            if let Some(j) = jump_to {
+                return Ok(Collected::Ahead(j));
+            }
+            if check_liveness || (woken && last_check.elapsed(&clock) >= idle) {
+                let watched = self.fleet.watched_active();
+                let exited = self.io.exited(&watched, None);
+                let since = Some(collect_started.get(&clock));
+                let lost = self
+                    .fleet
+                    .find_lost(self.sc, &exited, &|i| held[i], since, clock.now());
+                for (i, why) in lost {
+                    self.lose(i, why, t_s, None);
+                }
+                last_check.mark_now(&clock);
+            }
+            let mut any_active = false;
+            let mut all_held = true;
+            for (m, &h) in self.fleet.members.iter().zip(held.iter()) {
+                if m.active {
+                    any_active = true;
+                    // A vehicle that has left after its last step (pacing on its own, it may
+                    // have overwritten this tick's state with its done message before this
+                    // drain) sends nothing more: not waited for.
+                    all_held &= h || m.done;
+                }
+            }
+            if waiting_due {
+                if due.iter().all(|&i| held[i]) {
+                    waiting_due = false;
+                } else if due_since.elapsed(&clock) > self.rejoin_deadline {
+                    let waited_ms = self.rejoin_deadline.as_millis() as u64;
+                    for &i in due.iter().filter(|&&i| !held[i]) {
+                        tracing::warn!(vehicle_id = i + 1, t_s, "not back in time");
+                        let kind = EventKind::RejoinMissed { waited_ms };
+                        self.event(kind, t_s, Some(i as u32 + 1));
+                    }
+                    waiting_due = false;
+                }
+            }
+            if !waiting_due && (any_active || !due.is_empty()) && all_held {
+                return Ok(Collected::Held);
+            }
+            if !any_active && due.is_empty() {
+                // Nobody in the formation: one who came back with this tick's state rejoins;
+                // with vehicles due back later, time goes on to their tick.
+                if held.iter().any(|h| *h) || !self.rejoin_at.is_empty() {
+                    return Ok(Collected::Held);
+                }
+            }
+            if self.io.stop_requested() {
+                self.stats.stopped_early = true;
+                return Ok(Collected::Stopped);
+            }
+            if (waiting_due || !any_active)
+                && last_sync.elapsed(&clock) > Duration::from_millis(100)
+            {
+                // Invite whoever is due back, or with nobody left whoever comes back, to this
+                // tick...
+                self.sync(k)?;
+                last_sync.mark_now(&clock);
+            }
+            // ... for a while: a run whose fleet is gone ends, it does not wait forever.
+            if !any_active && !waiting_due && alone_since.elapsed(&clock) > self.alone_deadline {
+                bail!(
+                    "no vehicle left in the formation for {:?} (since t = {t_s} s): the run cannot go on",
+                    self.alone_deadline
+                );
+            }
+            let woke = self.io.wait_state(idle)?;
+            check_liveness = !woke;
+            woken |= woke;
+        }
     }
 
     /// A restarted lockstep coordinator: listen to the fleet briefly, then invite everyone to
@@ -490,5 +551,113 @@ mod tests {
         assert_eq!(c.stats.ticks, 31);
         assert!(c.io.events.is_empty(), "{:?}", c.io.events);
         assert_eq!(c.io.clock_advanced(), Duration::ZERO, "nobody waited for");
+    }
+
+    #[test]
+    fn a_vehicle_due_back_is_waited_for_at_its_tick_and_rejoins_exactly_there() {
+        let sc = scenario(60, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        // Frozen from tick 1 until 1 s of wall time has passed: the fleet is at tick 40 long
+        // before that, and the fault plan says it is back at t = 0.40 s.
+        fleet.vehicles[2].thaws_at = Some(Duration::from_secs(1));
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.rejoin_at = vec![(2, sc.time_s(40))];
+        c.lockstep().unwrap();
+        let rejoined: Vec<_> =
+            c.io.events
+                .iter()
+                .filter(|e| e.kind_name() == "rejoined")
+                .map(|e| (e.vehicle_id, e.t_s))
+                .collect();
+        assert_eq!(rejoined, [(Some(3), sc.time_s(40))]);
+        assert!(c.io.clock_advanced() >= Duration::from_secs(1), "it waited");
+        // Nobody got a command of tick 40 before vehicle 3 was back: the first is for all.
+        let first_40 =
+            c.io.written
+                .iter()
+                .find(|w| w.seq == 40 && !w.sync)
+                .unwrap();
+        assert!(first_40.commands.iter().all(Option::is_some));
+        assert!(
+            c.io.written.iter().any(|w| w.seq == 40 && w.sync),
+            "invited"
+        );
+        let before: Vec<_> =
+            c.io.written
+                .iter()
+                .filter(|w| !w.sync && w.seq < 40)
+                .collect();
+        assert!(before[1..].iter().all(|w| w.commands[2].is_none()));
+        assert_eq!(c.stats.ticks, 61);
+    }
+
+    #[test]
+    fn a_vehicle_not_back_by_the_rejoin_deadline_is_named_and_the_fleet_goes_on() {
+        let sc = scenario(60, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        fleet.vehicles[2].thaws_at = Some(Duration::from_secs(3600));
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.rejoin_at = vec![(2, sc.time_s(40))];
+        c.rejoin_deadline = Duration::from_secs(2);
+        c.lockstep().unwrap();
+        let missed: Vec<_> =
+            c.io.events
+                .iter()
+                .filter(|e| e.kind_name() == "rejoin_missed")
+                .map(|e| (e.vehicle_id, e.t_s, e.kind.clone()))
+                .collect();
+        assert_eq!(
+            missed,
+            [(
+                Some(3),
+                sc.time_s(40),
+                EventKind::RejoinMissed { waited_ms: 2000 }
+            )]
+        );
+        let waited = c.io.clock_advanced();
+        assert!(
+            waited > Duration::from_secs(2) && waited < Duration::from_secs(3),
+            "{waited:?}"
+        );
+        assert_eq!(c.stats.ticks, 61);
+        assert!(c.io.written.last().unwrap().commands[2].is_none());
+    }
+
+    #[test]
+    fn with_everyone_down_and_restarts_due_time_goes_on_to_their_tick_without_waiting() {
+        let sc = scenario(60, 1, 3);
+        let mut fleet = FakeFleet::at_tick(&sc, 0);
+        for v in &mut fleet.vehicles {
+            v.dies_after = Some(3);
+            v.restarts_at = Some(30);
+        }
+        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        c.rejoin_at = (0..3).map(|i| (i, sc.time_s(30))).collect();
+        c.lockstep().unwrap();
+        assert_eq!(c.stats.ticks, 61, "every tick stepped");
+        assert_eq!(c.stats.vehicles_rejoined, 3);
+        let rejoined: Vec<_> =
+            c.io.events
+                .iter()
+                .filter(|e| e.kind_name() == "rejoined")
+                .map(|e| (e.vehicle_id, e.t_s))
+                .collect();
+        assert_eq!(
+            rejoined,
+            [1, 2, 3].map(|id| (Some(id), sc.time_s(30))),
+            "each at its tick"
+        );
+        // Ticks 4..30 went by with nobody to wait for: one idle wait to see the deaths.
+        assert!(
+            c.io.clock_advanced() < Duration::from_millis(100),
+            "{:?}",
+            c.io.clock_advanced()
+        );
+        let w30 =
+            c.io.written
+                .iter()
+                .find(|w| w.seq == 30 && !w.sync)
+                .unwrap();
+        assert!(w30.commands.iter().all(Option::is_some));
     }
 }

@@ -74,6 +74,12 @@ pub struct FakeVehicle {
     /// From this tick on, its states are this many ticks old (it was frozen and is catching
     /// up, at the fleet's pace).
     pub lags_from: Option<(u64, u64)>,
+    /// Frozen until the fake clock has moved this far (wall): it sends nothing before.
+    pub thaws_at: Option<Duration>,
+    /// Dead, it is started again (incarnation 1, pid + 500) when asked for this tick or a
+    /// later one.
+    pub restarts_at: Option<u64>,
+    incarnation: u32,
     dead: bool,
     board: Option<VehicleStateMsg>,
 }
@@ -128,6 +134,9 @@ impl FakeFleet {
                 stale_at: None,
                 leaves_at: None,
                 lags_from: None,
+                thaws_at: None,
+                restarts_at: None,
+                incarnation: 0,
                 dead: false,
                 board: Some(state(id, at, 0, 100 + id)),
             })
@@ -170,8 +179,15 @@ impl FakeFleet {
     /// Vehicle i, if alive and not frozen at `seq`, sends its state of tick `seq` (past the
     /// last step: its last state, flagged done).
     fn send(&mut self, i: usize, seq: u64) {
+        let elapsed = self.clock.elapsed.get();
         let v = &mut self.vehicles[i];
-        if v.dead || v.silent.contains(&seq) {
+        if v.dead && v.restarts_at.is_some_and(|r| seq >= r) && v.incarnation == 0 {
+            v.dead = false;
+            v.dies_after = None;
+            v.incarnation = 1;
+            v.pid += 500;
+        }
+        if v.dead || v.silent.contains(&seq) || v.thaws_at.is_some_and(|t| elapsed < t) {
             return;
         }
         let seq = if v.leaves_at.is_some_and(|t| seq >= t) {
@@ -194,7 +210,7 @@ impl FakeFleet {
         } else {
             v.pid
         };
-        let mut m = state(i as u32 + 1, sent.min(self.steps + 1), 0, pid);
+        let mut m = state(i as u32 + 1, sent.min(self.steps + 1), v.incarnation, pid);
         if seq > self.steps {
             m.flags |= STATE_FLAG_DONE;
         }

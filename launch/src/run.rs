@@ -260,7 +260,7 @@ fn run_multi(
     progress: &Progress,
 ) -> Result<MultiEnd> {
     use crate::supervise::{self, ChildSpec, EventLog, Fleet, Outcome, Plan};
-    use shoal_ipc::control::{ChildArgs, CoordinatorArgs, ToChild, VehicleArgs};
+    use shoal_ipc::control::{ChildArgs, CoordinatorArgs, Rejoin, ToChild, VehicleArgs};
     supervise::install_signal_handlers()?;
     let timing = if opts.mode == Mode::Realtime {
         shoal_ipc::control::Timing::Realtime
@@ -300,7 +300,7 @@ fn run_multi(
             .find(|(who, _)| *who == role)
             .map(|(_, m)| *m)
     };
-    let make_spec = |role: Target, incarnation: u32, report_at: &[f64]| -> ChildSpec {
+    let make_spec = |role: Target, incarnation: u32, faults: &[Fault]| -> ChildSpec {
         let run = ChildArgs {
             scenario: scenario_copy.clone(),
             prefix: prefix.clone(),
@@ -320,7 +320,8 @@ fn run_multi(
                 CoordinatorArgs {
                     run,
                     hang_deadline_ms: opts.hang_deadline_ms,
-                    report_at: report_at.to_vec(),
+                    report_at: faults.iter().map(|f| f.t_s).collect(),
+                    rejoin_at: Rejoin::of_faults(faults),
                     misbehave: misbehave_of(role),
                 }
                 .to_args(),
@@ -357,9 +358,8 @@ fn run_multi(
             env,
         }
     };
-    let fault_times: Vec<f64> = opts.faults.iter().map(|f| f.t_s).collect();
     let spawn_started = Instant::now();
-    fleet.spawn(make_spec(Target::Coordinator, 0, &fault_times))?;
+    fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults))?;
     for v in &sc.vehicles {
         fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[]))?;
     }

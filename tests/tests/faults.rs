@@ -294,11 +294,17 @@ fn vehicle_restart(mode: &str) {
     assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
     let (last, count) = last_positions(&out);
     assert_eq!(last[2].0, 200.0, "the restarted vehicle logs to the end");
-    assert!(
-        count[2] > 15000 && count[2] < 20001,
-        "vehicle 3: {} rows (none while it was dead)",
-        count[2]
-    );
+    if mode == "lockstep" {
+        // Its missed time is replayed in safe mode: every step has its row.
+        assert_eq!(count[2], 20001, "vehicle 3: {} rows", count[2]);
+        assert_eq!(rejoin["t_s"], 90.0, "back at the restart's tick");
+    } else {
+        assert!(
+            count[2] > 15000 && count[2] < 20001,
+            "vehicle 3: {} rows (none while it was dead)",
+            count[2]
+        );
+    }
     let tol = if mode == "lockstep" { 1e-3 } else { 0.25 };
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
     assert_clean(&out);
@@ -503,4 +509,54 @@ fn realtime_a_frozen_vehicle_replays_its_missed_time_in_safe_mode_and_every_row_
         u3 < 2.0 * u0 && v3 < 2.0 * v0,
         "thawed: {u3}, {v3} m/s; start-up: {u0}, {v0}"
     );
+}
+
+/// The rows of a run's files, byte for byte.
+fn bytes(out: &Path, file: &str) -> Vec<u8> {
+    std::fs::read(out.join(file)).unwrap_or_else(|e| panic!("{}: {e}", out.join(file).display()))
+}
+
+#[test]
+fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
+    let _heavy = heavy();
+    let dir = TempDir::new("reproducible");
+    let faults = [
+        "--fault",
+        "stop:2@40-45",
+        "--fault",
+        "kill:3@60",
+        "--fault",
+        "restart:3@90",
+    ];
+    let outs: Vec<_> = (0..2).map(|i| dir.join(&format!("run{i}"))).collect();
+    for out in &outs {
+        run_faulted(out, "lockstep", &faults).assert_success();
+    }
+    for file in ["trajectory.csv", "formation.csv"] {
+        assert!(
+            bytes(&outs[0], file) == bytes(&outs[1], file),
+            "{file} differs between two runs with the same faults"
+        );
+    }
+    let ev = events(&outs[0]);
+    let rejoined: Vec<(u64, f64)> = of_kind(&ev, "rejoined")
+        .iter()
+        .map(|e| {
+            (
+                e["vehicle_id"].as_u64().unwrap(),
+                e["t_s"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(rejoined, [(2, 45.0), (3, 90.0)], "at the faults' ticks");
+    // The thawed and the restarted vehicle replayed their missed time in safe mode: every
+    // vehicle has every step's row, and every row re-integrates from the one before.
+    let (_, count) = last_positions(&outs[0]);
+    assert_eq!(count, [20001; 6]);
+    let (worst, pairs) = reintegration_error(&outs[0]);
+    assert_eq!(pairs, 6 * 20000);
+    assert!(worst < 1e-9, "a row misses the next by {worst:e}");
+    for run in &outs {
+        assert_clean(run);
+    }
 }

@@ -60,15 +60,15 @@ pub fn run(args: &Args) -> Result<Stats> {
     let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, StateBounds::of(&sc))
         .context("opening the vehicle's iceoryx2 ports")?;
     let mut core = VehicleCore::new(spec, sc.orientation);
-    // A restarted vehicle continues its own file and resumes from its last logged state: its
-    // body stayed where it was while its process was down.
+    // A restarted vehicle continues its own file from where its last logged row took it (its
+    // state integrated over that row's step with that row's inputs, as its predecessor did).
     let resumed = if args.run.incarnation > 0 {
         last_trajectory_row(&args.run.rows)
     } else {
         None
     };
-    if let Some((_, state)) = resumed {
-        core.state = state;
+    if let Some(row) = &resumed {
+        core.resume_after(row, sc.dt_s);
     }
     let mut rows = if args.run.incarnation > 0 {
         RowFile::append_records_to(&args.run.rows)
@@ -105,7 +105,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         (None, Timing::Lockstep) => 0.75,
         (None, Timing::Realtime) => (3.0 * sc.control_period_s() / args.run.time_scale).max(0.050),
     });
-    v.resumed_at = resumed.map(|(t, _)| t);
+    v.resumed_at = resumed.map(|row| row.t_s);
     match args.run.timing {
         Timing::Lockstep => v.lockstep()?,
         Timing::Realtime => {

@@ -2,7 +2,8 @@
 //! the command of tick k, step; between control steps, step on the held command. Its
 //! decisions — safe mode when the coordinator is gone (its process exited, or silent past the
 //! deadline), the pace of a vehicle on its own, a rendezvous a (re)started coordinator asks
-//! for (SYNC), a skip when the fleet went on without it — are made here against an injected
+//! for (SYNC), a replay in safe mode of the steps it missed when the fleet went on without it
+//! (it was frozen, or its process restarted) — are made here against an injected
 //! [`VehicleIo`], so the unit tests below drive them with a fake clock.
 
 use crate::io::VehicleIo;
@@ -23,33 +24,31 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
         tracing::debug!("connected to the coordinator's ports");
         let mut k: u64 = 0;
         let mut last_cmd_seen: Option<(u32, u64)> = None;
-        let mut rendezvous: Option<u64> = None;
         if let Some(t_resume) = self.resumed_at {
-            // Rejoin at the fleet's current tick: the next command tells us which (or SYNC).
+            // A restarted vehicle goes on after its last logged row; the fleet's next command
+            // (or SYNC) says how far it is ahead, and the missed steps are replayed.
             k = ((t_resume / self.sc.dt_s).round() as u64) + 1;
         }
         // The coordinator deadline's clock: from the first liveness check after the last new
-        // command (reset by each command, so the every-tick path reads no clock).
+        // command or bell (reset by each, so the every-tick path reads no clock).
         let mut since_command = LazyInstant::default();
         let idle = idle_timeout(self.sc.n());
         // The order of the last exchange, held until the next control step.
         let mut held = Order::Hold;
-        while k <= self.sc.steps {
+        'steps: while k <= self.sc.steps {
             // Between control steps nothing is exchanged: the vehicle's own loop runs on the
-            // held command. A vehicle pacing itself (safe mode, rendezvous) listens every step.
-            if !self.sc.is_control_step(k) && !self.safe && rendezvous.is_none() {
+            // held command. A vehicle pacing itself (safe mode) listens every step.
+            if !self.sc.is_control_step(k) && !self.safe {
                 self.control_log_advance(k, held)?;
                 k += 1;
                 continue;
             }
-            if rendezvous.is_none_or(|r| k >= r) {
-                let m = self.state_msg(k);
-                self.io.send_state(&m, true)?;
-            }
-            // Pacing (safe mode, rendezvous) from the step's start, or from the moment the
-            // vehicle began pacing within it.
+            let m = self.state_msg(k);
+            self.io.send_state(&m, true)?;
+            // Pacing (safe mode) from the step's start, or from the moment the vehicle began
+            // pacing within it.
             let mut step_clock = LazyInstant::default();
-            if self.safe || rendezvous.is_some() {
+            if self.safe {
                 step_clock.mark_now(&self.io);
             }
             // Liveness is checked after a wait without news, and at least every `idle`
@@ -80,34 +79,32 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                         since_command.reset();
                         self.set_safe(false, self.sc.time_s(k), "coordinator present");
                     }
-                    if sync {
-                        if seq > k {
-                            rendezvous = Some(seq);
-                        } else if seq == k {
-                            rendezvous = None;
-                            // Already here: announce the state the coordinator waits for.
-                            let m = self.state_msg(k);
-                            self.io.send_state(&m, true)?;
+                    // The fleet's tick: a SYNC names it; a command of a later tick than ours
+                    // (we were frozen, or restarted) means the fleet meets at its next one.
+                    let fleet_at = match (sync, seq > k) {
+                        (true, _) => seq,
+                        (false, true) => self.sc.next_control_step(seq + 1),
+                        (false, false) => k,
+                    };
+                    if fleet_at > k {
+                        self.replay_missed(k, fleet_at)?;
+                        k = fleet_at;
+                        if k > self.sc.steps {
+                            break 'steps;
                         }
-                    } else if seq == k {
-                        rendezvous = None;
-                        break o;
-                    } else if seq > k {
-                        // The fleet went on while we were stopped: skip to its next tick.
-                        let next = self.sc.next_control_step(seq + 1);
-                        self.stats.skipped_ticks += next - k;
-                        k = next;
                         let m = self.state_msg(k);
                         self.io.send_state(&m, true)?;
                         continue;
                     }
-                }
-                if rendezvous.is_some_and(|r| k < r) {
-                    // Step on to the rendezvous at wall-clock pace, holding.
-                    if step_clock.elapsed(&self.io) >= self.period {
-                        break Order::Hold;
+                    if sync && seq == k {
+                        // Already here: announce the state the coordinator waits for.
+                        let m = self.state_msg(k);
+                        self.io.send_state(&m, true)?;
+                    } else if !sync && seq == k {
+                        break o;
                     }
-                } else if self.safe {
+                }
+                if self.safe {
                     if step_clock.elapsed(&self.io) >= self.period {
                         break Order::Hold;
                     }
@@ -126,13 +123,17 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                     return Ok(());
                 }
                 // Holding at wall-clock pace: wake up in time for the next step.
-                let pacing = self.safe || rendezvous.is_some_and(|r| k < r);
-                let timeout = if pacing {
+                let timeout = if self.safe {
                     idle.min(self.period.saturating_sub(step_clock.elapsed(&self.io)))
                 } else {
                     idle
                 };
                 let woke = self.io.wait_command(timeout)?;
+                if woke {
+                    // The coordinator's bell: it is alive and writing, if only the same SYNC
+                    // again while the fleet waits for a vehicle coming back.
+                    since_command.reset();
+                }
                 check_liveness = !woke;
                 woken |= woke;
             };
@@ -264,7 +265,8 @@ mod tests {
     }
 
     #[test]
-    fn a_command_ahead_of_the_vehicle_makes_it_skip_to_the_fleets_next_tick() {
+    fn a_command_ahead_of_the_vehicle_makes_it_replay_the_missed_steps_in_safe_mode_to_the_fleets_next_tick(
+    ) {
         let sc = scenario(30, 1);
         // The coordinator is at tick 12 when the vehicle sends tick 2: it answers 12.
         let io = FakeIo::answering(|state| {
@@ -276,14 +278,27 @@ mod tests {
         });
         let mut v = vehicle(&sc, io);
         v.lockstep().unwrap();
-        assert_eq!(v.stats.skipped_ticks, 11, "2 -> 13");
+        assert_eq!(v.stats.replayed_steps, 11, "2 -> 13");
         let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
         assert_eq!(&seqs[..4], [0, 1, 2, 13]);
-        assert_eq!(v.stats.rows, 31 - 11);
+        // Every step is logged, the missed ones in safe mode; no gap, no jump.
+        assert_eq!(v.stats.rows, 31);
+        let times: Vec<f64> = v.io.rows.iter().map(|r| r.t_s).collect();
+        assert_eq!(times, sc_times(&sc));
+        assert!(v.io.rows[2..13]
+            .iter()
+            .all(|r| r.u1_mps2 == 0.0 && r.surge_force_n == 0.0));
+        assert!(v.io.rows[13..].iter().all(|r| r.u1_mps2 == 1.0));
+        let changes = v.io.safe_mode_changes();
+        assert_eq!(changes.len(), 2, "{changes:?}");
+        assert!(changes[0].0 && changes[0].2.contains("missed t = 0.02 s to 0.13 s"));
+        assert_eq!((changes[0].1, changes[1].1), (sc.time_s(2), sc.time_s(13)));
+        assert!(!changes[1].0 && !v.safe);
+        assert_eq!(v.io.clock_advanced(), Duration::ZERO, "replayed, not paced");
     }
 
     #[test]
-    fn a_sync_ahead_makes_the_vehicle_step_on_holding_to_the_rendezvous_and_wait_there() {
+    fn a_sync_ahead_makes_the_vehicle_replay_holding_to_the_rendezvous_and_wait_there() {
         let sc = scenario(40, 1);
         // A restarted coordinator invites everyone to tick 20; it answers every tick from 20.
         let io = FakeIo::answering(|state| {
@@ -296,14 +311,13 @@ mod tests {
         let mut v = vehicle(&sc, io);
         v.lockstep().unwrap();
         assert_eq!(v.stats.rows, 41);
-        // Steps 1..=19 are held at wall-clock pace, without sending a state.
+        // Steps 0..=19 are replayed holding, at once, without sending a state.
         let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
         assert_eq!(&seqs[..3], [0, 20, 21]);
         assert!(v.io.rows[..20].iter().all(|r| r.u1_mps2 == 0.0));
         assert!(v.io.rows[20..].iter().all(|r| r.u1_mps2 == 1.0));
-        let paced = v.io.clock_advanced();
-        assert!(paced >= v.period * 19 && paced < v.period * 21, "{paced:?}");
-        assert_eq!(v.stats.safe_steps, 20);
+        assert_eq!(v.io.clock_advanced(), Duration::ZERO);
+        assert_eq!((v.stats.safe_steps, v.stats.replayed_steps), (20, 20));
     }
 
     #[test]
@@ -338,7 +352,7 @@ mod tests {
     }
 
     #[test]
-    fn a_restarted_vehicle_rejoins_after_its_last_logged_step() {
+    fn a_restarted_vehicle_goes_on_after_its_last_logged_step_and_replays_to_the_fleet() {
         let sc = scenario(30, 1);
         let io = FakeIo::answering(|state| Some(command(state.seq, 1.0, 0.0)));
         let mut v = vehicle(&sc, io);
@@ -348,6 +362,30 @@ mod tests {
         assert_eq!(v.io.states[0].seq, 13);
         assert_eq!(v.io.states[0].incarnation, 1);
         assert_eq!(v.stats.rows, 30 - 12);
+        assert_eq!(v.stats.replayed_steps, 0, "the fleet was at its tick");
+    }
+
+    #[test]
+    fn a_restarted_vehicle_behind_the_fleet_replays_to_the_sync_it_is_invited_to() {
+        let sc = scenario(60, 1);
+        // The fleet waits at tick 40 for the restarted vehicle (which logged up to 12).
+        let io = FakeIo::answering(|state| {
+            if state.seq < 40 {
+                Some(sync(40))
+            } else {
+                Some(command(state.seq, 1.0, 0.0))
+            }
+        });
+        let mut v = vehicle(&sc, io);
+        v.incarnation = 1;
+        v.resumed_at = Some(sc.time_s(12));
+        v.lockstep().unwrap();
+        let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
+        assert_eq!(&seqs[..3], [13, 40, 41]);
+        assert_eq!(v.io.rows.first().unwrap().t_s, sc.time_s(13));
+        assert_eq!(v.stats.rows, 60 - 12);
+        assert_eq!(v.stats.replayed_steps, 40 - 13);
+        assert!(v.io.rows[..27].iter().all(|r| r.u1_mps2 == 0.0));
     }
 
     #[test]

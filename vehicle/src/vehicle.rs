@@ -102,22 +102,53 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
     pub(crate) fn set_safe(&mut self, safe: bool, t_s: f64, why: &str) {
         if self.safe != safe {
             self.safe = safe;
-            tracing::warn!(safe, why, t_s, "safe mode");
-            let event = Event::new(
-                EventKind::SafeMode {
-                    on: safe,
-                    detail: why.to_owned(),
-                },
-                Source::Vehicle,
-                t_s,
-                self.io.monotonic_ns(),
-                Some(self.core.vehicle_id),
-            );
-            self.io.announce(event);
+            self.announce_safe(safe, t_s, why);
             if safe {
                 self.io.forget_coordinator();
             }
         }
+    }
+
+    /// Logs and announces a safe-mode change at `t_s`.
+    fn announce_safe(&mut self, on: bool, t_s: f64, why: &str) {
+        tracing::warn!(safe = on, why, t_s, "safe mode");
+        let event = Event::new(
+            EventKind::SafeMode {
+                on,
+                detail: why.to_owned(),
+            },
+            Source::Vehicle,
+            t_s,
+            self.io.monotonic_ns(),
+            Some(self.core.vehicle_id),
+        );
+        self.io.announce(event);
+    }
+
+    /// Lockstep: the fleet is at tick `to`, this vehicle at `from` — it was frozen, or its
+    /// process was down and restarted. Its body went on meanwhile: the missed steps are
+    /// logged and integrated in safe mode (zero surge force, hold heading), as fast as they
+    /// can be, and announced as one safe-mode window; then it meets the fleet at `to`. The
+    /// rows are the same in every run: they depend on `from` and `to` only.
+    pub(crate) fn replay_missed(&mut self, from: u64, to: u64) -> Result<()> {
+        let to = to.min(self.sc.steps + 1);
+        if to <= from {
+            return Ok(());
+        }
+        let (t_from, t_to) = (self.sc.time_s(from), self.sc.time_s(to));
+        let quiet = self.safe;
+        if !quiet {
+            let why = format!("missed t = {t_from} s to {t_to} s (frozen or down): replayed");
+            self.announce_safe(true, t_from, &why);
+        }
+        for j in from..to {
+            self.control_log_advance(j, Order::Hold)?;
+        }
+        self.stats.replayed_steps += to - from;
+        if !quiet {
+            self.announce_safe(false, t_to, "back at the fleet's tick");
+        }
+        Ok(())
     }
 
     /// A command that failed validation arrived at step k: it is not applied, and the vehicle

@@ -91,6 +91,7 @@ pub(crate) fn event_style(event: &Event) -> EventStyle {
         EventKind::SafeMode { .. } => (Shape::TriangleDown, RGBColor(40, 40, 40), "safe mode"),
         EventKind::FaultSkipped { .. }
         | EventKind::ProcessExited { .. }
+        | EventKind::RejoinMissed { .. }
         | EventKind::RestartFailed { .. }
         | EventKind::RestartLimit { .. } => {
             return EventStyle {

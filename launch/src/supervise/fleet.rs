@@ -18,7 +18,7 @@ use crate::namespace;
 use anyhow::{bail, Context, Result};
 use rustix::process::Signal;
 use shoal_core::event::EventKind;
-use shoal_core::faults::{Action, Target};
+use shoal_core::faults::{Action, Fault, Target};
 use shoal_ipc::control::{FromChild, ToChild};
 use shoal_ipc::protocol::{GateBell, IpcNamespace};
 use shoal_ipc::stats::ProcessStats;
@@ -28,7 +28,7 @@ use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 /// Builds the spec of a role's process: (role, incarnation, remaining fault times).
-pub type SpecFactory<'a> = dyn Fn(Target, u32, &[f64]) -> ChildSpec + 'a;
+pub type SpecFactory<'a> = dyn Fn(Target, u32, &[Fault]) -> ChildSpec + 'a;
 
 /// How to start one child.
 #[derive(Debug, Clone)]
@@ -374,6 +374,14 @@ impl Fleet {
                     };
                     log.record(kind, Some(role), Some(f.t_s));
                     self.kill(i, sig);
+                    // The fleet is paused at the fault's tick until our `go`: a kill or a stop
+                    // must have taken effect before it, or the victim could still take the
+                    // tick's command in one run and not in the next.
+                    if let Some(pid) = pid.filter(|_| sig != Signal::CONT) {
+                        if !signal_taken(pid, sig, Duration::from_secs(2)) {
+                            tracing::warn!(pid, ?sig, "the signal has not taken effect in 2 s");
+                        }
+                    }
                 }
                 (None, None) => {
                     let kind = EventKind::FaultInjected {
@@ -397,7 +405,7 @@ impl Fleet {
         make_spec: &SpecFactory<'_>,
     ) {
         let incarnation = plan.next_incarnation(role);
-        let spec = make_spec(role, incarnation, &plan.remaining_fault_times());
+        let spec = make_spec(role, incarnation, plan.remaining_faults());
         match self.spawn(spec) {
             Ok(i) => log.record(
                 EventKind::Restarted {
@@ -436,6 +444,32 @@ impl Fleet {
     }
 }
 
+/// Waits until `pid` shows the effect of `sig` (SIGSTOP: stopped; SIGKILL: dead, a zombie or
+/// gone), at most `timeout`; true if it did. Read from `/proc/PID/stat`'s state field.
+fn signal_taken(pid: u32, sig: Signal, timeout: Duration) -> bool {
+    let wanted: &[char] = if sig == Signal::STOP {
+        &['T']
+    } else {
+        &['Z', 'X']
+    };
+    let deadline = Instant::now() + timeout;
+    loop {
+        let state = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            // After the last ')': the command name may hold spaces and parentheses.
+            .and_then(|s| {
+                s.rsplit_once(')')
+                    .and_then(|(_, rest)| rest.trim().chars().next())
+            });
+        match state {
+            None => return true,
+            Some(c) if wanted.contains(&c) => return true,
+            Some(_) if Instant::now() >= deadline => return false,
+            Some(_) => std::thread::sleep(Duration::from_micros(200)),
+        }
+    }
+}
+
 impl Drop for Fleet {
     fn drop(&mut self) {
         self.reap_all();
@@ -469,6 +503,22 @@ mod tests {
     };
 
     #[test]
+    fn a_stop_and_a_kill_are_seen_to_take_effect_before_the_fleet_goes_on() {
+        let mut child = Command::new("sleep").arg("30").spawn().unwrap();
+        let pid = child.id();
+        let p = rustix::process::Pid::from_raw(pid as i32).unwrap();
+        assert!(
+            !signal_taken(pid, Signal::STOP, Duration::from_millis(50)),
+            "still running"
+        );
+        rustix::process::kill_process(p, Signal::STOP).unwrap();
+        assert!(signal_taken(pid, Signal::STOP, Duration::from_secs(5)));
+        rustix::process::kill_process(p, Signal::KILL).unwrap();
+        assert!(signal_taken(pid, Signal::KILL, Duration::from_secs(5)));
+        child.wait().unwrap();
+    }
+
+    #[test]
     fn a_fleet_starts_together_reads_what_its_children_say_and_restarts_a_failed_one_once() {
         let dir = tempfile::tempdir().unwrap();
         let stats = r#"stats {"ticks":3,"missed_deadlines":0,"max_lateness_us":0.0,"max_lateness_t_s":0.0,"stale_states":0,"discarded_samples":0,"vehicles_lost":0,"vehicles_rejoined":0,"stopped_early":false,"loop_wall_s":0.1,"tick_span_s":0.05,"tick_us":{"count":0,"p50":0.0,"p99":0.0,"p999":0.0,"max":0.0,"cdf":[]}}"#;
@@ -478,7 +528,7 @@ mod tests {
              echo '{stats}'"
         );
         let d = dir.path().to_owned();
-        let make_spec = move |role: Target, incarnation: u32, _: &[f64]| match role {
+        let make_spec = move |role: Target, incarnation: u32, _: &[Fault]| match role {
             // The restarted vehicle ends well.
             Target::Vehicle(_) if incarnation > 0 => sh_child(role, &d, "exit 0"),
             Target::Vehicle(_) => sh_child(role, &d, "exit 7"),

@@ -73,9 +73,10 @@ impl Plan {
         self.faults.drain(..due).collect()
     }
 
-    /// Simulation times of the faults not injected yet (a restarted coordinator reports them).
-    pub fn remaining_fault_times(&self) -> Vec<f64> {
-        self.faults.iter().map(|f| f.t_s).collect()
+    /// The faults not injected yet, in time order (a restarted coordinator reports their
+    /// times and waits for the vehicles they bring back).
+    pub fn remaining_faults(&self) -> &[Fault] {
+        &self.faults
     }
 
     /// The incarnation of `who`'s next process (1 for its first restart).
@@ -168,7 +169,13 @@ mod tests {
             "within 1e-9 s of the report is due"
         );
         assert!(plan.take_due_faults(60.0).is_empty(), "handed out once");
-        assert_eq!(plan.remaining_fault_times(), [90.0]);
+        assert_eq!(
+            plan.remaining_faults()
+                .iter()
+                .map(|f| f.t_s)
+                .collect::<Vec<_>>(),
+            [90.0]
+        );
         assert_eq!(plan.take_due_faults(1e9)[0].action, Action::Restart);
     }
 

@@ -77,6 +77,12 @@ pub enum EventKind {
         /// The incarnation of the process that rejoined.
         incarnation: Option<u32>,
     },
+    /// Lockstep: a vehicle a fault was to bring back at this tick (the end of its stop
+    /// window, its restart) did not send its state in time; the fleet went on without it.
+    RejoinMissed {
+        /// How long the fleet waited for it, ms (wall).
+        waited_ms: u64,
+    },
     /// A vehicle entered (`on`) or left safe mode (zero surge force, hold heading).
     SafeMode {
         /// True: entered.
@@ -182,6 +188,7 @@ impl Event {
             EventKind::FaultDetected { .. } => "fault_detected",
             EventKind::Reconfigured { .. } => "reconfigured",
             EventKind::Rejoined { .. } => "rejoined",
+            EventKind::RejoinMissed { .. } => "rejoin_missed",
             EventKind::SafeMode { .. } => "safe_mode",
             EventKind::Restarted { .. } => "restarted",
             EventKind::RestartFailed { .. } => "restart_failed",
@@ -225,6 +232,7 @@ mod tests {
                 active: vec![1, 3],
             },
             EventKind::Rejoined { incarnation: None },
+            EventKind::RejoinMissed { waited_ms: 10_000 },
             EventKind::SafeMode {
                 on: true,
                 detail: "no command within the deadline".into(),

@@ -621,7 +621,7 @@ impl Scenario {
 
     /// The paper's first scenario (`scenarios/triangle.toml`) cut to `steps` steps, with a
     /// formation loop every `control_steps`: the fleet the process loops' unit tests drive.
-    #[cfg(feature = "test-support")]
+    #[cfg(any(test, feature = "test-support"))]
     pub fn triangle_cut(steps: u64, control_steps: u64) -> Result<Self, ScenarioError> {
         let text = include_str!("../../../scenarios/triangle.toml").replace(
             "duration_s = 300.0\ndt_s = 0.01\n",

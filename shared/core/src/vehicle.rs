@@ -4,6 +4,7 @@
 
 use crate::model::{self, Inputs, VehicleParams, VehicleState};
 use crate::orientation::{self, OrientationConfig, OrientationOutput, OrientationState};
+use crate::record::TrajectoryRecord;
 use crate::scenario::VehicleSpec;
 use nalgebra::Vector2;
 
@@ -45,6 +46,13 @@ impl VehicleCore {
         )
     }
 
+    /// Where the vehicle is one step after its logged `row`: the row's state integrated over
+    /// `dt_s` with the row's inputs, exactly as the process that logged it did. A restarted
+    /// vehicle resumes here, so its rows go on without a gap or a jump.
+    pub fn resume_after(&mut self, row: &TrajectoryRecord, dt_s: f64) {
+        self.state = model::step(&self.params, &row.vehicle_state(), &row.inputs(), dt_s);
+    }
+
     /// Integrates the dynamics over one step with `inputs` held.
     pub fn advance(&mut self, inputs: &Inputs, dt_s: f64) {
         self.state = model::step(&self.params, &self.state, inputs, dt_s);
@@ -71,5 +79,34 @@ impl VehicleCore {
             surge_saturated: false,
             yaw_saturated: yaw_moment_nm != yaw,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    #[test]
+    fn a_vehicle_resumed_after_its_last_row_is_exactly_where_its_predecessor_went() {
+        let sc = Scenario::triangle_cut(40, 1).unwrap();
+        let mut v = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        let mut last = None;
+        for k in 0..25 {
+            let command = Vector2::new(0.3, -0.1 * k as f64);
+            let out = v.control(command);
+            last = Some(TrajectoryRecord::new(
+                sc.time_s(k),
+                v.vehicle_id,
+                &v.state,
+                &out,
+                command,
+            ));
+            v.advance(&out.inputs, sc.dt_s);
+        }
+        let mut resumed = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        resumed.resume_after(&last.unwrap(), sc.dt_s);
+        assert_eq!(resumed.state, v.state, "bit for bit");
+        assert_ne!(resumed.state, sc.vehicles[0].initial);
     }
 }

@@ -14,6 +14,7 @@
 use crate::protocol::VehicleStateMsg;
 use crate::stats::ProcessStats;
 use shoal_core::event::Event;
+use shoal_core::faults::{Action, Fault, Target};
 use std::ffi::OsString;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -156,6 +157,11 @@ pub struct CoordinatorArgs {
     /// injection; in lockstep the coordinator then waits for `go`.
     #[arg(long, value_delimiter = ',')]
     pub report_at: Vec<f64>,
+    /// Lockstep: vehicles the run's faults bring back (`ID@T`, comma-separated: the end of a
+    /// stop window, a restart): the fleet waits for each at the first tick at or after T, so
+    /// that two runs with the same faults are the same. Ignored in realtime.
+    #[arg(long, value_delimiter = ',')]
+    pub rejoin_at: Vec<Rejoin>,
     /// Test fixture: send garbage commands from a simulated time on (`nan@T`, `inf@T`).
     #[arg(long, hide = true)]
     pub misbehave: Option<Misbehave>,
@@ -172,10 +178,65 @@ impl CoordinatorArgs {
             let times: Vec<String> = self.report_at.iter().map(f64::to_string).collect();
             a.extend(["--report-at".into(), times.join(",").into()]);
         }
+        if !self.rejoin_at.is_empty() {
+            let rejoins: Vec<String> = self.rejoin_at.iter().map(Rejoin::to_string).collect();
+            a.extend(["--rejoin-at".into(), rejoins.join(",").into()]);
+        }
         if let Some(m) = self.misbehave {
             a.extend(["--misbehave".into(), m.to_string().into()]);
         }
         a
+    }
+}
+
+/// A vehicle a fault brings back at a simulated time (`ID@T`): thawed at the end of its stop
+/// window, or restarted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejoin {
+    /// The vehicle, 1..N.
+    pub vehicle_id: u32,
+    /// When, s (simulation time).
+    pub t_s: f64,
+}
+
+impl Rejoin {
+    /// The vehicles `faults` bring back: each `continue` (the end of a stop window) and each
+    /// `restart` of a vehicle, in the faults' order.
+    pub fn of_faults(faults: &[Fault]) -> Vec<Rejoin> {
+        faults
+            .iter()
+            .filter_map(|f| match (f.action, f.target) {
+                (Action::Continue | Action::Restart, Target::Vehicle(vehicle_id)) => Some(Rejoin {
+                    vehicle_id,
+                    t_s: f.t_s,
+                }),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+impl std::fmt::Display for Rejoin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}@{}", self.vehicle_id, self.t_s)
+    }
+}
+
+impl std::str::FromStr for Rejoin {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (id, at) = s
+            .split_once('@')
+            .ok_or_else(|| format!("`{s}`: expected ID@T"))?;
+        let vehicle_id = id
+            .parse()
+            .map_err(|_| format!("`{id}`: not a vehicle id"))?;
+        let t_s: f64 = at.parse().map_err(|_| format!("`{at}`: not a time"))?;
+        if !t_s.is_finite() {
+            return Err(format!("`{at}`: not a finite time"));
+        }
+        Ok(Self { vehicle_id, t_s })
     }
 }
 
@@ -540,12 +601,22 @@ mod tests {
             id in 1u32..=256,
             deadline in proptest::option::of(0.0..1e6f64),
             report_at in proptest::collection::vec(0.0..1e4f64, 0..4),
+            rejoin_at in proptest::collection::vec(
+                (1u32..=256, 0.0..1e4f64).prop_map(|(vehicle_id, t_s)| Rejoin { vehicle_id, t_s }),
+                0..4,
+            ),
         ) {
             let misbehave = Some(Misbehave { kind: MisbehaveKind::StaleSeq, from_s: 12.5 });
             let v = VehicleArgs { run: run.clone(), id, coordinator_deadline_ms: deadline, misbehave };
             let parsed = VehicleArgs::try_parse_from(with_program("shoal-vehicle", v.to_args()));
             prop_assert_eq!(parsed.unwrap(), v);
-            let c = CoordinatorArgs { run, hang_deadline_ms: deadline, report_at, misbehave: None };
+            let c = CoordinatorArgs {
+                run,
+                hang_deadline_ms: deadline,
+                report_at,
+                rejoin_at,
+                misbehave: None,
+            };
             let parsed =
                 CoordinatorArgs::try_parse_from(with_program("shoal-coordinator", c.to_args()));
             prop_assert_eq!(parsed.unwrap(), c);

@@ -242,12 +242,9 @@ impl Drop for RowFile {
 
 /// The last complete record of a vehicle's part file: (t, state). A restarted vehicle resumes
 /// from it: its body stayed where it was while its process was down.
-pub fn last_trajectory_row(
-    path: &std::path::Path,
-) -> Option<(f64, shoal_core::model::VehicleState)> {
+pub fn last_trajectory_row(path: &std::path::Path) -> Option<TrajectoryRecord> {
     let bytes = std::fs::read(path).ok()?;
-    let last = shoal_core::record::TrajectoryRecord::read_all(&bytes).last()?;
-    Some((last.t_s, last.vehicle_state()))
+    TrajectoryRecord::read_all(&bytes).last()
 }
 
 #[cfg(test)]
@@ -402,8 +399,8 @@ mod tests {
         );
         let got: Vec<TrajectoryRecord> = TrajectoryRecord::read_all(&raw).collect();
         assert_eq!(got, [record(0.0), record(1.0), record(2.0)]);
-        let (t, state) = last_trajectory_row(&path).unwrap();
-        assert_eq!((t, state.x_m), (2.0, 2.0));
+        let last = last_trajectory_row(&path).unwrap();
+        assert_eq!((last.t_s, last.vehicle_state().x_m), (2.0, 2.0));
         let mut again = RowFile::append_records_to(&path).unwrap();
         again.append_record(&record(9.0)).unwrap();
         again.finish().unwrap();

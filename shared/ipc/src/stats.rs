@@ -23,8 +23,10 @@ pub struct VehicleStats {
     pub stopped_early: bool,
     /// Steps spent in safe mode (coordinator lost) or excluded from the formation.
     pub safe_steps: u64,
-    /// Lockstep ticks skipped to catch up with the coordinator (after a stop or restart).
-    pub skipped_ticks: u64,
+    /// Lockstep steps replayed in safe mode to meet the fleet at its tick (after a freeze of
+    /// this vehicle, or a restart of its process).
+    #[serde(default)]
+    pub replayed_steps: u64,
     /// Commands refused by validation (each one put the vehicle in safe mode).
     #[serde(default)]
     pub rejected_commands: u64,

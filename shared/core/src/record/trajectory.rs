@@ -3,7 +3,7 @@
 //! a reader gets back ([`TrajectoryRow`]).
 
 use super::{num, sep_num};
-use crate::model::VehicleState;
+use crate::model::{Inputs, VehicleState};
 use crate::orientation::OrientationOutput;
 use nalgebra::Vector2;
 use std::fmt::Write as _;
@@ -90,6 +90,14 @@ impl TrajectoryRecord {
             u_mps,
             v_mps,
             r_radps,
+        }
+    }
+
+    /// The inputs held over [t, t + dt).
+    pub fn inputs(&self) -> Inputs {
+        Inputs {
+            surge_force_n: self.surge_force_n,
+            yaw_moment_nm: self.yaw_moment_nm,
         }
     }
 
