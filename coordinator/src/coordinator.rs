@@ -36,6 +36,11 @@ pub struct Coordinator<'a, Io> {
     pub rejoin_at: Vec<(usize, f64)>,
     /// How long (wall) the fleet waits for a vehicle due back before it goes on without it.
     pub rejoin_deadline: Duration,
+    /// Lockstep: its own stop windows (from, to; simulated s, ascending): frozen after the
+    /// report of `from`, it meets the fleet again at the first tick at or after `to`.
+    pub pauses: Vec<(f64, f64)>,
+    /// Lockstep, restarted: meet the fleet at the first tick at or after this time.
+    pub rendezvous_at: Option<f64>,
     /// Wall seconds per simulation step.
     pub period_s: f64,
     /// Its counters.
@@ -67,6 +72,8 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             report_at: Vec::new(),
             rejoin_at: Vec::new(),
             rejoin_deadline: ALONE_DEADLINE_MIN,
+            pauses: Vec::new(),
+            rendezvous_at: None,
             period_s: sc.dt_s,
             stats: CoordinatorStats::default(),
             layout,
@@ -131,6 +138,15 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                 tracing::warn!(t, "no go from the launcher; continuing");
             }
         }
+    }
+
+    /// If one of its stop windows starts by tick k (taken), the tick where it ends: where this
+    /// coordinator, frozen since the report of tick k, meets the fleet again.
+    pub(crate) fn paused_until(&mut self, k: u64) -> Option<u64> {
+        let t_s = self.sc.time_s(k);
+        let due = self.pauses.partition_point(|&(from, _)| from <= t_s + 1e-9);
+        let to = self.pauses.drain(..due).map(|(_, to)| to).next_back()?;
+        Some(self.sc.control_step_at(to).max(k))
     }
 
     /// The vehicles due back by tick k (taken: each is waited for once) that are not in the

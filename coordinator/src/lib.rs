@@ -117,6 +117,9 @@ pub fn run(args: &Args) -> Result<Stats> {
     c.report_at = args.report_at.clone();
     c.report_at.sort_by(f64::total_cmp);
     c.rejoin_at = rejoin_at;
+    c.pauses = args.pause.iter().map(|p| (p.from_s, p.to_s)).collect();
+    c.pauses.sort_by(|a, b| a.0.total_cmp(&b.0));
+    c.rendezvous_at = args.rendezvous_at;
     c.period_s = period_s;
     match args.run.timing {
         Timing::Lockstep => c.lockstep()?,

@@ -60,6 +60,14 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                     self.report(k, true);
                     reported_to = Some(k);
                 }
+                if let Some(back) = self.paused_until(k).filter(|&b| b > k) {
+                    // We were frozen here (our own stop window): the fleet held at this tick
+                    // and replays to the window's end, where we meet it.
+                    tracing::info!(t_s, back_s = self.sc.time_s(back), "back from a pause");
+                    k = back;
+                    self.sync(k)?;
+                    continue;
+                }
                 let due = self.due_back(k);
                 if !due.is_empty() {
                     self.sync(k)?;
@@ -248,7 +256,10 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             }
         }
         self.reconfigure(t_s)?;
-        let k = self.sc.next_control_step(max_seq + 5);
+        // Held vehicles wait at the tick they lost us (the same in every run): 5 ahead of it,
+        // or the restart fault's tick.
+        let at = self.rendezvous_at.map_or(0, |t| self.sc.control_step_at(t));
+        let k = self.sc.next_control_step(max_seq + 5).max(at);
         self.sync(k)?;
         Ok(k)
     }
@@ -659,5 +670,39 @@ mod tests {
                 .find(|w| w.seq == 30 && !w.sync)
                 .unwrap();
         assert!(w30.commands.iter().all(Option::is_some));
+    }
+
+    #[test]
+    fn a_coordinator_frozen_in_its_stop_window_meets_the_fleet_at_the_windows_end() {
+        let sc = scenario(60, 1, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        c.report_at = vec![0.2, 0.45];
+        c.pauses = vec![(0.2, 0.45)];
+        c.lockstep().unwrap();
+        // No command of ticks 20..45: it was frozen after the states of tick 20.
+        let stepped: Vec<u64> =
+            c.io.written
+                .iter()
+                .filter(|w| !w.sync)
+                .map(|w| w.seq)
+                .collect();
+        assert_eq!(stepped, (0..20).chain(45..=60).collect::<Vec<_>>());
+        assert!(
+            c.io.written.iter().any(|w| w.sync && w.seq == 45),
+            "invited to 45"
+        );
+        assert_eq!(c.io.reports, [0.2, 0.45]);
+        assert!(c.io.events.is_empty(), "nobody lost: {:?}", c.io.events);
+    }
+
+    #[test]
+    fn a_coordinator_restarted_by_a_fault_meets_the_fleet_at_the_faults_tick() {
+        let sc = scenario(100, 1, 3);
+        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 30), 1, HANG);
+        c.rendezvous_at = Some(0.7);
+        c.lockstep().unwrap();
+        assert_eq!(c.io.written[0].seq, 70);
+        assert!(c.io.written[0].sync);
+        assert_eq!(c.stats.ticks, 100 - 70 + 1);
     }
 }

@@ -260,7 +260,9 @@ fn run_multi(
     progress: &Progress,
 ) -> Result<MultiEnd> {
     use crate::supervise::{self, ChildSpec, EventLog, Fleet, Outcome, Plan};
-    use shoal_ipc::control::{ChildArgs, CoordinatorArgs, Rejoin, ToChild, VehicleArgs};
+    use shoal_ipc::control::{
+        ChildArgs, CoordinatorArgs, Pause, Rejoin, Timing, ToChild, VehicleArgs,
+    };
     supervise::install_signal_handlers()?;
     let timing = if opts.mode == Mode::Realtime {
         shoal_ipc::control::Timing::Realtime
@@ -300,7 +302,11 @@ fn run_multi(
             .find(|(who, _)| *who == role)
             .map(|(_, m)| *m)
     };
-    let make_spec = |role: Target, incarnation: u32, faults: &[Fault]| -> ChildSpec {
+    let make_spec = |role: Target,
+                     incarnation: u32,
+                     faults: &[Fault],
+                     rendezvous_at: Option<f64>|
+     -> ChildSpec {
         let run = ChildArgs {
             scenario: scenario_copy.clone(),
             prefix: prefix.clone(),
@@ -322,6 +328,8 @@ fn run_multi(
                     hang_deadline_ms: opts.hang_deadline_ms,
                     report_at: faults.iter().map(|f| f.t_s).collect(),
                     rejoin_at: Rejoin::of_faults(faults),
+                    pause: Pause::of_faults(faults),
+                    rendezvous_at,
                     misbehave: misbehave_of(role),
                 }
                 .to_args(),
@@ -359,9 +367,9 @@ fn run_multi(
         }
     };
     let spawn_started = Instant::now();
-    fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults))?;
+    fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
     for v in &sc.vehicles {
-        fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[]))?;
+        fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[], None))?;
     }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
     fleet.wait_ready(connect_deadline)?;
@@ -375,6 +383,11 @@ fn run_multi(
         opts.restart_vehicles,
         opts.restart_coordinator,
     );
+    if timing == Timing::Lockstep {
+        // Frozen long enough for the vehicles to notice (twice their deadline, 750 ms).
+        let deadline_s = opts.coordinator_deadline_ms.map_or(0.75, |ms| ms / 1e3);
+        plan = plan.lockstep(Duration::from_secs_f64(2.0 * deadline_s));
+    }
     let follow = formation_part(0);
     let outcome = fleet.supervise(&mut plan, &mut log, &make_spec, || {
         progress.follow_rows_file(&follow)

@@ -560,3 +560,85 @@ fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
         assert_clean(run);
     }
 }
+
+#[test]
+fn lockstep_coordinator_kills_restarts_and_freezes_are_byte_identical_and_meet_at_their_ticks() {
+    let _heavy = heavy();
+    let dir = TempDir::new("reproducible-coordinator");
+    let faults = [
+        "--fault",
+        "kill:coordinator@60",
+        "--fault",
+        "restart:coordinator@70",
+        "--fault",
+        "stop:coordinator@100-105",
+    ];
+    let outs: Vec<_> = (0..2).map(|i| dir.join(&format!("run{i}"))).collect();
+    for out in &outs {
+        run_faulted(out, "lockstep", &faults).assert_success();
+    }
+    for file in ["trajectory.csv", "formation.csv"] {
+        assert!(
+            bytes(&outs[0], file) == bytes(&outs[1], file),
+            "{file} differs between two runs with the same faults"
+        );
+    }
+    // The vehicles held at the tick they lost the coordinator and replayed, in safe mode, to
+    // the tick it came back at: every vehicle has every row, and every row re-integrates.
+    let (_, count) = last_positions(&outs[0]);
+    assert_eq!(count, [20001; 6]);
+    let (worst, pairs) = reintegration_error(&outs[0]);
+    assert_eq!(pairs, 6 * 20000);
+    assert!(worst < 1e-9, "a row misses the next by {worst:e}");
+    // The coordinator's own rows stop while it is away: 60 to 70 s and 100 to 105 s.
+    let t: Vec<f64> = formation_rows(&outs[0].join("formation.csv"))
+        .iter()
+        .map(|r| r.t_s)
+        .collect();
+    let gaps: Vec<(f64, f64)> = t
+        .windows(2)
+        .filter(|w| w[1] - w[0] > 1.5 * DT_S)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert_eq!(gaps.len(), 2, "{gaps:?}");
+    assert!(
+        (gaps[0].1 - 70.0).abs() < 1e-9 && (gaps[1].1 - 105.0).abs() < 1e-9,
+        "{gaps:?}"
+    );
+    let ev = events(&outs[0]);
+    let on: Vec<_> = of_kind(&ev, "safe_mode")
+        .into_iter()
+        .filter(|e| e["on"] == true)
+        .collect();
+    assert!(
+        on.len() >= 12,
+        "each vehicle noticed each absence: {}",
+        on.len()
+    );
+    for run in &outs {
+        assert_clean(run);
+    }
+}
+
+#[test]
+fn lockstep_a_coordinator_gone_for_good_lets_the_vehicles_finish_alone_at_once() {
+    let _heavy = heavy();
+    let dir = TempDir::new("alone");
+    let out = dir.join("out");
+    let started = std::time::Instant::now();
+    let done = run_faulted(&out, "lockstep", &["--fault", "kill:coordinator@60"]);
+    assert!(
+        !done.status.success(),
+        "the run lost its coordinator: {}",
+        done.stderr
+    );
+    // Told by the launcher that none is coming back, they do not pace 140 s of wall time.
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "{:?}",
+        started.elapsed()
+    );
+    let (last, count) = last_positions(&out);
+    assert_eq!(count, [20001; 6], "every vehicle logged to the end");
+    assert!(last.iter().all(|l| l.0 == 200.0));
+}

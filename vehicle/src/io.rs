@@ -47,6 +47,8 @@ pub trait VehicleIo: Clock {
     fn announce(&mut self, event: Event);
     /// True once the launcher (or a signal) asked this process to stop.
     fn stop_requested(&self) -> bool;
+    /// True once the launcher said no coordinator is coming back (lockstep).
+    fn alone(&self) -> bool;
 }
 
 /// The real process's world.
@@ -136,5 +138,9 @@ impl VehicleIo for ProcessIo<'_> {
 
     fn stop_requested(&self) -> bool {
         self.control.stop_requested()
+    }
+
+    fn alone(&self) -> bool {
+        self.control.alone()
     }
 }

@@ -12,6 +12,11 @@ use anyhow::Result;
 use shoal_ipc::clock::LazyInstant;
 use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::sched::idle_timeout;
+use std::time::Duration;
+
+/// A vehicle holding for a lost coordinator with no word from the launcher (it died too)
+/// goes on alone after this long.
+const HOLD_ALONE: Duration = Duration::from_secs(60);
 
 /// The newest command a drain found: (seq, coordinator incarnation, order, SYNC, pid).
 type Newest = (u64, u32, Order, bool, u32);
@@ -35,6 +40,9 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
         let idle = idle_timeout(self.sc.n());
         // The order of the last exchange, held until the next control step.
         let mut held = Order::Hold;
+        // The coordinator is lost (exited, or silent past the deadline): hold at this tick.
+        let mut lost_coordinator = false;
+        let mut holding_since = LazyInstant::default();
         'steps: while k <= self.sc.steps {
             // Between control steps nothing is exchanged: the vehicle's own loop runs on the
             // held command. A vehicle pacing itself (safe mode) listens every step.
@@ -77,7 +85,8 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                     if new {
                         self.io.watch_coordinator(pid);
                         since_command.reset();
-                        self.set_safe(false, self.sc.time_s(k), "coordinator present");
+                        lost_coordinator = false;
+                        holding_since.reset();
                     }
                     // The fleet's tick: a SYNC names it; a command of a later tick than ours
                     // (we were frozen, or restarted) means the fleet meets at its next one.
@@ -87,14 +96,22 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                         (false, false) => k,
                     };
                     if fleet_at > k {
+                        // In safe mode already (the coordinator was lost), the replay goes on
+                        // in it; safe mode ends where the fleet is.
                         self.replay_missed(k, fleet_at)?;
                         k = fleet_at;
+                        if new {
+                            self.set_safe(false, self.sc.time_s(k), "coordinator present");
+                        }
                         if k > self.sc.steps {
                             break 'steps;
                         }
                         let m = self.state_msg(k);
                         self.io.send_state(&m, true)?;
                         continue;
+                    }
+                    if new {
+                        self.set_safe(false, self.sc.time_s(k), "coordinator present");
                     }
                     if sync && seq == k {
                         // Already here: announce the state the coordinator waits for.
@@ -104,7 +121,19 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                         break o;
                     }
                 }
-                if self.safe {
+                if self.safe && lost_coordinator {
+                    // The fleet's time is the coordinator's: hold at this tick (the same one in
+                    // every run) until a coordinator is back and names the tick the fleet meets
+                    // at (replayed to, above); on alone when none is coming.
+                    let waited = holding_since.elapsed(&self.io);
+                    if self.io.alone() || waited > HOLD_ALONE {
+                        if !self.io.alone() {
+                            tracing::warn!(?waited, "no coordinator, no word from the launcher");
+                        }
+                        self.replay_missed(k, self.sc.steps + 1)?;
+                        break 'steps;
+                    }
+                } else if self.safe {
                     if step_clock.elapsed(&self.io) >= self.period {
                         break Order::Hold;
                     }
@@ -113,8 +142,10 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                     // ppoll on every wake-up.
                     if self.io.coordinator_exited() {
                         self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+                        lost_coordinator = true;
                     } else if since_command.elapsed(&self.io) > self.deadline {
                         self.set_safe(true, self.sc.time_s(k), "no command within the deadline");
+                        lost_coordinator = true;
                     }
                     last_check.mark_now(&self.io);
                 }
@@ -122,8 +153,8 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                     self.stats.stopped_early = true;
                     return Ok(());
                 }
-                // Holding at wall-clock pace: wake up in time for the next step.
-                let timeout = if self.safe {
+                // Pacing at wall-clock pace: wake up in time for the next step.
+                let timeout = if self.safe && !lost_coordinator {
                     idle.min(self.period.saturating_sub(step_clock.elapsed(&self.io)))
                 } else {
                     idle
@@ -216,10 +247,13 @@ mod tests {
     }
 
     #[test]
-    fn a_silent_coordinator_is_lost_after_the_deadline_and_the_vehicle_goes_on_at_its_pace() {
+    fn a_silent_coordinator_is_lost_after_the_deadline_and_the_vehicle_holds_at_its_tick_until_told_alone(
+    ) {
         let sc = scenario(40, 1);
-        // Answers ticks 0..=9, then never again.
-        let io = FakeIo::answering(|state| (state.seq < 10).then(|| command(state.seq, 1.0, 0.0)));
+        // Answers ticks 0..=9, then never again; the launcher says `alone` after 100 waits.
+        let mut io =
+            FakeIo::answering(|state| (state.seq < 10).then(|| command(state.seq, 1.0, 0.0)));
+        io.alone_after_waits = Some(100);
         let mut v = vehicle(&sc, io);
         v.lockstep().unwrap();
         assert_eq!(v.stats.rows, 41, "it logs every step, on its own");
@@ -227,16 +261,17 @@ mod tests {
         assert_eq!(on.len(), 1);
         assert!(on[0].0 && on[0].2.contains("deadline"), "{on:?}");
         assert_eq!(on[0].1, sc.time_s(10), "lost while waiting for tick 10");
-        // Waited past the 750 ms deadline (checked every 20 ms idle timeout) before giving
-        // up, then one 10 ms period per remaining step.
-        let waited = v.io.clock_advanced();
-        let pace = v.period * 31;
-        assert!(waited > v.deadline + pace, "{waited:?}");
-        assert!(
-            waited < v.deadline + pace + Duration::from_millis(60),
-            "{waited:?}"
+        // It held at tick 10 (no state of a later tick sent) until `alone`, 100 waits of
+        // 20 ms, then replayed the rest at once.
+        assert_eq!(
+            v.io.states
+                .iter()
+                .filter(|s| s.seq > 10 && s.seq <= 40)
+                .count(),
+            0
         );
-        assert_eq!(v.stats.safe_steps, 31);
+        assert_eq!(v.io.clock_advanced(), Duration::from_millis(100 * 20));
+        assert_eq!((v.stats.safe_steps, v.stats.replayed_steps), (31, 31));
         assert!(v.io.rows[10..]
             .iter()
             .all(|r| r.u1_mps2 == 0.0 && r.surge_force_n == 0.0));
@@ -247,11 +282,26 @@ mod tests {
     }
 
     #[test]
+    fn a_vehicle_holding_for_a_coordinator_with_no_word_at_all_goes_on_alone_after_a_minute() {
+        let sc = scenario(40, 1);
+        let io = FakeIo::answering(|state| (state.seq < 10).then(|| command(state.seq, 1.0, 0.0)));
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        assert_eq!(v.stats.rows, 41);
+        let held = v.io.clock_advanced();
+        assert!(
+            held > Duration::from_secs(60) && held < Duration::from_secs(62),
+            "{held:?}"
+        );
+    }
+
+    #[test]
     fn a_coordinator_whose_process_exited_is_lost_at_the_first_liveness_check() {
         let sc = scenario(10, 1);
         let mut io =
             FakeIo::answering(|state| (state.seq < 3).then(|| command(state.seq, 1.0, 0.0)));
         io.coordinator_exits_after = Some(3);
+        io.alone_after_waits = Some(2);
         let mut v = vehicle(&sc, io);
         v.lockstep().unwrap();
         let on = v.io.safe_mode_changes();
@@ -321,19 +371,27 @@ mod tests {
     }
 
     #[test]
-    fn a_coordinator_back_after_safe_mode_is_followed_again() {
+    fn a_coordinator_back_after_safe_mode_is_followed_again_from_the_tick_it_names() {
         let sc = scenario(200, 1);
-        // Silent for ticks 5..100 (a frozen coordinator), then back.
-        let io = FakeIo::answering(|state| {
+        // Silent from tick 5 (frozen, or dead); after 100 waits a coordinator invites the
+        // fleet to tick 100 and answers every tick from there.
+        let mut io = FakeIo::answering(|state| {
             (!(5..100).contains(&state.seq)).then(|| command(state.seq, 1.0, 0.0))
         });
+        io.sync_after_waits = Some((100, 100));
         let mut v = vehicle(&sc, io);
         v.lockstep().unwrap();
         let changes = v.io.safe_mode_changes();
         assert_eq!(changes.len(), 2, "{changes:?}");
         assert!(changes[0].0 && !changes[1].0);
+        assert_eq!((changes[0].1, changes[1].1), (sc.time_s(5), sc.time_s(100)));
         assert!(!v.safe);
-        assert!(v.io.rows.last().unwrap().u1_mps2 == 1.0);
+        // Held at tick 5, then replayed 5..100 holding, then followed again.
+        let seqs: Vec<u64> = v.io.states.iter().map(|s| s.seq).collect();
+        assert_eq!(&seqs[5..8], [5, 100, 101]);
+        assert_eq!(v.stats.rows, 201);
+        assert!(v.io.rows[5..100].iter().all(|r| r.u1_mps2 == 0.0));
+        assert!(v.io.rows[100..].iter().all(|r| r.u1_mps2 == 1.0));
         assert!(v.io.following());
     }
 

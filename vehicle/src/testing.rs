@@ -81,6 +81,11 @@ pub struct FakeIo {
     pub coordinator_exits_after: Option<u64>,
     /// A stop is requested after this many waits.
     pub stop_after_waits: Option<u32>,
+    /// The launcher says `alone` after this many waits.
+    pub alone_after_waits: Option<u32>,
+    /// After this many waits a (restarted or thawed) coordinator invites the fleet to this
+    /// tick: a SYNC appears on the board.
+    pub sync_after_waits: Option<(u32, u64)>,
     /// Each sleep (to an instant still ahead) ends this late.
     pub lateness: Duration,
     /// Realtime: the process is frozen (SIGSTOP) this long when it wakes for this step.
@@ -114,6 +119,8 @@ impl FakeIo {
             following: false,
             coordinator_exits_after: None,
             stop_after_waits: None,
+            alone_after_waits: None,
+            sync_after_waits: None,
             lateness: Duration::ZERO,
             freeze_at: None,
             answer_ahead_after_freeze: 0,
@@ -190,6 +197,11 @@ impl VehicleIo for FakeIo {
 
     fn wait_command(&mut self, timeout: Duration) -> Result<bool> {
         self.waits += 1;
+        if let Some((n, seq)) = self.sync_after_waits {
+            if self.waits == n {
+                self.board = Some(sync(seq));
+            }
+        }
         if self.board.is_some() {
             return Ok(true);
         }
@@ -256,5 +268,9 @@ impl VehicleIo for FakeIo {
 
     fn stop_requested(&self) -> bool {
         self.stop_after_waits.is_some_and(|n| self.waits >= n)
+    }
+
+    fn alone(&self) -> bool {
+        self.alone_after_waits.is_some_and(|n| self.waits >= n)
     }
 }

@@ -27,8 +27,9 @@ use std::path::PathBuf;
 use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-/// Builds the spec of a role's process: (role, incarnation, remaining fault times).
-pub type SpecFactory<'a> = dyn Fn(Target, u32, &[Fault]) -> ChildSpec + 'a;
+/// Builds the spec of a role's process: (role, incarnation, the faults still to come, and for
+/// a coordinator restarted by a fault in lockstep the simulated time it meets the fleet at).
+pub type SpecFactory<'a> = dyn Fn(Target, u32, &[Fault], Option<f64>) -> ChildSpec + 'a;
 
 /// How to start one child.
 #[derive(Debug, Clone)]
@@ -234,6 +235,9 @@ impl Fleet {
         let mut stopping: Option<(Instant, u8)> = None;
         let mut last_tick = Instant::now();
         let mut seen_exit = vec![false; self.procs.len()];
+        // Lockstep: the coordinator failed, and the vehicles were told if none comes back.
+        let mut coordinator_failed = false;
+        let mut alone_sent = false;
         loop {
             let restarts_pending = stopping.is_none() && plan.restart_pending();
             if self.all_exited() && !restarts_pending {
@@ -283,6 +287,9 @@ impl Fleet {
                 *seen = true;
                 let p = &self.procs[i];
                 let failed = !p.exit.is_some_and(|s| s.success());
+                if p.spec.role == Target::Coordinator {
+                    coordinator_failed = failed;
+                }
                 if !failed {
                     continue;
                 }
@@ -297,7 +304,21 @@ impl Fleet {
                 );
                 if stopping.is_none() {
                     let role = p.spec.role;
-                    if let OnFailure::LimitReached(restarts) = plan.on_failure(role, Instant::now())
+                    let restart_fault = match role {
+                        Target::Coordinator => plan.coordinator_died(),
+                        Target::Vehicle(_) => None,
+                    };
+                    if let Some(f) = restart_fault {
+                        // Lockstep: no simulated time passes while the coordinator is dead,
+                        // so its restart fault is due now; it meets the fleet at its time.
+                        let kind = EventKind::FaultInjected {
+                            action: f.action,
+                            pid: None,
+                        };
+                        log.record(kind, Some(role), Some(f.t_s));
+                        self.restart(role, plan, log, make_spec, Some(f.t_s));
+                    } else if let OnFailure::LimitReached(restarts) =
+                        plan.on_failure(role, Instant::now())
                     {
                         log.record(EventKind::RestartLimit { restarts }, Some(role), None);
                     }
@@ -306,8 +327,37 @@ impl Fleet {
             // Restarts that are due.
             if stopping.is_none() {
                 for role in plan.take_due_restarts(Instant::now()) {
-                    self.restart(role, plan, log, make_spec);
+                    self.restart(role, plan, log, make_spec, None);
                 }
+                if let Some(f) = plan.take_due_thaw(Instant::now()) {
+                    if let Some(i) = self.current(f.target) {
+                        let pid = u32::try_from(self.procs[i].pid).ok();
+                        let kind = EventKind::FaultInjected {
+                            action: f.action,
+                            pid,
+                        };
+                        log.record(kind, Some(f.target), Some(f.t_s));
+                        self.kill(i, Signal::CONT);
+                    }
+                }
+            }
+            // Lockstep vehicles hold for a lost coordinator; if none is coming back, they go
+            // on alone.
+            if plan.is_lockstep()
+                && coordinator_failed
+                && !alone_sent
+                && self.current(Target::Coordinator).is_none()
+                && !plan.coordinator_returns()
+            {
+                tracing::info!("no coordinator is coming back: the vehicles go on alone");
+                for i in 0..self.procs.len() {
+                    if matches!(self.procs[i].spec.role, Target::Vehicle(_))
+                        && self.procs[i].exit.is_none()
+                    {
+                        self.send(i, ToChild::Alone);
+                    }
+                }
+                alone_sent = true;
             }
             if outcome == Outcome::Completed && signals_received() > 0 {
                 outcome = Outcome::Interrupted;
@@ -382,6 +432,9 @@ impl Fleet {
                             tracing::warn!(pid, ?sig, "the signal has not taken effect in 2 s");
                         }
                     }
+                    if sig == Signal::STOP && role == Target::Coordinator {
+                        plan.coordinator_frozen(Instant::now());
+                    }
                 }
                 (None, None) => {
                     let kind = EventKind::FaultInjected {
@@ -389,7 +442,7 @@ impl Fleet {
                         pid: None,
                     };
                     log.record(kind, Some(role), Some(f.t_s));
-                    self.restart(role, plan, log, make_spec);
+                    self.restart(role, plan, log, make_spec, Some(f.t_s));
                 }
                 (None, Some(_)) => log.record(skipped("already running"), Some(role), Some(f.t_s)),
                 (Some(_), None) => log.record(skipped("not running"), Some(role), Some(f.t_s)),
@@ -403,9 +456,10 @@ impl Fleet {
         plan: &mut Plan,
         log: &mut EventLog,
         make_spec: &SpecFactory<'_>,
+        rendezvous_at: Option<f64>,
     ) {
         let incarnation = plan.next_incarnation(role);
-        let spec = make_spec(role, incarnation, plan.remaining_faults());
+        let spec = make_spec(role, incarnation, plan.remaining_faults(), rendezvous_at);
         match self.spawn(spec) {
             Ok(i) => log.record(
                 EventKind::Restarted {
@@ -528,15 +582,20 @@ mod tests {
              echo '{stats}'"
         );
         let d = dir.path().to_owned();
-        let make_spec = move |role: Target, incarnation: u32, _: &[Fault]| match role {
-            // The restarted vehicle ends well.
-            Target::Vehicle(_) if incarnation > 0 => sh_child(role, &d, "exit 0"),
-            Target::Vehicle(_) => sh_child(role, &d, "exit 7"),
-            Target::Coordinator => sh_child(role, &d, &coordinator_says),
-        };
+        let make_spec =
+            move |role: Target, incarnation: u32, _: &[Fault], _: Option<f64>| match role {
+                // The restarted vehicle ends well.
+                Target::Vehicle(_) if incarnation > 0 => sh_child(role, &d, "exit 0"),
+                Target::Vehicle(_) => sh_child(role, &d, "exit 7"),
+                Target::Coordinator => sh_child(role, &d, &coordinator_says),
+            };
         let mut fleet = Fleet::new().unwrap();
-        fleet.spawn(make_spec(Target::Coordinator, 0, &[])).unwrap();
-        fleet.spawn(make_spec(Target::Vehicle(2), 0, &[])).unwrap();
+        fleet
+            .spawn(make_spec(Target::Coordinator, 0, &[], None))
+            .unwrap();
+        fleet
+            .spawn(make_spec(Target::Vehicle(2), 0, &[], None))
+            .unwrap();
         fleet.wait_ready(Duration::from_secs(20)).unwrap();
         fleet.broadcast(ToChild::Start { t0_ns: 1 });
         let mut log = EventLog::new(0);

@@ -2,7 +2,7 @@
 //! time) and the restarts the policy asks for (with their backoff, in wall time). Pure
 //! bookkeeping with the clock passed in; the fleet carries the decisions out.
 
-use shoal_core::faults::{Fault, Target};
+use shoal_core::faults::{Action, Fault, Target};
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -51,6 +51,10 @@ pub struct Plan {
     incarnations: HashMap<Target, u32>,
     restarts: HashMap<Target, u32>,
     pending: Vec<(Instant, Target)>,
+    /// Lockstep: the fleet's time is the coordinator's (see [`Plan::lockstep`]).
+    lockstep: Option<Duration>,
+    /// Lockstep: the end of a frozen coordinator's stop window, due at this wall instant.
+    thaw: Option<(Instant, Fault)>,
 }
 
 impl Plan {
@@ -64,7 +68,72 @@ impl Plan {
             incarnations: HashMap::new(),
             restarts: HashMap::new(),
             pending: Vec::new(),
+            lockstep: None,
+            thaw: None,
         }
+    }
+
+    /// A lockstep run: while its coordinator is frozen or dead no simulated time passes, so
+    /// the fault that ends its absence cannot wait for a report of its time. A frozen
+    /// coordinator is thawed `frozen_for` (wall) after its stop — long enough for the
+    /// vehicles to notice — and a dead one is restarted at once by its `restart` fault; in
+    /// simulated time both meet the fleet at their fault's tick.
+    pub fn lockstep(mut self, frozen_for: Duration) -> Self {
+        self.lockstep = Some(frozen_for);
+        self
+    }
+
+    /// True for a lockstep run.
+    pub fn is_lockstep(&self) -> bool {
+        self.lockstep.is_some()
+    }
+
+    /// Lockstep: the coordinator was just frozen by a fault: its stop window's end (taken out
+    /// of the faults) is due `frozen_for` from `now`.
+    pub fn coordinator_frozen(&mut self, now: Instant) {
+        let Some(frozen_for) = self.lockstep else {
+            return;
+        };
+        if let Some(thaw) = self.take_first(Action::Continue, Target::Coordinator) {
+            self.thaw = Some((now + frozen_for, thaw));
+        }
+    }
+
+    /// The end of a frozen coordinator's stop window, if due at `now` (taken).
+    pub fn take_due_thaw(&mut self, now: Instant) -> Option<Fault> {
+        match self.thaw {
+            Some((at, f)) if at <= now => {
+                self.thaw = None;
+                Some(f)
+            }
+            _ => None,
+        }
+    }
+
+    /// Lockstep: the coordinator died; the first `restart` of it still to come (taken), to
+    /// be injected now.
+    pub fn coordinator_died(&mut self) -> Option<Fault> {
+        self.lockstep?;
+        self.take_first(Action::Restart, Target::Coordinator)
+    }
+
+    /// True if the coordinator will be back: a restart or a thaw is scheduled, or a restart
+    /// fault is still to come.
+    pub fn coordinator_returns(&self) -> bool {
+        self.is_pending(Target::Coordinator)
+            || self.thaw.is_some()
+            || self
+                .faults
+                .iter()
+                .any(|f| f.target == Target::Coordinator && f.action == Action::Restart)
+    }
+
+    fn take_first(&mut self, action: Action, target: Target) -> Option<Fault> {
+        let i = self
+            .faults
+            .iter()
+            .position(|f| f.action == action && f.target == target)?;
+        Some(self.faults.remove(i))
     }
 
     /// The faults due by simulation time `t_s` (taken: each is handed out once), in order.
@@ -125,7 +194,6 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shoal_core::faults::Action;
 
     fn on_failure(max: u32) -> Restart {
         Restart {
@@ -204,5 +272,52 @@ mod tests {
         ));
         assert_eq!(plan.on_failure(Target::Coordinator, t1), OnFailure::Nothing);
         assert_eq!(plan.next_incarnation(Target::Coordinator), 1);
+    }
+
+    #[test]
+    fn in_lockstep_a_frozen_coordinator_is_thawed_after_its_wall_delay_and_a_dead_one_restarted_now(
+    ) {
+        let c = Target::Coordinator;
+        let faults = vec![
+            fault(40.0, Action::Stop, c),
+            fault(45.0, Action::Continue, c),
+            fault(60.0, Action::Kill, c),
+            fault(70.0, Action::Restart, c),
+        ];
+        let mut plan = Plan::new(faults, NEVER, NEVER).lockstep(Duration::from_millis(1500));
+        let t0 = Instant::now();
+        assert_eq!(plan.take_due_faults(40.0).len(), 1);
+        plan.coordinator_frozen(t0);
+        assert!(plan.coordinator_returns());
+        assert_eq!(plan.take_due_thaw(t0 + Duration::from_millis(1400)), None);
+        let thaw = plan
+            .take_due_thaw(t0 + Duration::from_millis(1500))
+            .unwrap();
+        assert_eq!((thaw.t_s, thaw.action), (45.0, Action::Continue));
+        assert_eq!(
+            plan.take_due_faults(60.0).len(),
+            1,
+            "the continue is not handed out again"
+        );
+        let restart = plan.coordinator_died().unwrap();
+        assert_eq!((restart.t_s, restart.action), (70.0, Action::Restart));
+        assert!(
+            !plan.coordinator_returns(),
+            "nothing brings it back a second time"
+        );
+        assert!(plan.take_due_faults(1e9).is_empty());
+    }
+
+    #[test]
+    fn in_realtime_the_coordinators_faults_wait_for_their_time() {
+        let c = Target::Coordinator;
+        let faults = vec![
+            fault(60.0, Action::Kill, c),
+            fault(70.0, Action::Restart, c),
+        ];
+        let mut plan = Plan::new(faults, NEVER, NEVER);
+        assert_eq!(plan.coordinator_died(), None);
+        assert!(plan.coordinator_returns());
+        assert_eq!(plan.take_due_faults(70.0).len(), 2);
     }
 }

@@ -659,6 +659,13 @@ impl Scenario {
         step.div_ceil(self.control_steps) * self.control_steps
     }
 
+    /// The first control step at or after simulated time `t_s` (a time within 1e-9 s of a
+    /// step counts as that step), e.g. the tick a fault at `t_s` takes effect at.
+    pub fn control_step_at(&self, t_s: f64) -> u64 {
+        let step = (t_s / self.dt_s - 1e-9).ceil().max(0.0) as u64;
+        self.next_control_step(step)
+    }
+
     /// The last control step of the run (<= `steps`).
     pub fn last_control_step(&self) -> u64 {
         self.steps / self.control_steps * self.control_steps

@@ -162,6 +162,14 @@ pub struct CoordinatorArgs {
     /// that two runs with the same faults are the same. Ignored in realtime.
     #[arg(long, value_delimiter = ',')]
     pub rejoin_at: Vec<Rejoin>,
+    /// Lockstep: this coordinator's own stop windows (`T1-T2`, comma-separated): frozen
+    /// after the report of T1, it meets the fleet again at the first tick at or after T2.
+    #[arg(long, value_delimiter = ',')]
+    pub pause: Vec<Pause>,
+    /// Lockstep, a restarted coordinator: meet the fleet at the first tick at or after this
+    /// simulated time (the restart fault's), s; without it, 5 ticks ahead of the fleet.
+    #[arg(long)]
+    pub rendezvous_at: Option<f64>,
     /// Test fixture: send garbage commands from a simulated time on (`nan@T`, `inf@T`).
     #[arg(long, hide = true)]
     pub misbehave: Option<Misbehave>,
@@ -181,6 +189,13 @@ impl CoordinatorArgs {
         if !self.rejoin_at.is_empty() {
             let rejoins: Vec<String> = self.rejoin_at.iter().map(Rejoin::to_string).collect();
             a.extend(["--rejoin-at".into(), rejoins.join(",").into()]);
+        }
+        if !self.pause.is_empty() {
+            let pauses: Vec<String> = self.pause.iter().map(Pause::to_string).collect();
+            a.extend(["--pause".into(), pauses.join(",").into()]);
+        }
+        if let Some(t) = self.rendezvous_at {
+            a.extend(["--rendezvous-at".into(), t.to_string().into()]);
         }
         if let Some(m) = self.misbehave {
             a.extend(["--misbehave".into(), m.to_string().into()]);
@@ -237,6 +252,67 @@ impl std::str::FromStr for Rejoin {
             return Err(format!("`{at}`: not a finite time"));
         }
         Ok(Self { vehicle_id, t_s })
+    }
+}
+
+/// A stop window of the coordinator (`T1-T2`, simulated times).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pause {
+    /// Frozen from this time, s.
+    pub from_s: f64,
+    /// Back at this time, s.
+    pub to_s: f64,
+}
+
+impl Pause {
+    /// The coordinator's stop windows in `faults` (each `stop` of the coordinator with the
+    /// next `continue` of it), in time order.
+    pub fn of_faults(faults: &[Fault]) -> Vec<Pause> {
+        let mut pauses = Vec::new();
+        let mut from = None;
+        for f in faults.iter().filter(|f| f.target == Target::Coordinator) {
+            match (f.action, from) {
+                (Action::Stop, None) => from = Some(f.t_s),
+                (Action::Continue, Some(from_s)) => {
+                    pauses.push(Pause {
+                        from_s,
+                        to_s: f.t_s,
+                    });
+                    from = None;
+                }
+                _ => {}
+            }
+        }
+        pauses
+    }
+}
+
+impl std::fmt::Display for Pause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}-{}", self.from_s, self.to_s)
+    }
+}
+
+impl std::str::FromStr for Pause {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (a, b) = s
+            .split_once('-')
+            .ok_or_else(|| format!("`{s}`: expected T1-T2"))?;
+        let time = |t: &str| -> Result<f64, String> {
+            let x: f64 = t.parse().map_err(|_| format!("`{t}`: not a time"))?;
+            if x.is_finite() && x >= 0.0 {
+                Ok(x)
+            } else {
+                Err(format!("`{t}`: not a finite time >= 0"))
+            }
+        };
+        let (from_s, to_s) = (time(a)?, time(b)?);
+        if to_s < from_s {
+            return Err(format!("`{s}`: ends before it starts"));
+        }
+        Ok(Self { from_s, to_s })
     }
 }
 
@@ -354,6 +430,9 @@ pub enum ToChild {
     },
     /// Go on after an `at` report (the launcher has injected its faults).
     Go,
+    /// Lockstep, to the vehicles: the coordinator is gone and none is coming back; a vehicle
+    /// holding for it goes on alone.
+    Alone,
     /// Stop cooperatively.
     Stop,
 }
@@ -363,6 +442,7 @@ impl std::fmt::Display for ToChild {
         match self {
             ToChild::Start { t0_ns } => write!(f, "start {t0_ns}"),
             ToChild::Go => write!(f, "go"),
+            ToChild::Alone => write!(f, "alone"),
             ToChild::Stop => write!(f, "stop"),
         }
     }
@@ -378,8 +458,9 @@ impl std::str::FromStr for ToChild {
                 t0_ns: t0.parse().map_err(|e| bad(line, e))?,
             },
             (Some("go"), None) => ToChild::Go,
+            (Some("alone"), None) => ToChild::Alone,
             (Some("stop"), None) => ToChild::Stop,
-            _ => return Err(bad(line, "expected `start T0_NS`, `go` or `stop`")),
+            _ => return Err(bad(line, "expected `start T0_NS`, `go`, `alone` or `stop`")),
         };
         match words.next() {
             None => Ok(msg),
@@ -459,6 +540,8 @@ pub fn announce(msg: &FromChild) {
 
 /// Set by SIGTERM, SIGINT, a `stop` line or the end of stdin.
 static STOP: AtomicBool = AtomicBool::new(false);
+/// Set by the launcher's `alone`.
+static ALONE: AtomicBool = AtomicBool::new(false);
 
 /// The launcher's control channel as seen by a child process.
 pub struct Control {
@@ -499,6 +582,7 @@ impl Control {
                     Ok(ToChild::Go) => {
                         let _ = go_tx.send(());
                     }
+                    Ok(ToChild::Alone) => ALONE.store(true, Ordering::SeqCst),
                     Ok(ToChild::Stop) => break,
                     Err(e) => tracing::warn!("{e}"),
                 }
@@ -534,6 +618,11 @@ impl Control {
     /// True once a stop was requested (stop line, EOF on stdin, SIGTERM or SIGINT).
     pub fn stop_requested(&self) -> bool {
         STOP.load(Ordering::SeqCst)
+    }
+
+    /// True once the launcher said `alone`: no coordinator is coming back.
+    pub fn alone(&self) -> bool {
+        ALONE.load(Ordering::SeqCst)
     }
 
     /// Blocks until `start <t0_ns>` arrives.
@@ -615,6 +704,8 @@ mod tests {
                 hang_deadline_ms: deadline,
                 report_at,
                 rejoin_at,
+                pause: vec![Pause { from_s: 40.0, to_s: 45.5 }],
+                rendezvous_at: deadline,
                 misbehave: None,
             };
             let parsed =
@@ -624,10 +715,49 @@ mod tests {
     }
 
     #[test]
+    fn the_faults_name_who_comes_back_when_and_the_coordinators_own_pauses() {
+        let mut faults = Vec::new();
+        for spec in [
+            "stop:2@40-45",
+            "kill:3@60",
+            "restart:3@90",
+            "stop:coordinator@100-120",
+        ] {
+            faults.extend(shoal_core::faults::parse(spec, 6, 200.0).unwrap());
+        }
+        faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let back: Vec<(u32, f64)> = Rejoin::of_faults(&faults)
+            .iter()
+            .map(|r| (r.vehicle_id, r.t_s))
+            .collect();
+        assert_eq!(back, [(2, 45.0), (3, 90.0)]);
+        assert_eq!(
+            Pause::of_faults(&faults),
+            [Pause {
+                from_s: 100.0,
+                to_s: 120.0
+            }]
+        );
+        assert_eq!(
+            "100-120".parse::<Pause>(),
+            Ok(Pause {
+                from_s: 100.0,
+                to_s: 120.0
+            })
+        );
+        assert!("120-100"
+            .parse::<Pause>()
+            .unwrap_err()
+            .contains("ends before"));
+        assert!("3@nan".parse::<Rejoin>().unwrap_err().contains("finite"));
+    }
+
+    #[test]
     fn every_control_line_reads_back_what_it_prints() {
         for m in [
             ToChild::Start { t0_ns: 123_456_789 },
             ToChild::Go,
+            ToChild::Alone,
             ToChild::Stop,
         ] {
             assert_eq!(m.to_string().parse::<ToChild>(), Ok(m));
