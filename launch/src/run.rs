@@ -367,12 +367,21 @@ fn run_multi(
         }
     };
     let spawn_started = Instant::now();
-    fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
-    for v in &sc.vehicles {
-        fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[], None))?;
-    }
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
-    fleet.wait_ready(connect_deadline)?;
+    let connected = (|| -> Result<()> {
+        fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
+        for v in &sc.vehicles {
+            fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[], None))?;
+        }
+        fleet.wait_ready(connect_deadline)
+    })();
+    if let Err(e) = connected {
+        // Nothing ran: no part holds a row (a full disk, a full /dev/shm, a missing binary),
+        // so none is left to look like a run to recover.
+        drop(fleet);
+        let _ = std::fs::remove_dir_all(&parts);
+        return Err(e);
+    }
     let startup_s = spawn_started.elapsed().as_secs_f64();
     tracing::debug!(startup_s, n = sc.n(), "every process connected");
     let t0_ns = shoal_ipc::clock::monotonic_ns() + shoal_ipc::sched::start_lead_ns(sc.n());
@@ -418,7 +427,13 @@ fn run_multi(
     drop(plan);
     drop(fleet);
     let children_cpu_s = Some(supervise::children_cpu_s() - cpu_before);
-    crate::merge::merge_parts(out, &parts, sc)?;
+    crate::merge::merge_parts(out, &parts, sc).with_context(|| {
+        format!(
+            "making the results (every row is kept in {}: once there is room, `shoal recover {}` makes them)",
+            parts.display(),
+            out.path().display()
+        )
+    })?;
     log.finish();
     let jsonl = log.jsonl().context("serialising events.jsonl")?;
     out.write("events.jsonl", jsonl.as_bytes())?;

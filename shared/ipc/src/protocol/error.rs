@@ -51,6 +51,34 @@ pub enum ProtocolError {
 pub(crate) fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> ProtocolError {
     move |e| ProtocolError::Ipc {
         what: what.into(),
-        detail: format!("{e:?}"),
+        detail: format!("{e:?}{}", shm_full_hint(SHM_DIR)),
+    }
+}
+
+/// Where iceoryx2's segments and Shoal's run roots live.
+const SHM_DIR: &str = "/dev/shm";
+
+/// Below this much free space a failed iceoryx2 call is blamed on a full `/dev/shm`: one
+/// vehicle's ports take a few hundred KiB.
+const SHM_LOW_BYTES: u64 = 1 << 20;
+
+/// `"; <dir> is full: ..."` when the file system of `dir` has (almost) no room left, else
+/// empty: iceoryx2 reports a full tmpfs as an opaque "could not be created".
+pub(crate) fn shm_full_hint(dir: &str) -> String {
+    match rustix::fs::statvfs(dir) {
+        Ok(st) => {
+            let free = st.f_bavail.saturating_mul(st.f_frsize);
+            let size = st.f_blocks.saturating_mul(st.f_frsize);
+            if free < SHM_LOW_BYTES {
+                format!(
+                    "; {dir} is full ({} KiB free of {} KiB): free space there (`shoal clean`) or enlarge it",
+                    free / 1024,
+                    size / 1024
+                )
+            } else {
+                String::new()
+            }
+        }
+        Err(_) => String::new(),
     }
 }
