@@ -106,14 +106,33 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                 .iter()
                 .filter_map(|&i| self.fleet.members[i].latest.map(|m| m.state()))
                 .collect();
-            let positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
-            let velocities: Vec<Vector2<f64>> =
+            let mut positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
+            let mut velocities: Vec<Vector2<f64>> =
                 states.iter().map(|s| s.world_velocity_mps()).collect();
             let step = self.fleet.controller.step(t_s, &positions, &velocities);
+            // The record says where the fleet is; a rejoining vehicle's command is computed
+            // against its gliding target (see `shoal_core::rejoin`).
             self.record.clear();
             self.layout.push(&mut self.record, t_s, &step);
             self.io.log(&self.record)?;
-            for (&i, u) in active.iter().zip(&step.commands_mps2) {
+            let mut gliding = false;
+            for (j, &i) in active.iter().enumerate() {
+                let member = &mut self.fleet.members[i];
+                if let Some(g) = member.glide {
+                    if g.done(t_s) {
+                        member.glide = None;
+                    } else {
+                        (positions[j], velocities[j]) = g.seen(t_s, positions[j], velocities[j]);
+                        gliding = true;
+                    }
+                }
+            }
+            let commanded = if gliding {
+                self.fleet.controller.step(t_s, &positions, &velocities)
+            } else {
+                step
+            };
+            for (&i, u) in active.iter().zip(&commanded.commands_mps2) {
                 commands[i] = Some(*u);
             }
         }
@@ -266,7 +285,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
 
     /// Vehicle i flies again from `t_s`.
     pub(crate) fn rejoin(&mut self, i: usize, t_s: f64) {
-        self.fleet.rejoin(i);
+        self.fleet.rejoin(self.sc, i, t_s);
         self.changed = true;
         self.stats.vehicles_rejoined += 1;
         tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");

@@ -7,6 +7,7 @@
 use anyhow::{Context, Result};
 use shoal_core::event::LossCause;
 use shoal_core::formation::FormationController;
+use shoal_core::rejoin::Glide;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::protocol::VehicleStateMsg;
 use std::time::{Duration, Instant};
@@ -28,6 +29,8 @@ pub struct Member {
     pub latest: Option<VehicleStateMsg>,
     /// It said it logged its last row and left (its done message): it sends nothing more.
     pub done: bool,
+    /// Rejoining: the controller sees it against a target gliding to its slot.
+    pub glide: Option<Glide>,
 }
 
 /// The fleet, and the controller for its active part.
@@ -62,6 +65,7 @@ impl Membership {
                 last_heard: now,
                 latest: None,
                 done: false,
+                glide: None,
             })
             .collect();
         Self {
@@ -171,9 +175,15 @@ impl Membership {
         m.watched_pid = None;
     }
 
-    /// Vehicle i flies again.
-    pub fn rejoin(&mut self, i: usize) {
-        self.members[i].active = true;
+    /// Vehicle i flies again from `t_s`, led back to its slot (q_cd(t) + d_i) by a glide
+    /// from where its latest state puts it.
+    pub fn rejoin(&mut self, sc: &Scenario, i: usize, t_s: f64) {
+        let m = &mut self.members[i];
+        m.active = true;
+        m.glide = m.latest.map(|s| {
+            let slot = sc.formation.trajectory.at(t_s).position_m + sc.slots_m[i];
+            Glide::new(t_s, s.state().position_m(), slot)
+        });
     }
 
     /// True if vehicle i has finished: it said so (its done message), or it sent (one of) its
@@ -302,12 +312,31 @@ mod tests {
         assert_eq!(fleet.reconfigure(&sc).unwrap(), [1, 3]);
         let survivors = sc.formation.for_survivors(&sc.slots_m, &[0, 2]).unwrap();
         assert_eq!(fleet.controller.rho_d_m, survivors.rho_d_m);
-        fleet.rejoin(1);
+        fleet.rejoin(&sc, 1, 0.0);
         assert_eq!(fleet.reconfigure(&sc).unwrap(), [1, 2, 3]);
         assert_eq!(fleet.controller.rho_d_m, sc.formation.rho_d_m);
         for i in 0..3 {
             fleet.lose(i);
         }
         assert!(fleet.reconfigure(&sc).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_vehicle_rejoining_is_led_from_where_it_is_to_its_slot() {
+        let sc = scenario(100, 1, 3);
+        let t0 = Instant::now();
+        let mut fleet = Membership::new(&sc, Duration::from_millis(250), true, t0);
+        fleet.lose(2);
+        fleet.observe(&state(3, 40, 1, 203), || t0);
+        fleet.rejoin(&sc, 2, 0.4);
+        let g = fleet.members[2].glide.expect("a glide");
+        let slot = sc.formation.trajectory.at(0.4).position_m + sc.slots_m[2];
+        let at = fleet.members[2].latest.unwrap().state().position_m();
+        assert_eq!(g.offset0_m, at - slot);
+        assert_eq!(g.start_t_s, 0.4);
+        assert!(
+            fleet.members[0].glide.is_none(),
+            "the others fly on as they were"
+        );
     }
 }

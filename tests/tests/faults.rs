@@ -504,10 +504,12 @@ fn realtime_a_frozen_vehicle_replays_its_missed_time_in_safe_mode_and_every_row_
     )
     .assert_success();
     let (u0, v0) = peak_speeds(&free, |_| true);
-    let (u3, v3) = peak_speeds(&out, |r| r.vehicle_id == 3 && r.t_s > 40.0);
+    let (u3, v3) = peak_speeds(&out, |r| r.t_s > 40.0);
+    // Measured 4.47 and 0.79 m/s against 4.56 and 1.66 (before the rejoin glide: 7.9 and
+    // 1.9); the rejoin tick moves with the machine's timing, hence 3 % of room.
     assert!(
-        u3 < 2.0 * u0 && v3 < 2.0 * v0,
-        "thawed: {u3}, {v3} m/s; start-up: {u0}, {v0}"
+        u3 < 1.03 * u0 && v3 < 1.03 * v0,
+        "after the thaw: {u3}, {v3} m/s; start-up: {u0}, {v0}"
     );
 }
 
@@ -556,9 +558,37 @@ fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
     let (worst, pairs) = reintegration_error(&outs[0]);
     assert_eq!(pairs, 6 * 20000);
     assert!(worst < 1e-9, "a row misses the next by {worst:e}");
+    // Led back by the rejoin glide, no vehicle moves faster after a fault than the fleet's
+    // own start-up made it.
+    let (u0, v0) = peak_speeds(&fault_free(&dir), |_| true);
+    let (u, v) = peak_speeds(&outs[0], |r| r.t_s > 40.0);
+    assert!(
+        u <= u0 && v <= v0,
+        "after the faults: {u}, {v} m/s; start-up: {u0}, {v0}"
+    );
     for run in &outs {
         assert_clean(run);
     }
+}
+
+/// A fault-free hexagon (in one process) in `dir`: the start-up transient sets the scale.
+fn fault_free(dir: &TempDir) -> std::path::PathBuf {
+    let free = dir.join("free");
+    shoal(
+        &[
+            "run",
+            "scenarios/hexagon.toml",
+            "--out",
+            free.to_str().unwrap(),
+            "--mode",
+            "in-process",
+            "--quiet",
+            "--no-plots",
+        ],
+        DEADLINE,
+    )
+    .assert_success();
+    free
 }
 
 #[test]

@@ -18,6 +18,7 @@ pub mod jacobi;
 pub mod model;
 pub mod orientation;
 pub mod record;
+pub mod rejoin;
 pub mod scenario;
 pub mod sim;
 pub mod trajectory;
