@@ -95,7 +95,8 @@ pub enum Command {
         /// With on-failure: restarts allowed per process.
         #[arg(long, default_value_t = 3)]
         max_restarts: u32,
-        /// With on-failure: first backoff before a restart, ms (doubled each time).
+        /// With on-failure: first backoff before a restart, ms (doubled each time, up to 32
+        /// times this).
         #[arg(long, default_value_t = 100)]
         restart_backoff_ms: u64,
         /// The coordinator declares a silent vehicle lost after this long (wall ms). Default:

@@ -377,7 +377,9 @@ fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formati
     let _heavy = heavy();
     let dir = TempDir::new("many");
     let out = dir.join("out");
-    // 20 kills between 20 s and 134 s of a 200 s run, vehicles drawn by a fixed LCG.
+    // 20 kills between 20 s and 96 s of a 200 s run, vehicles drawn by a fixed LCG: a
+    // restarted vehicle is led back by the rejoin glide at 0.75 m/s, so one back 50 m behind
+    // takes a minute to reach its slot, and the formation is whole well before the end.
     let mut seed: u64 = 0x5eed;
     let mut specs = Vec::new();
     for i in 0..20 {
@@ -385,7 +387,7 @@ fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formati
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         let id = (seed >> 33) % 6 + 1;
-        specs.push(format!("kill:{id}@{}", 20 + 6 * i));
+        specs.push(format!("kill:{id}@{}", 20 + 4 * i));
     }
     let mut args: Vec<&str> = vec![
         "--restart-vehicles",

@@ -238,6 +238,8 @@ impl Fleet {
         // Lockstep: the coordinator failed, and the vehicles were told if none comes back.
         let mut coordinator_failed = false;
         let mut alone_sent = false;
+        // When the run was seen to be over (no coordinator now or to come).
+        let mut over_since: Option<Instant> = None;
         loop {
             let restarts_pending = stopping.is_none() && plan.restart_pending();
             if self.all_exited() && !restarts_pending {
@@ -358,6 +360,30 @@ impl Fleet {
                     }
                 }
                 alone_sent = true;
+            }
+            // The run is over once no coordinator runs or is coming back: a vehicle still frozen
+            // by a fault whose end never fell due (its time was never reported) is let go, and
+            // whatever has not finished a while later is stopped: the launcher never waits on a
+            // child forever.
+            let coordinator_over = self.current(Target::Coordinator).is_none()
+                && !plan.coordinator_returns()
+                && !plan.restart_pending();
+            if coordinator_over && stopping.is_none() && !self.all_exited() {
+                match over_since {
+                    None => {
+                        self.kill_all(Signal::CONT);
+                        over_since = Some(Instant::now());
+                    }
+                    Some(since) if since.elapsed() > AFTER_THE_END => {
+                        tracing::warn!(
+                            "{:?} after the coordinator's end, children still run: stopping them",
+                            AFTER_THE_END
+                        );
+                        self.broadcast(ToChild::Stop);
+                        stopping = Some((Instant::now(), 0));
+                    }
+                    Some(_) => {}
+                }
             }
             if outcome == Outcome::Completed && signals_received() > 0 {
                 outcome = Outcome::Interrupted;
@@ -497,6 +523,10 @@ impl Fleet {
         }
     }
 }
+
+/// How long children may go on after the run's coordinator is gone for good (its last steps,
+/// a replay of frozen time, their exit) before they are stopped.
+const AFTER_THE_END: Duration = Duration::from_secs(30);
 
 /// Waits until `pid` shows the effect of `sig` (SIGSTOP: stopped; SIGKILL: dead, a zombie or
 /// gone), at most `timeout`; true if it did. Read from `/proc/PID/stat`'s state field.

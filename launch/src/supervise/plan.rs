@@ -6,6 +6,9 @@ use shoal_core::faults::{Action, Fault, Target};
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
+/// A restart's backoff doubles at most this many times.
+const MAX_DOUBLINGS: u32 = 5;
+
 /// When to restart a role's process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -168,7 +171,9 @@ impl Plan {
         if *done >= r.max {
             return OnFailure::LimitReached(*done);
         }
-        let at = now + r.backoff * 2u32.saturating_pow(*done);
+        // Doubled per restart, to at most 32 times the first: a process killed for the tenth
+        // time is not kept down for a minute.
+        let at = now + r.backoff * 2u32.saturating_pow((*done).min(MAX_DOUBLINGS));
         *done += 1;
         self.pending.push((at, who));
         OnFailure::RestartAt(at)
@@ -245,6 +250,23 @@ mod tests {
             [90.0]
         );
         assert_eq!(plan.take_due_faults(1e9)[0].action, Action::Restart);
+    }
+
+    #[test]
+    fn the_backoff_stops_doubling_at_32_times_the_first() {
+        let mut plan = Plan::new(Vec::new(), on_failure(100), NEVER);
+        let v = Target::Vehicle(1);
+        let t0 = Instant::now();
+        let waits: Vec<u128> = (0..8)
+            .map(|_| {
+                let OnFailure::RestartAt(at) = plan.on_failure(v, t0) else {
+                    panic!("a restart is due")
+                };
+                plan.take_due_restarts(at);
+                (at - t0).as_millis()
+            })
+            .collect();
+        assert_eq!(waits, [100, 200, 400, 800, 1600, 3200, 3200, 3200]);
     }
 
     #[test]
