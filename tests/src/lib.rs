@@ -272,6 +272,27 @@ pub fn reintegration_error(dir: &Path) -> (f64, usize) {
     (worst, pairs)
 }
 
+/// Runs the hexagon fault-free in one process into `dir/free` and returns that directory:
+/// its start-up transient is the scale a faulted run's speeds are judged by.
+pub fn fault_free_hexagon(dir: &Path) -> PathBuf {
+    let free = dir.join("free");
+    shoal(
+        &[
+            "run",
+            "scenarios/hexagon.toml",
+            "--out",
+            free.to_str().unwrap(),
+            "--mode",
+            "in-process",
+            "--quiet",
+            "--no-plots",
+        ],
+        Duration::from_secs(120),
+    )
+    .assert_success();
+    free
+}
+
 /// The header line of a CSV file.
 pub fn header(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

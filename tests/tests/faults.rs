@@ -490,22 +490,7 @@ fn realtime_a_frozen_vehicle_replays_its_missed_time_in_safe_mode_and_every_row_
     );
     // No runaway: the fleet's own start-up transient (fault-free, in one process) sets the
     // scale; before, the thawed vehicle reached 35 m/s surge and 30 m/s sway.
-    let free = dir.join("free");
-    shoal(
-        &[
-            "run",
-            "scenarios/hexagon.toml",
-            "--out",
-            free.to_str().unwrap(),
-            "--mode",
-            "in-process",
-            "--quiet",
-            "--no-plots",
-        ],
-        DEADLINE,
-    )
-    .assert_success();
-    let (u0, v0) = peak_speeds(&free, |_| true);
+    let (u0, v0) = peak_speeds(&fault_free_hexagon(dir.path()), |_| true);
     let (u3, v3) = peak_speeds(&out, |r| r.t_s > 40.0);
     // Measured 4.47 and 0.79 m/s against 4.56 and 1.66 (before the rejoin glide: 7.9 and
     // 1.9); the rejoin tick moves with the machine's timing, hence 3 % of room.
@@ -520,6 +505,22 @@ fn bytes(out: &Path, file: &str) -> Vec<u8> {
     std::fs::read(out.join(file)).unwrap_or_else(|e| panic!("{}: {e}", out.join(file).display()))
 }
 
+/// Runs the lockstep hexagon twice in `dir` with `faults` and asserts that both runs wrote
+/// the same `trajectory.csv` and `formation.csv`; returns the two results directories.
+fn twice_the_same(dir: &TempDir, faults: &[&str]) -> Vec<std::path::PathBuf> {
+    let outs: Vec<_> = (0..2).map(|i| dir.join(&format!("run{i}"))).collect();
+    for out in &outs {
+        run_faulted(out, "lockstep", faults).assert_success();
+    }
+    for file in ["trajectory.csv", "formation.csv"] {
+        assert!(
+            bytes(&outs[0], file) == bytes(&outs[1], file),
+            "{file} differs between two runs with the same faults"
+        );
+    }
+    outs
+}
+
 #[test]
 fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
     let _heavy = heavy();
@@ -532,16 +533,7 @@ fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
         "--fault",
         "restart:3@90",
     ];
-    let outs: Vec<_> = (0..2).map(|i| dir.join(&format!("run{i}"))).collect();
-    for out in &outs {
-        run_faulted(out, "lockstep", &faults).assert_success();
-    }
-    for file in ["trajectory.csv", "formation.csv"] {
-        assert!(
-            bytes(&outs[0], file) == bytes(&outs[1], file),
-            "{file} differs between two runs with the same faults"
-        );
-    }
+    let outs = twice_the_same(&dir, &faults);
     let ev = events(&outs[0]);
     let rejoined: Vec<(u64, f64)> = of_kind(&ev, "rejoined")
         .iter()
@@ -562,7 +554,7 @@ fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
     assert!(worst < 1e-9, "a row misses the next by {worst:e}");
     // Led back by the rejoin glide, no vehicle moves faster after a fault than the fleet's
     // own start-up made it.
-    let (u0, v0) = peak_speeds(&fault_free(&dir), |_| true);
+    let (u0, v0) = peak_speeds(&fault_free_hexagon(dir.path()), |_| true);
     let (u, v) = peak_speeds(&outs[0], |r| r.t_s > 40.0);
     assert!(
         u <= u0 && v <= v0,
@@ -571,26 +563,6 @@ fn lockstep_runs_with_the_same_freezes_kills_and_restarts_are_byte_identical() {
     for run in &outs {
         assert_clean(run);
     }
-}
-
-/// A fault-free hexagon (in one process) in `dir`: the start-up transient sets the scale.
-fn fault_free(dir: &TempDir) -> std::path::PathBuf {
-    let free = dir.join("free");
-    shoal(
-        &[
-            "run",
-            "scenarios/hexagon.toml",
-            "--out",
-            free.to_str().unwrap(),
-            "--mode",
-            "in-process",
-            "--quiet",
-            "--no-plots",
-        ],
-        DEADLINE,
-    )
-    .assert_success();
-    free
 }
 
 #[test]
@@ -605,16 +577,7 @@ fn lockstep_coordinator_kills_restarts_and_freezes_are_byte_identical_and_meet_a
         "--fault",
         "stop:coordinator@100-105",
     ];
-    let outs: Vec<_> = (0..2).map(|i| dir.join(&format!("run{i}"))).collect();
-    for out in &outs {
-        run_faulted(out, "lockstep", &faults).assert_success();
-    }
-    for file in ["trajectory.csv", "formation.csv"] {
-        assert!(
-            bytes(&outs[0], file) == bytes(&outs[1], file),
-            "{file} differs between two runs with the same faults"
-        );
-    }
+    let outs = twice_the_same(&dir, &faults);
     // The vehicles held at the tick they lost the coordinator and replayed, in safe mode, to
     // the tick it came back at: every vehicle has every row, and every row re-integrates.
     let (_, count) = last_positions(&outs[0]);

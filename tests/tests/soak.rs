@@ -96,21 +96,7 @@ fn soak(faults: usize, seed: u64) {
         "the draw placed every fault: {specs:?}"
     );
     // The scale: the fleet's own start-up transient, fault-free, in one process.
-    let free = dir.join("free");
-    shoal(
-        &[
-            "run",
-            "scenarios/hexagon.toml",
-            "--out",
-            free.to_str().unwrap(),
-            "--mode",
-            "in-process",
-            "--quiet",
-            "--no-plots",
-        ],
-        DEADLINE,
-    )
-    .assert_success();
+    let free = fault_free_hexagon(dir.path());
     let out = dir.join("out");
     let mut args: Vec<String> = [
         "run",
@@ -290,7 +276,7 @@ fn a_realtime_hexagon_under_12_random_faults_holds_every_promise() {
 }
 
 #[test]
-#[ignore = "the full soak (about a minute): SHOAL_SOAK_FAULTS=100 ... -- --ignored"]
+#[ignore = "the full soak (about 25 s): SHOAL_SOAK_FAULTS=100 ... -- --ignored"]
 fn a_realtime_hexagon_under_100_random_faults_holds_every_promise() {
     let faults = std::env::var("SHOAL_SOAK_FAULTS")
         .ok()
