@@ -438,6 +438,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("breaker failed (exit code 3): it broke"), "{e}");
+        // The failure ends the wait at once: the talker's own exit may still be on its way.
+        let until = std::time::Instant::now() + Duration::from_secs(10);
+        while !set.done(t) && std::time::Instant::now() < until {
+            set.next_news(Duration::from_millis(50));
+        }
         assert!(set.done(t) && set.exit(f).is_some());
         assert!(set.exit_ns(f) > 0);
         let e = set
