@@ -201,6 +201,16 @@ pub fn shoal(args: &[&str], deadline: Duration) -> Finished {
     ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
 }
 
+/// The lines of a results directory's `events.jsonl`, parsed.
+pub fn events(dir: &Path) -> Vec<serde_json::Value> {
+    let path = dir.join("events.jsonl");
+    std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
+        .collect()
+}
+
 /// The parsed `summary.json` of a results directory.
 pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");

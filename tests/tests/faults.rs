@@ -15,14 +15,6 @@ const DT_S: f64 = 0.01;
 /// Realtime runs' `--time-scale` (simulated seconds per wall second).
 const TIME_SCALE: f64 = 10.0;
 
-fn events(out: &Path) -> Vec<Value> {
-    std::fs::read_to_string(out.join("events.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
 fn of_kind<'a>(ev: &'a [Value], kind: &str) -> Vec<&'a Value> {
     ev.iter().filter(|e| e["kind"] == kind).collect()
 }

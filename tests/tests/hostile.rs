@@ -24,14 +24,6 @@ fn run(name: &str, out: &Path, extra: &[&str]) -> Finished {
     shoal(&args, DEADLINE)
 }
 
-fn events(out: &Path) -> Vec<Value> {
-    std::fs::read_to_string(out.join("events.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
 fn every_row_is_finite(out: &Path) {
     for r in trajectory_rows(&out.join("trajectory.csv")) {
         let values = [

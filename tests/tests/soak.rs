@@ -11,7 +11,6 @@
 
 use serde_json::Value;
 use shoal_tests::*;
-use std::path::Path;
 use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(600);
@@ -72,14 +71,6 @@ fn draw_faults(count: usize, seed: u64) -> Vec<String> {
         t += step;
     }
     specs
-}
-
-fn events(out: &Path) -> Vec<Value> {
-    std::fs::read_to_string(out.join("events.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
 }
 
 fn count(ev: &[Value], kind: &str) -> usize {
