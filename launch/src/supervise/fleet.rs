@@ -159,18 +159,45 @@ impl Fleet {
         }
     }
 
+    /// Why the fleet cannot connect, if a child exited before it was ready: the child that said
+    /// why in its log is preferred to one that died without a word, and a child killed by
+    /// SIGBUS is blamed on a full `/dev/shm` when it is (iceoryx2 maps segments it does not
+    /// reserve, so which of the processes meets a full tmpfs as an error and which as a SIGBUS
+    /// is a race).
+    fn failed_before_connecting(&self) -> Option<String> {
+        use std::os::unix::process::ExitStatusExt;
+        let mut failed: Vec<(&Proc, String)> = self
+            .procs
+            .iter()
+            .filter(|p| p.exit.is_some() && !p.ready)
+            .map(|p| (p, last_line(&p.spec.log)))
+            .collect();
+        failed.sort_by_key(|(p, line)| {
+            (
+                p.exit.and_then(|e| e.code()).is_none(),
+                line.starts_with("(nothing in"),
+            )
+        });
+        let (p, line) = failed.into_iter().next()?;
+        let hint = if p.exit.and_then(|e| e.signal()) == Some(Signal::BUS.as_raw()) {
+            shoal_ipc::protocol::error::shm_full_hint(shoal_ipc::protocol::error::SHM_DIR)
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "{} exited ({}) before connecting: {line}{hint}",
+            p.spec.role,
+            describe(p.exit),
+        ))
+    }
+
     /// Waits until every child printed `ready`, failing with the names of those that did not
     /// (and why, when one exited).
     pub fn wait_ready(&mut self, deadline: Duration) -> Result<()> {
         let start = Instant::now();
         loop {
-            if let Some(p) = self.procs.iter().find(|p| p.exit.is_some() && !p.ready) {
-                bail!(
-                    "{} exited ({}) before connecting: {}",
-                    p.spec.role,
-                    describe(p.exit),
-                    last_line(&p.spec.log)
-                );
+            if let Some(why) = self.failed_before_connecting() {
+                bail!(why);
             }
             if self.procs.iter().all(|p| p.ready) {
                 return Ok(());
@@ -674,5 +701,41 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("no scenario here"), "{e}");
+    }
+
+    #[test]
+    fn of_two_children_dead_before_connecting_the_one_that_said_why_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut fleet = Fleet::new().unwrap();
+        // As on a full /dev/shm: one process meets it as a SIGBUS, another as an error.
+        let mut bus = sh_child(Target::Vehicle(1), dir.path(), "");
+        bus.args = vec!["-c".into(), "kill -BUS $$".into()];
+        let mut says = sh_child(Target::Vehicle(2), dir.path(), "");
+        says.args = vec![
+            "-c".into(),
+            "echo 'error: ServiceConfigCouldNotBeCreated' >&2; exit 1".into(),
+        ];
+        fleet.spawn(bus).unwrap();
+        fleet.spawn(says).unwrap();
+        let start = Instant::now();
+        while fleet.procs.iter().any(|p| p.exit.is_none()) {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "children not reaped"
+            );
+            fleet.pump(Duration::from_millis(50));
+        }
+        let e = fleet.failed_before_connecting().unwrap();
+        assert!(
+            e.starts_with("vehicle 2 exited (exit code 1) before connecting"),
+            "{e}"
+        );
+        assert!(e.contains("ServiceConfigCouldNotBeCreated"), "{e}");
+        fleet.procs.remove(1);
+        let e = fleet.failed_before_connecting().unwrap();
+        assert!(
+            e.starts_with("vehicle 1 exited (killed by signal 7) before connecting"),
+            "{e}"
+        );
     }
 }

@@ -56,7 +56,7 @@ pub(crate) fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E)
 }
 
 /// Where iceoryx2's segments and Shoal's run roots live.
-const SHM_DIR: &str = "/dev/shm";
+pub const SHM_DIR: &str = "/dev/shm";
 
 /// Below this much free space a failed iceoryx2 call is blamed on a full `/dev/shm`: one
 /// vehicle's ports take a few hundred KiB.
@@ -64,7 +64,7 @@ const SHM_LOW_BYTES: u64 = 1 << 20;
 
 /// `"; <dir> is full: ..."` when the file system of `dir` has (almost) no room left, else
 /// empty: iceoryx2 reports a full tmpfs as an opaque "could not be created".
-pub(crate) fn shm_full_hint(dir: &str) -> String {
+pub fn shm_full_hint(dir: &str) -> String {
     match rustix::fs::statvfs(dir) {
         Ok(st) => {
             let free = st.f_bavail.saturating_mul(st.f_frsize);
