@@ -8,6 +8,7 @@ use crate::membership::{Membership, Observed};
 use anyhow::Result;
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, LossCause, Source};
+use shoal_core::exchange::{Exchange, Sample};
 use shoal_core::record::FormationRecord;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::{Clock, LazyInstant};
@@ -56,13 +57,24 @@ pub struct Coordinator<'a, Io> {
     pub alone_deadline: Duration,
     /// A vehicle was lost or rejoined since the controller was last derived.
     pub(crate) changed: bool,
+    /// The center loop's integral of q_c - q_cd, m s (a restarted coordinator starts it
+    /// afresh).
+    pub(crate) center_integral_m_s: Vector2<f64>,
+    /// Between the vehicles and the controller: what it has of each and what each holds.
+    pub(crate) exchange: Exchange,
+    /// The commands before the coupling compensation (see [`shoal_core::formation::FormationController::correct`]).
+    particle: Vec<Vector2<f64>>,
 }
 
 impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// The coordinator of incarnation `incarnation` with a vehicle hang deadline of `hang`:
     /// a first start counts every vehicle in, a restarted one waits to hear from them.
     pub fn new(sc: &'a Scenario, io: Io, incarnation: u32, hang: Duration) -> Self {
-        let layout = FormationRecord::new(sc.n());
+        let layout = sc.formation_layout();
+        let mut exchange = Exchange::of(sc);
+        if incarnation > 0 {
+            exchange.forget_plan();
+        }
         let fleet = Membership::new(sc, hang, incarnation == 0, io.clock().now());
         Self {
             sc,
@@ -82,6 +94,9 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             refused: Vec::new(),
             alone_deadline: ALONE_DEADLINE_MIN.max(hang * 40),
             changed: false,
+            center_integral_m_s: Vector2::zeros(),
+            exchange,
+            particle: Vec::new(),
         }
     }
 
@@ -102,14 +117,39 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         let active = self.fleet.active_ids();
         let mut commands: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
         if !active.is_empty() {
+            // What the medium carries of each active vehicle reaches the exchange, which says
+            // what the coordinator has of it at this tick (and predicts it to now).
+            for &i in &active {
+                if let Some(m) = self.fleet.members[i].latest {
+                    let sample = Sample {
+                        state: m.state(),
+                        t_s: m.t_s,
+                    };
+                    self.exchange.uplink(k, i, sample);
+                }
+            }
+            self.exchange.arrive(t_s);
+            // One state per active vehicle, in order: a vehicle the exchange has nothing of
+            // (a restarted coordinator over a link, before its report) is taken as the medium
+            // carries it; every active vehicle has one (the loops step only then).
             let states: Vec<_> = active
                 .iter()
-                .filter_map(|&i| self.fleet.members[i].latest.map(|m| m.state()))
+                .filter_map(|&i| {
+                    let heard = self.fleet.members[i].latest.map(|m| m.state());
+                    self.exchange.view(i, t_s).or(heard)
+                })
                 .collect();
+            if states.len() != active.len() {
+                anyhow::bail!("tick {k}: a vehicle of the formation has no state");
+            }
             let mut positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
             let mut velocities: Vec<Vector2<f64>> =
                 states.iter().map(|s| s.world_velocity_mps()).collect();
-            let step = self.fleet.controller.step(t_s, &positions, &velocities);
+            let mut step = self.fleet.controller.step(t_s, &positions, &velocities);
+            if self.sc.link.is_some() {
+                let n = self.sc.n();
+                step.ages_s = (0..n).map(|i| self.exchange.age_s(i, t_s)).collect();
+            }
             // The record says where the fleet is; a rejoining vehicle's command is computed
             // against its gliding target (see `shoal_core::rejoin`).
             self.record.clear();
@@ -127,14 +167,32 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                     }
                 }
             }
-            let commanded = if gliding {
+            let center_error_m = step.center_m - step.reference.position_m;
+            let mut commanded = if gliding {
                 self.fleet.controller.step(t_s, &positions, &velocities)
             } else {
                 step
             };
-            for (&i, u) in active.iter().zip(&commanded.commands_mps2) {
+            // On the recorded (true) center error and states: the integral and the coupling
+            // are the fleet's, not the glide's.
+            self.fleet.controller.correct(
+                &mut commanded.commands_mps2,
+                &states,
+                center_error_m,
+                self.sc.control_period_s(),
+                &mut self.center_integral_m_s,
+                &mut self.particle,
+            );
+            let mut meant: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
+            for ((&i, u), p) in active
+                .iter()
+                .zip(&commanded.commands_mps2)
+                .zip(&self.particle)
+            {
                 commands[i] = Some(*u);
+                meant[i] = Some(*p);
             }
+            commands = self.exchange.downlink(k, t_s, &commands, &meant);
         }
         self.io
             .write_commands(k, t_s, self.incarnation, &commands, 0, wake)?;

@@ -28,7 +28,6 @@ use anyhow::{Context, Result};
 use coordinator::Coordinator;
 use io::ProcessIo;
 use shoal_core::bounds::StateBounds;
-use shoal_core::record;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::control::{announce, Control, FromChild, MisbehaveKind, StartError, Timing};
 use shoal_ipc::protocol::{CoordinatorPorts, IpcNamespace};
@@ -78,7 +77,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation, StateBounds::of(&sc))
         .context("opening the coordinator's iceoryx2 ports")?;
     // The values, not their text: the launcher formats them when it merges the parts.
-    let layout = record::FormationRecord::new(sc.n());
+    let layout = sc.formation_layout();
     let mut rows = RowFile::append_formation_records_to(&args.run.rows, layout)
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
     // Room for the whole run now, not in a tick (see `RowFile::reserve`).

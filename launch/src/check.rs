@@ -58,6 +58,42 @@ pub fn describe(sc: &Scenario) -> String {
             shoal_core::trajectory::Trajectory::Sinusoid { .. } => "sinusoid",
         }
     );
+    // The models the vehicles run: the paper's form, or the general model's inertias.
+    for v in &sc.vehicles {
+        let p = &v.params;
+        let form = if p.is_paper_form() {
+            "the paper's form"
+        } else {
+            "general model"
+        };
+        let _ = writeln!(
+            s,
+            "  vehicle {:>3}: {form}, m11 {} kg, m22 {} kg, m33 {} kg m^2, heading law {:?}{}",
+            v.vehicle_id,
+            p.surge_inertia_kg(),
+            p.sway_inertia_kg(),
+            p.yaw_inertia_kg_m2(),
+            v.orientation.compensation,
+            if v.orientation.reference.is_some() {
+                ", rate-limited psi_d"
+            } else {
+                ""
+            },
+        );
+    }
+    if !sc.config.current.is_none() {
+        let _ = writeln!(
+            s,
+            "  current: {:?} (seed {})",
+            sc.config.current, sc.config.seed
+        );
+    }
+    if !sc.formation.coupling.is_empty() {
+        let _ = writeln!(
+            s,
+            "  the coordinator compensates each vehicle's coupling G(psi, r)"
+        );
+    }
     let _ = writeln!(s, "  desired Jacobi vectors rho_d (m):");
     for (k, r) in sc.formation.rho_d_m.iter().enumerate() {
         let _ = writeln!(s, "    rho_{}d = ({:.3}, {:.3})", k + 1, r.x, r.y);

@@ -158,4 +158,45 @@ pub enum Command {
         /// A results directory written by `shoal run`.
         dir: PathBuf,
     },
+    /// Run a base scenario over a grid or Monte Carlo draw of its fields and seeds, in-process
+    /// on every core, into DIR/sweep.csv (one row per run: parameters, errors, closest
+    /// approach, collisions, status). `shoal sweep merge` joins shards.
+    #[command(
+        args_conflicts_with_subcommands = true,
+        after_help = "Examples:\n  shoal sweep scenarios/sweep-hexagon-current.toml --out out/sweep\n  shoal sweep SWEEP.toml --out out/s0 --shard 0/2   (and --shard 1/2 elsewhere)\n  shoal sweep merge out/s0 out/s1 --out out/sweep"
+    )]
+    Sweep {
+        /// `merge`: join shards.
+        #[command(subcommand)]
+        merge: Option<SweepCommand>,
+        /// The sweep file (TOML: `base`, `seeds`, `samples`, `[[parameters]]`).
+        sweep: Option<PathBuf>,
+        /// The output directory (created).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run only runs K, K + M, ... of the sweep (0 <= K < M), for a batch array job.
+        #[arg(long, value_name = "K/M")]
+        shard: Option<crate::sweep::Shard>,
+        /// Threads. Default: every CPU.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Also write these runs' directories (rows, summary, plots, their scenario.toml) under
+        /// DIR/runs/run-NNNN: `all`, or run indices and ranges, e.g. `0,3,10-19`.
+        #[arg(long, value_name = "RUNS")]
+        keep_runs: Option<crate::sweep::KeepRuns>,
+    },
+}
+
+/// `shoal sweep` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Join the sweep.csv of shard directories into one, identical to the unsharded sweep's.
+    Merge {
+        /// The shard directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// The output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }

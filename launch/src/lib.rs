@@ -13,6 +13,7 @@ pub mod plot;
 pub mod run;
 pub mod summary;
 pub mod supervise;
+pub mod sweep;
 
 /// An error caused by the user's input (bad scenario, bad arguments, non-empty --out):
 /// `shoal` exits with code 2 for these, 1 for everything else.
@@ -104,6 +105,23 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             Ok(())
         }
         cli::Command::Recover { dir } => run::recover(&dir),
+        cli::Command::Sweep {
+            merge: Some(cli::SweepCommand::Merge { dirs, out }),
+            ..
+        } => crate::sweep::merge_main(&dirs, &out),
+        cli::Command::Sweep {
+            merge: None,
+            sweep,
+            out,
+            shard,
+            jobs,
+            keep_runs,
+        } => {
+            let (Some(sweep), Some(out)) = (sweep, out) else {
+                anyhow::bail!("shoal sweep: give a sweep file and --out DIR (see --help)");
+            };
+            crate::sweep::sweep_main(&sweep, &out, shard, jobs, keep_runs.as_ref())
+        }
         cli::Command::Plot { dir } => {
             let written = plot::render_run(&dir)?;
             for p in written {

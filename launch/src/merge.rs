@@ -6,7 +6,9 @@
 
 use crate::output::OutputDir;
 use anyhow::{Context, Result};
-use shoal_core::record::{push_trajectory_row, FormationRecord, TrajectoryRecord};
+use shoal_core::record::{
+    push_trajectory_row, FormationRecord, TrajectoryColumns, TrajectoryRecord,
+};
 use shoal_core::scenario::Scenario;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -38,9 +40,10 @@ impl Ord for Key {
 pub fn merge_trajectory(
     out: &OutputDir,
     name: &str,
-    header: &str,
+    columns: TrajectoryColumns,
     parts: &[impl AsRef<Path>],
 ) -> Result<u64> {
+    let header = columns.header();
     let bytes: Vec<Vec<u8>> = parts
         .iter()
         .map(|p| {
@@ -72,7 +75,7 @@ pub fn merge_trajectory(
     let mut rows = 0;
     while let Some(Reverse(Key(_, _, i))) = heap.pop() {
         if let Some(r) = iters[i].next() {
-            push_trajectory_row(&mut buf, &r);
+            push_trajectory_row(&mut buf, &r, columns);
             rows += 1;
         }
         if let Some(r) = iters[i].peek() {
@@ -144,14 +147,14 @@ pub fn merge_parts(out: &OutputDir, parts: &Path, sc: &Scenario) -> Result<()> {
     merge_trajectory(
         out,
         "trajectory.csv",
-        shoal_core::record::TRAJECTORY_HEADER,
+        sc.trajectory_columns(),
         &vehicle_parts,
     )?;
     merge_formation(
         out,
         "formation.csv",
-        &shoal_core::record::formation_header(sc.n()),
-        shoal_core::record::FormationRecord::new(sc.n()),
+        &sc.formation_header(),
+        sc.formation_layout(),
         &formation_parts,
     )?;
     Ok(())

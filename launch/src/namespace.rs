@@ -95,12 +95,19 @@ pub fn new_run() -> Result<IpcNamespace> {
         COUNTER.fetch_add(1, Ordering::Relaxed)
     );
     let dir = roots_dir();
-    ensure_private_dir(&dir)?;
     let root = dir.join(&prefix);
-    std::fs::DirBuilder::new()
-        .mode(0o700)
-        .create(&root)
-        .with_context(|| format!("creating {}", root.display()))?;
+    // Another of the user's runs that ends removes the user's directory once it is empty
+    // (`remove`): between making it and making the run's root in it, it may be gone again.
+    // Then make it again; a directory that keeps vanishing is an error.
+    let mut attempts = 0;
+    loop {
+        ensure_private_dir(&dir)?;
+        match std::fs::DirBuilder::new().mode(0o700).create(&root) {
+            Ok(()) => break,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && attempts < 100 => attempts += 1,
+            Err(e) => return Err(e).with_context(|| format!("creating {}", root.display())),
+        }
+    }
     Ok(IpcNamespace {
         prefix,
         root: format!("{}/", root.display()),
@@ -207,6 +214,23 @@ pub fn clean_stale() -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn runs_starting_while_others_end_always_get_their_namespace() {
+        // An ending run removes the user's directory when it is empty; a run starting at that
+        // moment must still get its root (CI once saw "creating .../shl0u...: No such file").
+        std::thread::scope(|s| {
+            for _ in 0..4 {
+                s.spawn(|| {
+                    for _ in 0..200 {
+                        let ns = new_run().expect("a namespace");
+                        assert!(Path::new(ns.root.trim_end_matches('/')).is_dir());
+                        remove(&ns);
+                    }
+                });
+            }
+        });
+    }
 
     #[test]
     fn owner_pid_is_read_from_the_callers_own_prefixed_names_only() {

@@ -94,14 +94,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let progress = Progress::new(&sc, opts.quiet);
     let started = Instant::now();
     let end = match opts.mode {
-        Mode::InProcess => MultiEnd {
-            outcome: run_in_process(&sc, &out, &progress),
-            processes: Vec::new(),
-            children_cpu_s: None,
-            events: Vec::new(),
-            startup_s: None,
-            recovered: false,
-        },
+        Mode::InProcess => MultiEnd::without_processes(run_in_process(&sc, &out, &progress)),
         Mode::Lockstep | Mode::Realtime => run_multi(&sc, &out, opts, &progress)?,
     };
     let wall = started.elapsed();
@@ -114,6 +107,28 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     }
     if !opts.quiet {
         print!("{}", summary.table(out.path()));
+    }
+    Ok(())
+}
+
+/// One in-process run of `sc` into `out_path` (replaced if it exists): the CSV files,
+/// `summary.json` and, with `plots`, the plots, as `shoal run --mode in-process --quiet`
+/// writes them. A sweep keeps the runs asked for this way.
+pub fn in_process_into(sc: &Scenario, out_path: &std::path::Path, plots: bool) -> Result<()> {
+    let out = OutputDir::prepare(out_path, true)?;
+    let progress = Progress::new(sc, true);
+    let started = Instant::now();
+    let end = MultiEnd::without_processes(run_in_process(sc, &out, &progress));
+    let how = How {
+        mode: Mode::InProcess,
+        time_scale: 1.0,
+        pin: crate::supervise::Pin::None,
+    };
+    write_summary(sc, &out, &how, started.elapsed(), &end)?;
+    end.outcome?;
+    if plots {
+        crate::plot::render_run(out.path())
+            .context("drawing plots (redraw with `shoal plot DIR`)")?;
     }
     Ok(())
 }
@@ -159,6 +174,20 @@ struct MultiEnd {
     startup_s: Option<f64>,
     /// Recovered from a dead launcher's parts (`shoal recover`): no wall time, no counters.
     recovered: bool,
+}
+
+impl MultiEnd {
+    /// The end of a run that had no child processes (in-process, or recovered from parts).
+    fn without_processes(outcome: Result<()>) -> Self {
+        Self {
+            outcome,
+            processes: Vec::new(),
+            children_cpu_s: None,
+            events: Vec::new(),
+            startup_s: None,
+            recovered: false,
+        }
+    }
 }
 
 /// The file in `.parts/` that says how a run was started.
@@ -212,12 +241,8 @@ pub fn recover(dir: &std::path::Path) -> Result<()> {
     crate::merge::merge_parts(&out, &parts, &sc)?;
     out.write("events.jsonl", b"")?;
     let end = MultiEnd {
-        outcome: Ok(()),
-        processes: Vec::new(),
-        children_cpu_s: None,
-        events: Vec::new(),
-        startup_s: None,
         recovered: true,
+        ..MultiEnd::without_processes(Ok(()))
     };
     let summary = write_summary(&sc, &out, &how, Duration::ZERO, &end)?;
     std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
@@ -466,7 +491,9 @@ fn write_summary(
         let p = trajectory.at(t).position_m;
         [p.x, p.y]
     };
-    let vehicles = summary::vehicles_from_csv(&out.join("trajectory.csv"), sc, &center_at)?;
+    let (vehicles, safety, truth) =
+        summary::vehicles_from_csv(&out.join("trajectory.csv"), sc, &center_at)?;
+    let exact = sc.link.is_none() && sc.config.sensing.is_exact();
     let formation_result = summary::formation_from_csv(&out.join("formation.csv"), sc.n())?;
     let wall_time_s = wall.as_secs_f64();
     let summary = Summary {
@@ -492,16 +519,15 @@ fn write_summary(
             formation_result.rows as f64 / wall_time_s.max(1e-9)
         },
         formation_result,
+        safety,
+        true_formation: (!exact).then_some(truth),
         formation: FormationSpec {
             jacobi: format!("{:?}", sc.config.formation.jacobi).to_lowercase(),
             phi: sc.formation.jacobi.rows(),
             rho_d_m: sc.formation.rho_d_m.iter().map(|r| [r.x, r.y]).collect(),
             slots_m: sc.slots_m.iter().map(|d| [d.x, d.y]).collect(),
         },
-        limits: Limits {
-            max_surge_force_n: sc.config.vehicle_model.max_surge_force_n,
-            max_yaw_moment_nm: sc.config.vehicle_model.max_yaw_moment_nm,
-        },
+        limits: Limits::of(sc),
         vehicles,
         events: end.events.clone(),
         time_scale: (mode == Mode::Realtime).then_some(opts.time_scale),
@@ -542,7 +568,7 @@ impl Progress {
             // A multiple of the control period: only control steps report.
             every: sc.next_control_step((sc.steps / 200).max(1)),
             dt_s: sc.dt_s,
-            layout: shoal_core::record::FormationRecord::new(sc.n()),
+            layout: sc.formation_layout(),
         }
     }
 
@@ -634,6 +660,7 @@ mod tests {
             },
             rho_error_m: vec![nalgebra::Vector2::new(5.0, 6.0); 2],
             shape_error_m,
+            ages_s: Vec::new(),
             center_error_m: 0.125,
         };
         // Enough records for the bisection to take several steps.

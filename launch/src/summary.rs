@@ -7,10 +7,13 @@
 use crate::cli::Mode;
 use crate::supervise::Pin;
 use anyhow::{bail, Context, Result};
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use shoal_core::event::{Event, EventKind};
 use shoal_core::faults::Target;
+use shoal_core::metrics::RunMetrics;
 use shoal_core::record::{FormationRow, TrajectoryRow};
+use shoal_core::safety::SafetySummary;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::stats::ProcessStats;
 use std::path::Path;
@@ -68,9 +71,18 @@ pub struct Summary {
     /// Formation figures (flattened: final_shape_error_m, ...).
     #[serde(flatten)]
     pub formation_result: FormationSummary,
+    /// Safety figures (flattened: min_distance_m, collisions, ...).
+    #[serde(flatten)]
+    pub safety: SafetySummary,
+    /// The formation figures of the true positions (from `trajectory.csv`), when the
+    /// coordinator's information was not exact (a link, navigation errors): the figures above
+    /// are of what it saw (`formation.csv`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_formation: Option<TrueFormation>,
     /// Desired formation.
     pub formation: FormationSpec,
-    /// Actuator limits.
+    /// Actuator limits of the fleet (a limit that differs between vehicles is `null` here; each
+    /// vehicle's own are in its `params`).
     pub limits: Limits,
     /// Per vehicle.
     pub vehicles: Vec<VehicleSummary>,
@@ -96,6 +108,21 @@ pub struct Summary {
     pub ticks_per_s: f64,
 }
 
+/// The formation figures of the vehicles' true positions at the control ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrueFormation {
+    /// Shape error at the end, m.
+    #[serde(with = "nan_as_null")]
+    pub final_shape_error_m: f64,
+    /// Largest shape error over the second half, m.
+    pub worst_shape_error_m: f64,
+    /// Center error at the end, m.
+    #[serde(with = "nan_as_null")]
+    pub final_center_error_m: f64,
+    /// Largest center error over the second half, m.
+    pub worst_center_error_m: f64,
+}
+
 /// The desired formation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FormationSpec {
@@ -109,13 +136,32 @@ pub struct FormationSpec {
     pub slots_m: Vec<[f64; 2]>,
 }
 
-/// Fleet actuator limits.
+/// Fleet actuator limits: a limit every vehicle shares (one that differs between vehicles is
+/// `null` here; each vehicle's own are in its `params`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Limits {
-    /// |tau_x| limit, N.
+    /// Forward thrust (|tau_x|) limit, N.
     pub max_surge_force_n: Option<f64>,
     /// |tau_psi| limit, N m.
     pub max_yaw_moment_nm: Option<f64>,
+}
+
+impl Limits {
+    /// The limits the vehicles of `sc` share.
+    pub fn of(sc: &Scenario) -> Self {
+        let shared = |f: fn(&shoal_core::model::VehicleParams) -> Option<f64>| {
+            let first = sc.vehicles.first().and_then(|v| f(&v.params));
+            sc.vehicles
+                .iter()
+                .all(|v| f(&v.params) == first)
+                .then_some(first)
+                .flatten()
+        };
+        Self {
+            max_surge_force_n: shared(|p| p.max_surge_force_n),
+            max_yaw_moment_nm: shared(|p| p.max_yaw_moment_nm),
+        }
+    }
 }
 
 /// One process of a multi-process run.
@@ -159,6 +205,9 @@ pub struct VehicleSummary {
     /// |p_i - (q_cd + d_i)| at the last row, m: distance from its slot on the desired path.
     #[serde(with = "nan_as_null")]
     pub final_slot_error_m: f64,
+    /// Its model as it ran (the preset resolved, every term of the general model and the
+    /// actuator limits), so that its rows can be re-integrated from this file alone.
+    pub params: shoal_core::model::VehicleParams,
 }
 
 /// Formation-level figures.
@@ -248,6 +297,17 @@ impl Summary {
             .map_or_else(|| "never".to_owned(), |t| format!("{t:.2} s"));
         let _ = writeln!(t, "  formation: final shape error {:.3e} m, final center error {:.3e} m, shape error < 1 % after {settle}",
             f.final_shape_error_m, f.final_center_error_m);
+        if let (Some(d), Some(at), Some([a, b])) = (
+            self.safety.min_distance_m,
+            self.safety.min_distance_t_s,
+            self.safety.min_distance_ids,
+        ) {
+            let _ = writeln!(
+                t,
+                "  safety: closest approach {d:.3} m (vehicles {a} and {b} at {at} s), {} collisions (radius {} m)",
+                self.safety.collisions, self.safety.safety_radius_m
+            );
+        }
         if !self.events.is_empty() {
             let count = |k: &str| self.events.iter().filter(|e| e.kind_name() == k).count();
             let worst = self
@@ -272,16 +332,20 @@ impl Summary {
     }
 }
 
-/// Reads `trajectory.csv` and returns per-vehicle figures (index id - 1).
+/// Reads `trajectory.csv` and returns per-vehicle figures (index id - 1), the safety
+/// figures of the fleet and its true formation figures.
 pub fn vehicles_from_csv(
     path: &Path,
     sc: &Scenario,
     desired_center_at: &dyn Fn(f64) -> [f64; 2],
-) -> Result<Vec<VehicleSummary>> {
+) -> Result<(Vec<VehicleSummary>, SafetySummary, TrueFormation)> {
     let n = sc.n();
-    let mut out: Vec<VehicleSummary> = (1..=n as u32)
-        .map(|id| VehicleSummary {
-            id,
+    let mut out: Vec<VehicleSummary> = sc
+        .vehicles
+        .iter()
+        .map(|v| VehicleSummary {
+            id: v.vehicle_id,
+            params: v.params,
             rows: 0,
             peak_abs_tau_x_n: 0.0,
             peak_abs_tau_psi_nm: 0.0,
@@ -295,8 +359,24 @@ pub fn vehicles_from_csv(
         })
         .collect();
     let mut last_xy = vec![[f64::NAN; 2]; n];
+    // The rows come in time order: one step's positions at a time.
+    let mut metrics = RunMetrics::new(sc);
+    let control = |t_s: f64| sc.is_control_step((t_s / sc.dt_s).round() as u64);
+    let mut step: (f64, Vec<(u32, Vector2<f64>)>) = (f64::NAN, Vec::with_capacity(n));
+    let mut velocities = Vec::with_capacity(n);
     for row in TrajectoryRow::read(path)? {
         let row = row?;
+        if row.t_s != step.0 {
+            if !step.1.is_empty() {
+                metrics.observe(step.0, control(step.0), &step.1, &velocities);
+            }
+            step.0 = row.t_s;
+            step.1.clear();
+            velocities.clear();
+        }
+        step.1
+            .push((row.vehicle_id, Vector2::new(row.x_m, row.y_m)));
+        velocities.push(row.vehicle_state().world_velocity_mps());
         let id = row.vehicle_id as usize;
         if id == 0 || id > n {
             bail!(
@@ -317,6 +397,9 @@ pub fn vehicles_from_csv(
         v.saturation_count_tau_x += u64::from(row.surge_saturated == 1);
         v.saturation_count_tau_psi += u64::from(row.yaw_saturated == 1);
     }
+    if !step.1.is_empty() {
+        metrics.observe(step.0, control(step.0), &step.1, &velocities);
+    }
     for (i, v) in out.iter_mut().enumerate() {
         if v.rows > 0 {
             let c = desired_center_at(v.final_t_s);
@@ -326,7 +409,14 @@ pub fn vehicles_from_csv(
             .sqrt();
         }
     }
-    Ok(out)
+    let f = metrics.figures();
+    let truth = TrueFormation {
+        final_shape_error_m: f.final_shape_error_m,
+        worst_shape_error_m: f.worst_shape_error_m,
+        final_center_error_m: f.final_center_error_m,
+        worst_center_error_m: f.worst_center_error_m,
+    };
+    Ok((out, f.safety, truth))
 }
 
 /// Reads `formation.csv` (of a fleet of `n`).

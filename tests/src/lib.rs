@@ -238,30 +238,58 @@ pub fn formation_rows(path: &Path) -> Vec<FormationRow> {
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// `shoal run SCENARIO --out OUT --mode MODE --quiet --no-plots`, which must succeed within
+/// two minutes.
+pub fn run_quiet(scenario: &Path, out: &Path, mode: &str) {
+    shoal(
+        &[
+            "run",
+            scenario.to_str().expect("a UTF-8 path"),
+            "--out",
+            out.to_str().expect("a UTF-8 path"),
+            "--mode",
+            mode,
+            "--quiet",
+            "--no-plots",
+        ],
+        Duration::from_secs(120),
+    )
+    .assert_success();
+}
+
 /// Re-integrates every row of a results directory's `trajectory.csv` over one step with its
-/// logged inputs (the scenario's model, `DIR/scenario.toml`) and compares with the vehicle's
-/// next row when that is the next step: the largest difference of any state value, and the
-/// number of consecutive pairs compared. Exact f64 in the CSV, so a log that tells the truth
-/// agrees to rounding (1e-9).
+/// logged inputs and compares with the vehicle's next row when that is the next step: the
+/// largest difference of any state value, and the number of consecutive pairs compared. The
+/// model and step are the results directory's own (`summary.json`: each vehicle's `params`
+/// and `dt_s`), not the scenario's, so the check needs nothing but the results. Exact f64 in
+/// the CSV, so a log that tells the truth agrees to rounding (1e-9).
 pub fn reintegration_error(dir: &Path) -> (f64, usize) {
-    use shoal_core::model::{step, Inputs};
-    let sc = shoal_core::scenario::Scenario::load(&dir.join("scenario.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let mut last: Vec<Option<TrajectoryRow>> = vec![None; sc.n()];
+    use shoal_core::model::{step_in_current, Inputs, VehicleParams};
+    let s = summary(dir);
+    let params: Vec<VehicleParams> = s["vehicles"]
+        .as_array()
+        .expect("summary.json has vehicles")
+        .iter()
+        .map(|v| serde_json::from_value(v["params"].clone()).expect("each vehicle's params"))
+        .collect();
+    let dt_s = s["dt_s"].as_f64().expect("summary.json has dt_s");
+    let mut last: Vec<Option<TrajectoryRow>> = vec![None; params.len()];
     let (mut worst, mut pairs) = (0.0f64, 0);
     for row in trajectory_rows(&dir.join("trajectory.csv")) {
         let i = row.vehicle_id as usize - 1;
         if let Some(prev) = last[i] {
-            if ((row.t_s - prev.t_s) - sc.dt_s).abs() < 1e-9 {
+            if ((row.t_s - prev.t_s) - dt_s).abs() < 1e-9 {
                 let inputs = Inputs {
                     surge_force_n: prev.surge_force_n,
                     yaw_moment_nm: prev.yaw_moment_nm,
                 };
-                let next = step(
-                    &sc.vehicles[i].params,
+                // In the current the row says it was integrated in (still water without one).
+                let next = step_in_current(
+                    &params[i],
                     &prev.vehicle_state(),
                     &inputs,
-                    sc.dt_s,
+                    prev.current_mps(),
+                    dt_s,
                 );
                 let got = row.vehicle_state();
                 for (a, b) in [

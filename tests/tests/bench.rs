@@ -62,6 +62,21 @@ fn quick_bench_writes_every_case() {
     );
     assert!(doc["machine"]["kernel"].is_string());
     assert!(doc["machine"]["cpu_model"].is_string());
+    // The sweep case: every run done on one thread and on all, beside the run alone.
+    let sweep = &doc["sweep"]["Ok"];
+    assert_eq!(sweep["runs"], 8, "{}", doc["sweep"]);
+    for field in [
+        "one_thread_s",
+        "all_threads_s",
+        "speedup",
+        "in_process_run_s",
+        "in_sweep_advantage",
+    ] {
+        let x = sweep[field].as_f64().unwrap_or(f64::NAN);
+        assert!(x.is_finite() && x > 0.0, "sweep {field}: {x}");
+    }
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert!(md.contains("## Sweep") && md.contains("speedup"), "{md}");
     let cases = doc["cases"].as_array().expect("cases array");
     let find = |mode: &str, transport: &str, n: u64| {
         cases

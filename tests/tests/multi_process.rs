@@ -97,6 +97,26 @@ fn lockstep_hexagon_is_byte_identical_to_in_process() {
 }
 
 #[test]
+fn lockstep_hexagon_of_remus100_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("hexagon-remus100.toml");
+}
+
+#[test]
+fn lockstep_uncompensated_remus100_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("hexagon-remus100-uncompensated.toml");
+}
+
+#[test]
+fn lockstep_mixed_hexagon_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("hexagon-mixed.toml");
+}
+
+#[test]
+fn lockstep_triangle_of_remus100_is_byte_identical_to_in_process() {
+    lockstep_matches_in_process("triangle-remus100.toml");
+}
+
+#[test]
 fn realtime_hexagon_at_time_scale_20_converges() {
     let _heavy = heavy();
     let dir = TempDir::new("rt");
@@ -116,14 +136,23 @@ fn realtime_hexagon_at_time_scale_20_converges() {
     let rows = formation_rows(&out.join("formation.csv"));
     let t_end = rows.last().unwrap().t_s;
     assert!(t_end > 199.0, "formation rows end at {t_end}");
-    // Timing noise on a shared 2-core VM moves single samples; the last 10 s must be converged.
-    let tail: Vec<f64> = rows
+    // The last 10 s must be converged. A process descheduled for a few ms on a shared 2-core
+    // VM (20 ticks at this scale) kicks the shape by tenths of a metre for a second: measured
+    // medians 0.002-0.02 m, means 0.01-0.05 m idle and 0.1 m in CI. The median says whether
+    // it converged; the mean, five times looser, that the kicks stay kicks.
+    let mut tail: Vec<f64> = rows
         .iter()
         .filter(|r| r.t_s > t_end - 10.0)
         .map(|r| r.shape_error_m)
         .collect();
     let mean = tail.iter().sum::<f64>() / tail.len() as f64;
-    assert!(mean < 0.05, "mean shape error over the last 10 s: {mean} m");
+    tail.sort_by(f64::total_cmp);
+    let median = tail[tail.len() / 2];
+    assert!(
+        median < 0.05,
+        "median shape error over the last 10 s: {median} m"
+    );
+    assert!(mean < 0.25, "mean shape error over the last 10 s: {mean} m");
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["time_scale"], 20.0);

@@ -131,11 +131,11 @@ fn a_results_disk_full_at_the_merge_keeps_the_rows_for_recover_and_writes_no_csv
     std::fs::create_dir_all(&disk).unwrap();
     let out = disk.join("out");
     let tri = scenario("triangle.toml");
-    // The parts (about 12 MB, reserved at the start) fit, the CSV files (20 MB more) do not;
+    // The parts (about 14 MB, reserved at the start) fit, the CSV files (20 MB more) do not;
     // then the script lists what is there, inside the namespace, and tries `recover` once the
     // tmpfs has grown.
     let script = format!(
-        "mount -t tmpfs -o size=16M tmpfs '{disk}' && \"$0\" run '{tri}' --out '{out}' --no-plots; \
+        "mount -t tmpfs -o size=20M tmpfs '{disk}' && \"$0\" run '{tri}' --out '{out}' --no-plots; \
          echo \"run-exit=$?\"; ls -A '{out}' '{out}/.parts'; \
          mount -o remount,size=64M '{disk}' && \"$0\" recover '{out}'; echo \"recover-exit=$?\"; \
          ls -A '{out}'",

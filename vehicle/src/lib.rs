@@ -59,7 +59,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     };
     let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, StateBounds::of(&sc))
         .context("opening the vehicle's iceoryx2 ports")?;
-    let mut core = VehicleCore::new(spec, sc.orientation);
+    let mut core = VehicleCore::new(spec);
     // A restarted vehicle continues its own file from where its last logged row took it (its
     // state integrated over that row's step with that row's inputs, as its predecessor did).
     let resumed = if args.run.incarnation > 0 {

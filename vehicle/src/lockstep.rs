@@ -195,7 +195,7 @@ mod tests {
 
     /// A vehicle 1 of the triangle, `steps` steps long, over `io`.
     fn vehicle(sc: &shoal_core::scenario::Scenario, io: FakeIo) -> Vehicle<'_, FakeIo> {
-        let core = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        let core = VehicleCore::new(&sc.vehicles[0]);
         Vehicle::new(sc, io, core, 0)
     }
 

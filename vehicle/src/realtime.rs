@@ -138,7 +138,7 @@ mod tests {
     const T0_NS: u64 = 1_000_000_000;
 
     fn vehicle(sc: &shoal_core::scenario::Scenario, io: FakeIo) -> Vehicle<'_, FakeIo> {
-        let core = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        let core = VehicleCore::new(&sc.vehicles[0]);
         let mut v = Vehicle::new(sc, io, core, 0);
         v.deadline = Duration::from_millis(50);
         v

@@ -6,7 +6,6 @@ use crate::io::VehicleIo;
 use anyhow::{bail, Result};
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, Source};
-use shoal_core::record::TrajectoryRecord;
 use shoal_core::scenario::Scenario;
 use shoal_core::vehicle::VehicleCore;
 use shoal_ipc::protocol::{
@@ -84,7 +83,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             k,
             self.sc.time_s(k),
             self.incarnation,
-            &self.core.state,
+            &self.core.measured(k),
         );
         if self.safe {
             m.flags |= STATE_FLAG_SAFE_MODE;
@@ -165,6 +164,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
     /// Logs the row of step k and integrates to k + 1 (not after the last step).
     pub(crate) fn control_log_advance(&mut self, k: u64, order: Order) -> Result<()> {
         let t_s = self.sc.time_s(k);
+        self.core.sense_current(k);
         let (out, command) = match order {
             Order::Follow(u) => (self.core.control(u), u),
             Order::Hold => {
@@ -173,7 +173,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             }
         };
         // The values, not their text: the launcher formats them when it merges the parts.
-        let row = TrajectoryRecord::new(t_s, self.core.vehicle_id, &self.core.state, &out, command);
+        let row = self.core.record(t_s, &out, command);
         self.io.log(&row)?;
         self.stats.rows += 1;
         if k < self.sc.steps {

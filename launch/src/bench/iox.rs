@@ -292,6 +292,7 @@ mod tests {
             dt_s: DT_S,
             control_period_s: DT_S,
             steps: 50,
+            true_formation: None,
             formation_result: FormationSummary {
                 initial_shape_error_m: 1.0,
                 final_shape_error_m: 0.1,
@@ -300,6 +301,7 @@ mod tests {
                 shape_error_1pct_time_s: None,
                 rows: 51,
             },
+            safety: shoal_core::safety::Proximity::new(0.5).summary(),
             formation: FormationSpec {
                 jacobi: "helmert".into(),
                 phi: Vec::new(),

@@ -17,7 +17,8 @@
 //! of each kind), `records` (what a case records and the derivations between records:
 //! pooling, median round, slow loop, round trip), `progress` (stderr), `report` (the
 //! outputs); the transports: `iox` (Shoal's real path, through `shoal run`), `uds`, `floor`,
-//! `timer`; and `procs` (spawning and reaping the helper processes). This file ties them
+//! `timer`; `sweep` (the sweep case: a 100-run hexagon sweep on one thread and on every CPU
+//! against the in-process run alone); and `procs` (spawning and reaping the helper processes). This file ties them
 //! together: [`bench_main`] and [`child_main`].
 
 mod args;
@@ -30,6 +31,7 @@ mod progress;
 mod records;
 mod report;
 mod runners;
+mod sweep;
 mod timer;
 mod uds;
 
@@ -85,11 +87,14 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     let mut records = runners::run_plan(&plan, args, &dirs);
     let round_trips = records::round_trips(&records);
     records.extend(round_trips);
+    eprintln!("shoal bench: the sweep case");
+    let sweep =
+        sweep::measure(&dirs.case_root.join("sweep"), args.quick).map_err(|e| format!("{e:#}"));
     let wall_s = started.elapsed().as_secs_f64();
     machine.loadavg_end = records::loadavg_1min();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    report::write_all(&out, &machine, &records, args, &command, wall_s)?;
-    let failed = records.iter().filter(|r| r.error.is_some()).count();
+    report::write_all(&out, &machine, &records, args, &command, wall_s, &sweep)?;
+    let failed = records.iter().filter(|r| r.error.is_some()).count() + usize::from(sweep.is_err());
     eprintln!(
         "shoal bench: done in {wall_s:.0} s; {} written{}",
         out.join("bench.md").display(),

@@ -18,6 +18,8 @@ struct BenchJson<'a> {
     wall_time_s: f64,
     unix_time_s: u64,
     cases: &'a [CaseRecord],
+    /// The sweep case (or why it failed).
+    sweep: Result<&'a super::sweep::SweepBench, String>,
 }
 
 /// Writes bench.json, bench.md and the plots.
@@ -28,8 +30,10 @@ pub fn write_all(
     args: &BenchArgs,
     command: &str,
     wall_time_s: f64,
+    sweep: &Result<super::sweep::SweepBench, String>,
 ) -> Result<()> {
     let doc = BenchJson {
+        sweep: sweep.as_ref().map_err(Clone::clone),
         machine,
         command,
         full: args.full,
@@ -43,7 +47,11 @@ pub fn write_all(
     };
     let json = serde_json::to_string_pretty(&doc).context("encoding bench.json")?;
     out.write("bench.json", json.as_bytes())?;
-    let md = markdown(machine, records, args, command, wall_time_s);
+    let mut md = markdown(machine, records, args, command, wall_time_s);
+    match sweep {
+        Ok(s) => md.push_str(&s.markdown()),
+        Err(e) => md.push_str(&format!("\n## Sweep\n\nFAILED: {e}\n")),
+    }
     out.write("bench.md", md.as_bytes())?;
     if let Err(e) = plots(out, records) {
         tracing::warn!("latency plots not drawn: {e:#}");

@@ -169,7 +169,7 @@ pub fn vehicle(args: &ChildArgs) -> Result<()> {
         .vehicles
         .get((id as usize).wrapping_sub(1))
         .with_context(|| format!("no vehicle {id} in the scenario"))?;
-    let mut core = VehicleCore::new(spec, sc.orientation);
+    let mut core = VehicleCore::new(spec);
     let base = args.socket.as_deref().context("--socket is required")?;
     let sock = UnixDatagram::bind_addr(&addr(base, &format!("v{id}"))?)
         .context("binding the vehicle socket")?;
@@ -212,8 +212,9 @@ pub fn vehicle(args: &ChildArgs) -> Result<()> {
             f64::from_le_bytes(b)
         };
         let command = Vector2::new(word(0), word(8));
+        let current = core.sense_current(k);
         let out = core.control(command);
-        let row = record::TrajectoryRecord::new(t_s, id, &core.state, &out, command);
+        let row = record::TrajectoryRecord::new(t_s, id, &core.state, &out, command, current);
         rows.append_record(&row)
             .context("writing trajectory rows")?;
         if k < sc.steps {

@@ -27,6 +27,7 @@ mod load;
 pub(crate) mod output;
 pub(crate) mod primitives;
 pub(crate) mod style;
+pub mod sweep;
 #[cfg(test)]
 pub(crate) mod test_run;
 

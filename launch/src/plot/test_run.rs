@@ -80,6 +80,7 @@ pub(crate) fn summary_json(
         dt_s: 0.1,
         control_period_s: 0.1,
         steps: 0,
+        true_formation: None,
         formation_result: FormationSummary {
             initial_shape_error_m: f64::NAN,
             final_shape_error_m: f64::NAN,
@@ -88,6 +89,7 @@ pub(crate) fn summary_json(
             shape_error_1pct_time_s: None,
             rows: 0,
         },
+        safety: shoal_core::safety::Proximity::new(0.5).summary(),
         formation: FormationSpec {
             jacobi: format!("paper{n}"),
             phi,

@@ -5,8 +5,13 @@
 //! For ODIN-like vehicles (X_udot = Y_vdot, X_u = Y_v) the translational dynamics are
 //! `p_ddot_i = a X_u p_dot_i + u_i` (eq. 30), so in Jacobi coordinates every shape vector and
 //! the center obey `x_ddot = a X_u x_dot + f` (eq. 33, ERRATA item 9) and the loops decouple.
+//! Any other vehicle (a torpedo: m11 != m22, quadratic drag) has `p_ddot_i = G_i p_dot_i + u_i`
+//! with G_i depending on its heading and turn rate (eq. 15-17), and a fleet of unequal
+//! vehicles has a non-diagonal `A = Phi G Phi^-1` (eq. 24): shape and center are coupled.
+//! [`FormationController::compensate`] removes that coupling.
 
 use crate::jacobi::JacobiTransform;
+use crate::model::{VehicleParams, VehicleState};
 use crate::trajectory::{CenterReference, Trajectory};
 use nalgebra::Vector2;
 
@@ -21,6 +26,10 @@ pub struct FormationGains {
     pub center_k1_per_s2: f64,
     /// k_2^q, 1/s.
     pub center_k2_per_s: f64,
+    /// Integral gain of the center loop, 1/s^3: f_c gains `-k_i integral (q_c - q_cd) dt`
+    /// ([`FormationController::integrate_center`]), which removes the steady offset a current
+    /// pushes the formation to. 0: the paper's loop.
+    pub center_ki_per_s3: f64,
 }
 
 impl Default for FormationGains {
@@ -31,6 +40,7 @@ impl Default for FormationGains {
             shape_k2_per_s: 0.5,
             center_k1_per_s2: 0.25,
             center_k2_per_s: 0.5,
+            center_ki_per_s3: 0.0,
         }
     }
 }
@@ -50,6 +60,9 @@ pub struct FormationController {
     pub trajectory: Trajectory,
     /// Added to q_cd(t): non-zero when only some vehicles fly (see [`FormationController::for_survivors`]).
     pub center_offset_m: Vector2<f64>,
+    /// The models of the vehicles, in Phi's column order, whose coupling
+    /// [`FormationController::compensate`] cancels; empty: no compensation (the paper's).
+    pub coupling: Vec<VehicleParams>,
 }
 
 impl FormationController {
@@ -85,6 +98,14 @@ impl FormationController {
         };
         let center_offset_m = kept.iter().sum::<Vector2<f64>>() / m as f64;
         let rho_d_m = jacobi.shape_from_slots(&kept);
+        let coupling = if self.coupling.is_empty() {
+            Vec::new()
+        } else {
+            survivors
+                .iter()
+                .filter_map(|&i| self.coupling.get(i).copied())
+                .collect()
+        };
         Ok(Self {
             jacobi,
             rho_d_m,
@@ -92,7 +113,68 @@ impl FormationController {
             drag_rate_per_s: self.drag_rate_per_s,
             trajectory: self.trajectory.clone(),
             center_offset_m,
+            coupling,
         })
+    }
+
+    /// What the coordinator does to the commands of [`FormationController::step`] before it
+    /// sends them, in this order, the same in every mode: the center loop's integral action
+    /// (`integral_m_s` accumulates `center_error_m` over `period_s` first) and the coupling
+    /// compensation on the vehicles' `states` (as the coordinator sees them). Each does
+    /// nothing when it is off. `particle_mps2` gets the commands between the two: what each
+    /// vehicle is meant to realise as the particle of eq. (30) (what a prediction integrates).
+    pub fn correct(
+        &self,
+        commands_mps2: &mut [Vector2<f64>],
+        states: &[VehicleState],
+        center_error_m: Vector2<f64>,
+        period_s: f64,
+        integral_m_s: &mut Vector2<f64>,
+        particle_mps2: &mut Vec<Vector2<f64>>,
+    ) {
+        if self.gains.center_ki_per_s3 != 0.0 {
+            *integral_m_s += period_s * center_error_m;
+            self.integrate_center(commands_mps2, *integral_m_s);
+        }
+        particle_mps2.clear();
+        particle_mps2.extend_from_slice(commands_mps2);
+        self.compensate(commands_mps2, states);
+    }
+
+    /// The center loop's integral action: adds `Phi^-1 [0, ..., 0, -k_i integral]` to the
+    /// commands, with `integral_m_s` the integral of q_c - q_cd over time (the caller keeps it:
+    /// the controller is stateless). With k_i = 0 it does nothing.
+    pub fn integrate_center(&self, commands_mps2: &mut [Vector2<f64>], integral_m_s: Vector2<f64>) {
+        let ki = self.gains.center_ki_per_s3;
+        if ki == 0.0 {
+            return;
+        }
+        let shape = vec![Vector2::zeros(); self.rho_d_m.len()];
+        let extra = self.jacobi.inverse(&shape, -ki * integral_m_s);
+        for (u, e) in commands_mps2.iter_mut().zip(extra) {
+            *u += e;
+        }
+    }
+
+    /// Cancels each vehicle's own translational dynamics in its command: `u_i += a p_dot_i -
+    /// g_i(x_i)`, with `a` the fleet's drag rate (the `a X_u` of eq. 44) and `g_i` the world
+    /// acceleration vehicle i would have with zero surge force and a yaw moment that holds its
+    /// turn rate ([`crate::model::drift_acceleration_mps2`], `G(psi_i, r_i) p_dot_i` of eq. 17
+    /// for the paper's form). If vehicle i then produced exactly its command, `p_ddot_i = a
+    /// p_dot_i + u_i` for every i: the ideal particles of eq. (30), so `A = a I` (eq. 31) and
+    /// the shape and center loops of eq. (43)-(44) decouple again, even for a fleet of unequal
+    /// vehicles. What this assumes: the coordinator knows every vehicle's model (the scenario's)
+    /// and its current state; the vehicle's heading has converged to psi_d, so that its surge
+    /// force alone realises the command (the sway direction is unactuated: any lag of the
+    /// heading loop is not compensated); and the vehicle's yaw moment is the one that holds its
+    /// turn rate (through M's coupling m23 a yaw moment also pushes sideways; the moment the
+    /// vehicle actually applies is its own, unknown to the coordinator, and the part of it that
+    /// changes r is not compensated). Does nothing when [`FormationController::coupling`] is empty.
+    pub fn compensate(&self, commands_mps2: &mut [Vector2<f64>], states: &[VehicleState]) {
+        for ((u, p), s) in commands_mps2.iter_mut().zip(&self.coupling).zip(states) {
+            *u += self.drag_rate_per_s * s.world_velocity_mps()
+                - crate::model::drift_acceleration_mps2(p, s);
+        }
     }
 }
 
@@ -111,6 +193,9 @@ pub struct FormationStep {
     pub shape_error_m: f64,
     /// |q_c - q_cd|, m.
     pub center_error_m: f64,
+    /// How old the coordinator's information of each vehicle was, s, by vehicle index (NaN:
+    /// none; empty: not logged). Filled by the coordinator, not by [`FormationController::step`].
+    pub ages_s: Vec<f64>,
 }
 
 impl FormationController {
@@ -127,6 +212,7 @@ impl FormationController {
     ///     drag_rate_per_s: -100.0 / 187.5,
     ///     trajectory: Trajectory::Line { start_m: [0.0, 0.0], velocity_mps: [1.0, 0.0] },
     ///     center_offset_m: Vector2::zeros(),
+    ///     coupling: Vec::new(),
     /// };
     /// // Vehicles exactly in their slots, moving with the path: only the drag feed-forward
     /// // -a X_u q_cd_dot of eq. (44) remains, the same for every vehicle.
@@ -179,6 +265,7 @@ impl FormationController {
             rho_error_m,
             shape_error_m,
             center_error_m: (center - reference.position_m).norm(),
+            ages_s: Vec::new(),
         }
     }
 }
@@ -207,6 +294,7 @@ mod tests {
                 offset_m: [0.0, 0.0],
             },
             center_offset_m: Vector2::zeros(),
+            coupling: Vec::new(),
         };
         let mut p: Vec<Vector2<f64>> = (0..5)
             .map(|i| Vector2::new(i as f64 * 7.0, (i * i) as f64))
@@ -233,6 +321,93 @@ mod tests {
             out.center_error_m < 0.05,
             "center error {}",
             out.center_error_m
+        );
+    }
+}
+
+#[cfg(test)]
+mod compensation_tests {
+    use super::*;
+
+    /// Point vehicles whose heading follows their velocity (v = r = 0), each with its own
+    /// model's drift: p_ddot_i = g_i(x_i) + u_i. Returns the last step's errors.
+    fn fly_unequal(compensated: bool) -> (f64, f64) {
+        let models = [
+            VehicleParams::odin(),
+            VehicleParams::remus100(),
+            VehicleParams::odin(),
+            VehicleParams::remus100(),
+        ];
+        let jacobi = JacobiTransform::helmert(4).unwrap();
+        let rho_d_m = vec![
+            Vector2::new(10.0, 0.0),
+            Vector2::new(0.0, 8.0),
+            Vector2::new(-4.0, 4.0),
+        ];
+        let drag = models
+            .iter()
+            .map(|p| p.surge_drag_rate_per_s())
+            .sum::<f64>()
+            / 4.0;
+        let c = FormationController {
+            jacobi,
+            rho_d_m,
+            gains: FormationGains::default(),
+            drag_rate_per_s: drag,
+            trajectory: Trajectory::Line {
+                start_m: [0.0, 0.0],
+                velocity_mps: [1.5, 0.5],
+            },
+            center_offset_m: Vector2::zeros(),
+            coupling: if compensated {
+                models.to_vec()
+            } else {
+                Vec::new()
+            },
+        };
+        let mut p: Vec<Vector2<f64>> = (0..4)
+            .map(|i| Vector2::new(3.0 * i as f64, -(i as f64)))
+            .collect();
+        let mut v: Vec<Vector2<f64>> = vec![Vector2::new(1.0, 0.0); 4];
+        let dt = 0.01;
+        let mut last = (0.0, 0.0);
+        for k in 0..20_000 {
+            let states: Vec<VehicleState> = p
+                .iter()
+                .zip(&v)
+                .map(|(p, v)| VehicleState {
+                    x_m: p.x,
+                    y_m: p.y,
+                    psi_rad: v.y.atan2(v.x),
+                    u_mps: v.norm(),
+                    v_mps: 0.0,
+                    r_radps: 0.0,
+                })
+                .collect();
+            let mut out = c.step(k as f64 * dt, &p, &v);
+            c.compensate(&mut out.commands_mps2, &states);
+            for i in 0..4 {
+                let a = crate::model::drift_acceleration_mps2(&models[i], &states[i])
+                    + out.commands_mps2[i];
+                p[i] += dt * v[i];
+                v[i] += dt * a;
+            }
+            last = (out.shape_error_m, out.center_error_m);
+        }
+        last
+    }
+
+    #[test]
+    fn an_unequal_fleet_converges_exactly_only_with_its_coupling_compensated() {
+        let (shape, center) = fly_unequal(true);
+        assert!(
+            shape < 1e-6 && center < 1e-3,
+            "compensated: shape {shape} m, center {center} m"
+        );
+        let (shape, center) = fly_unequal(false);
+        assert!(
+            shape > 1e-2 || center > 1e-2,
+            "uncompensated: shape {shape} m, center {center} m"
         );
     }
 }
@@ -268,6 +443,7 @@ mod survivor_tests {
                 offset_m: [0.0, 0.0],
             },
             center_offset_m: Vector2::zeros(),
+            coupling: Vec::new(),
         };
         (c, slots)
     }

@@ -10,16 +10,22 @@
 #![forbid(unsafe_code)]
 
 pub mod bounds;
+pub mod current;
 pub mod event;
+pub mod exchange;
 pub mod faults;
 pub mod formation;
 pub mod integrator;
 pub mod jacobi;
+pub mod link;
+pub mod metrics;
 pub mod model;
 pub mod orientation;
 pub mod record;
 pub mod rejoin;
+pub mod safety;
 pub mod scenario;
+pub mod sensing;
 pub mod sim;
 pub mod trajectory;
 pub mod vehicle;

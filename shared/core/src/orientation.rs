@@ -1,7 +1,10 @@
 //! The vehicle's own orientation loop (Section IV.C-D): desired heading and surge force from the
 //! commanded acceleration (eq. 45-48 as corrected in ERRATA items 11-12), the reduced-order
 //! Luenberger observer for the desired heading's derivatives (eq. 51-52, exact discrete-time
-//! design), and the heading controller (eq. 50 with the Munk term of ERRATA item 13).
+//! design) or, for vehicles that cannot turn on the spot, a rate- and acceleration-limited
+//! reference model in its place ([`HeadingReference`]), and the heading controller: eq. (50)
+//! as printed, with the Munk term of ERRATA item 13, or cancelling the whole general model
+//! ([`HeadingCompensation`]); actuator limits with anti-windup.
 
 use crate::model::{Inputs, VehicleParams, VehicleState};
 use nalgebra::Vector2;
@@ -121,6 +124,50 @@ impl ObserverState {
     }
 }
 
+/// What the heading law (50) cancels of the vehicle's yaw dynamics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingCompensation {
+    /// Eq. (50) as printed: I_z (psi_d_ddot - N_r / I_z psi_d_dot - k1 e - k2 e_dot), exact for
+    /// ODIN only (it assumes X_udot = Y_vdot).
+    None,
+    /// Eq. (50) plus the Munk moment (X_udot - Y_vdot) u v (ERRATA item 13). The default; zero
+    /// for ODIN.
+    #[default]
+    Munk,
+    /// Cancels the whole known model: with the sway-yaw block of M solved, tau_psi is the
+    /// moment that makes r_dot = psi_d_ddot - k1 e - k2 (r - psi_d_dot) exactly, given the
+    /// Coriolis, centripetal and damping terms of [`crate::model::unforced_body_forces`].
+    Model,
+}
+
+/// A second-order reference model for the desired heading, in place of the observer (51)-(52):
+/// `psi_r_ddot = w^2 wrap(psi_d - psi_r) - 2 w psi_r_dot`, the acceleration clamped to
+/// `accel_limit` and the rate to `rate_limit`. Its outputs (psi_r, psi_r_dot, psi_r_ddot) are
+/// exact derivatives of one another, so a jump of psi_d by ~pi (the commanded vector passing
+/// near zero) becomes a bounded turn instead of a spike of ~-250 rad/s^2.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadingReference {
+    /// Largest |psi_r_dot|, rad/s.
+    pub rate_limit_radps: f64,
+    /// Largest |psi_r_ddot|, rad/s^2.
+    pub accel_limit_radps2: f64,
+    /// Natural frequency w of the (critically damped) reference, rad/s.
+    pub bandwidth_radps: f64,
+}
+
+/// The reference model's state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReferenceState {
+    /// The last raw desired heading atan2(u2, u1), unwrapped, rad.
+    pub target_rad: f64,
+    /// psi_r, rad.
+    pub psi_rad: f64,
+    /// psi_r_dot, rad/s.
+    pub rate_radps: f64,
+}
+
 /// Parameters of the orientation loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrientationConfig {
@@ -130,6 +177,10 @@ pub struct OrientationConfig {
     pub observer: ObserverGains,
     /// Below this |u_i|, m/s^2, psi_d is undefined and the previous value is held (ERRATA 12).
     pub command_deadband_mps2: f64,
+    /// What the heading law cancels.
+    pub compensation: HeadingCompensation,
+    /// `Some`: the reference model replaces the observer.
+    pub reference: Option<HeadingReference>,
 }
 
 /// The orientation loop's explicit state between steps.
@@ -137,6 +188,44 @@ pub struct OrientationConfig {
 pub struct OrientationState {
     /// `None` before the first command.
     pub observer: Option<ObserverState>,
+    /// The reference model's state (`None` before the first command, or without one).
+    pub reference: Option<ReferenceState>,
+    /// The last step's yaw moment was clamped (the reference model's anti-windup).
+    pub yaw_saturated: bool,
+}
+
+impl HeadingReference {
+    /// One step of the reference model towards the raw desired heading `target_rad`, from
+    /// `st`, with step `h_s`. With `hold_towards` = Some(psi) (the actuator saturated on the
+    /// last step), the reference does not accelerate further away from the vehicle's heading
+    /// psi (conditional integration: the anti-windup). Returns the new state and psi_r_ddot.
+    pub fn step(
+        &self,
+        st: ReferenceState,
+        target_rad: f64,
+        h_s: f64,
+        hold_towards: Option<f64>,
+    ) -> (ReferenceState, f64) {
+        let w = self.bandwidth_radps;
+        let error = wrap_angle_rad(target_rad - st.psi_rad);
+        let mut accel = (w * w * error - 2.0 * w * st.rate_radps)
+            .clamp(-self.accel_limit_radps2, self.accel_limit_radps2);
+        if let Some(psi) = hold_towards {
+            let lead = wrap_angle_rad(st.psi_rad - psi);
+            if accel * lead > 0.0 {
+                accel = 0.0;
+            }
+        }
+        let rate =
+            (st.rate_radps + h_s * accel).clamp(-self.rate_limit_radps, self.rate_limit_radps);
+        let accel = (rate - st.rate_radps) / h_s;
+        let next = ReferenceState {
+            target_rad,
+            psi_rad: st.psi_rad + h_s * st.rate_radps + 0.5 * h_s * h_s * accel,
+            rate_radps: rate,
+        };
+        (next, accel)
+    }
 }
 
 /// What one orientation step produces.
@@ -175,6 +264,55 @@ fn saturate(x: f64, limit: Option<f64>) -> (f64, bool) {
     }
 }
 
+/// Clamps `x` to `[lo, hi]`; reports whether it clamped.
+fn saturate_range(x: f64, (lo, hi): (f64, f64)) -> (f64, bool) {
+    if x > hi {
+        (hi, true)
+    } else if x < lo {
+        (lo, true)
+    } else {
+        (x, false)
+    }
+}
+
+/// The yaw moment of the heading law for heading error `e` (wrapped) and the desired heading's
+/// rate and acceleration, N m, before saturation ([`HeadingCompensation`]).
+pub fn heading_law_nm(
+    cfg: &OrientationConfig,
+    p: &VehicleParams,
+    x: &VehicleState,
+    heading_error_rad: f64,
+    psi_d_dot: f64,
+    psi_d_ddot: f64,
+) -> f64 {
+    let k = cfg.heading;
+    match cfg.compensation {
+        HeadingCompensation::None | HeadingCompensation::Munk => {
+            // Eq. (50); the Munk moment (ERRATA item 13) cancels the -(X_udot - Y_vdot) u v
+            // term of eq. (10) (zero for ODIN).
+            let law = p.i_z_kg_m2
+                * (psi_d_ddot
+                    - p.n_r_kg_m2_per_s / p.i_z_kg_m2 * psi_d_dot
+                    - k.k1_per_s2 * heading_error_rad
+                    - k.k2_per_s * (x.r_radps - psi_d_dot));
+            if cfg.compensation == HeadingCompensation::Munk {
+                law + (p.x_udot_kg - p.y_vdot_kg) * x.u_mps * x.v_mps
+            } else {
+                law
+            }
+        }
+        HeadingCompensation::Model => {
+            // r_dot = (m22 (f_r + tau) - m23 f_v) / det (model::solve_sway_yaw) set to alpha.
+            let alpha =
+                psi_d_ddot - k.k1_per_s2 * heading_error_rad - k.k2_per_s * (x.r_radps - psi_d_dot);
+            let [_, f_v, f_r] = crate::model::unforced_body_forces(p, x.u_mps, x.v_mps, x.r_radps);
+            (p.sway_yaw_determinant() * alpha + p.sway_yaw_inertia_kg_m() * f_v)
+                / p.sway_inertia_kg()
+                - f_r
+        }
+    }
+}
+
 /// One orientation step at the vehicle: from the commanded acceleration and the vehicle's
 /// state at time t, the inputs held over [t, t + dt).
 pub fn step(
@@ -186,32 +324,50 @@ pub fn step(
 ) -> OrientationOutput {
     // Eq. (48) as corrected: psi_d = atan2(u2, u1), unwrapped next to the previous value (or
     // next to the vehicle's heading at the first step), held when |u| is ~0.
-    let reference = st.observer.map_or(x.psi_rad, |o| o.last_psi_d_rad);
+    let previous = match (st.observer, st.reference) {
+        (Some(o), _) => o.last_psi_d_rad,
+        (None, Some(r)) => r.target_rad,
+        (None, None) => x.psi_rad,
+    };
     let psi_d_rad = if command_mps2.norm() > cfg.command_deadband_mps2 {
-        reference + wrap_angle_rad(command_mps2.y.atan2(command_mps2.x) - reference)
+        previous + wrap_angle_rad(command_mps2.y.atan2(command_mps2.x) - previous)
     } else {
-        reference
+        previous
     };
-    let obs = match st.observer {
-        None => ObserverState::new(psi_d_rad),
-        Some(o) => o.update(&cfg.observer, psi_d_rad),
+    let (psi_d_rad, psi_d_dot, psi_d_ddot) = match cfg.reference {
+        None => {
+            let obs = match st.observer {
+                None => ObserverState::new(psi_d_rad),
+                Some(o) => o.update(&cfg.observer, psi_d_rad),
+            };
+            st.observer = Some(obs);
+            (psi_d_rad, obs.psi_d_dot_radps, obs.psi_d_ddot_radps2)
+        }
+        Some(reference) => {
+            let r0 = st.reference.unwrap_or(ReferenceState {
+                target_rad: x.psi_rad,
+                psi_rad: x.psi_rad,
+                rate_radps: x
+                    .r_radps
+                    .clamp(-reference.rate_limit_radps, reference.rate_limit_radps),
+            });
+            let (next, accel) = reference.step(
+                r0,
+                psi_d_rad,
+                cfg.observer.dt_s,
+                st.yaw_saturated.then_some(x.psi_rad),
+            );
+            st.reference = Some(next);
+            (next.psi_rad, next.rate_radps, accel)
+        }
     };
-    st.observer = Some(obs);
-    let (psi_d_dot, psi_d_ddot) = (obs.psi_d_dot_radps, obs.psi_d_ddot_radps2);
 
-    // Eq. (50), heading error wrapped into (-pi, pi], plus the Munk moment (ERRATA item 13)
-    // that cancels the -(X_udot - Y_vdot) u v term of eq. (10) (zero for ODIN).
-    let k = cfg.heading;
     let heading_error = wrap_angle_rad(x.psi_rad - psi_d_rad);
-    let yaw_moment = p.i_z_kg_m2
-        * (psi_d_ddot
-            - p.n_r_kg_m2_per_s / p.i_z_kg_m2 * psi_d_dot
-            - k.k1_per_s2 * heading_error
-            - k.k2_per_s * (x.r_radps - psi_d_dot))
-        + (p.x_udot_kg - p.y_vdot_kg) * x.u_mps * x.v_mps;
+    let yaw_moment = heading_law_nm(cfg, p, x, heading_error, psi_d_dot, psi_d_ddot);
     let surge = projection_surge_force_n(p, x.psi_rad, command_mps2);
-    let (surge_force_n, surge_saturated) = saturate(surge, p.max_surge_force_n);
-    let (yaw_moment_nm, yaw_saturated) = saturate(yaw_moment, p.max_yaw_moment_nm);
+    let (surge_force_n, surge_saturated) = saturate_range(surge, p.surge_force_range_n());
+    let (yaw_moment_nm, yaw_saturated) = saturate(yaw_moment, p.yaw_moment_limit_nm(x.u_mps));
+    st.yaw_saturated = yaw_saturated;
     OrientationOutput {
         inputs: Inputs {
             surge_force_n,
@@ -308,6 +464,8 @@ mod tests {
             heading: HeadingGains::default(),
             observer: ObserverGains::from_poles([-10.0, -10.0], 0.01),
             command_deadband_mps2: 1e-9,
+            compensation: HeadingCompensation::Munk,
+            reference: None,
         };
         let p = VehicleParams::odin();
         let x = VehicleState {
@@ -331,6 +489,8 @@ mod tests {
                 heading: HeadingGains { k1_per_s2: 1.0, k2_per_s: 0.0 },
                 observer: ObserverGains::from_poles([-10.0, -10.0], 0.01),
                 command_deadband_mps2: 1e-9,
+                compensation: HeadingCompensation::Munk,
+                reference: None,
             };
             let mut p = VehicleParams::odin();
             p.i_z_kg_m2 = 1.0;
@@ -341,6 +501,149 @@ mod tests {
             prop_assert!((wrap_angle_rad(out.psi_d_rad - psi) - d).abs() < 1e-9);
             let w = wrap_angle_rad(psi);
             prop_assert!(w > -PI && w <= PI);
+        }
+    }
+
+    fn torpedo_config(reference: Option<HeadingReference>) -> OrientationConfig {
+        OrientationConfig {
+            heading: HeadingGains {
+                k1_per_s2: 9.0,
+                k2_per_s: 6.0,
+            },
+            observer: ObserverGains::from_poles([-10.0, -10.0], 0.01),
+            command_deadband_mps2: 1e-9,
+            compensation: HeadingCompensation::Model,
+            reference,
+        }
+    }
+
+    const REFERENCE: HeadingReference = HeadingReference {
+        rate_limit_radps: 0.1,
+        accel_limit_radps2: 0.05,
+        bandwidth_radps: 4.0,
+    };
+
+    /// Drives a REMUS 100 whose commanded vector swings through (near) zero to the opposite
+    /// direction, as at a formation's start; returns the peaks of |psi_d_ddot|, |r|, |tau_psi|.
+    fn reversal_peaks(reference: Option<HeadingReference>) -> (f64, f64, f64) {
+        let cfg = torpedo_config(reference);
+        let p = VehicleParams::remus100();
+        let mut x = VehicleState {
+            u_mps: 1.5,
+            ..Default::default()
+        };
+        let mut st = OrientationState::default();
+        let (mut acc, mut rate, mut tau) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..3000 {
+            let t = k as f64 * 0.01;
+            // (0.2, 0.001) -> (-0.2, 0.001) over 2 s around t = 5 s: psi_d = atan2 jumps ~pi.
+            let u1 = 0.2 * (1.0 - 2.0 * ((t - 4.0) / 2.0).clamp(0.0, 1.0));
+            let out = step(&cfg, &p, &mut st, &x, Vector2::new(u1, 0.001));
+            acc = acc.max(out.psi_d_ddot_radps2.abs());
+            rate = rate.max(x.r_radps.abs());
+            tau = tau.max(out.inputs.yaw_moment_nm.abs());
+            x = crate::model::step(&p, &x, &out.inputs, 0.01);
+        }
+        (acc, rate, tau)
+    }
+
+    #[test]
+    fn the_reference_model_turns_a_pi_jump_of_psi_d_into_a_bounded_turn() {
+        let (acc_obs, rate_obs, tau_obs) = reversal_peaks(None);
+        let (acc_ref, rate_ref, tau_ref) = reversal_peaks(Some(REFERENCE));
+        // The observer differentiates the jump; the reference model never exceeds its limits.
+        assert!(acc_ref <= REFERENCE.accel_limit_radps2 + 1e-9, "{acc_ref}");
+        assert!(rate_ref <= 1.2 * REFERENCE.rate_limit_radps, "{rate_ref}");
+        assert!(
+            acc_obs > 100.0 * acc_ref,
+            "observer {acc_obs} vs reference {acc_ref}"
+        );
+        assert!(
+            tau_obs > 10.0 * tau_ref,
+            "observer {tau_obs} N m vs reference {tau_ref} N m"
+        );
+        assert!(
+            rate_obs > 5.0 * rate_ref,
+            "observer {rate_obs} vs reference {rate_ref}"
+        );
+    }
+
+    #[test]
+    fn the_reference_models_outputs_are_derivatives_of_one_another() {
+        let mut st = ReferenceState::default();
+        let h = 0.01;
+        // 40 s each way: 3 rad at the 0.1 rad/s limit take 30 s.
+        for k in 0..8000 {
+            let target = if k < 4000 { 2.0 } else { -1.0 };
+            let (next, accel) = REFERENCE.step(st, target, h, None);
+            // psi advances by the trapezoid of the rate, the rate by h * accel.
+            assert!((next.rate_radps - st.rate_radps - h * accel).abs() < 1e-12);
+            let trapezoid = 0.5 * h * (st.rate_radps + next.rate_radps);
+            assert!((next.psi_rad - st.psi_rad - trapezoid).abs() < 1e-12);
+            assert!(accel.abs() <= REFERENCE.accel_limit_radps2 + 1e-12);
+            assert!(next.rate_radps.abs() <= REFERENCE.rate_limit_radps + 1e-12);
+            st = next;
+        }
+        // And it settles on the target.
+        assert!((st.psi_rad + 1.0).abs() < 1e-3, "{}", st.psi_rad);
+    }
+
+    #[test]
+    fn with_the_yaw_moment_saturated_the_reference_waits_for_the_vehicle() {
+        // Anti-windup: with a fin-limited yaw (no authority at 0.2 m/s) a 90 degree turn cannot
+        // be followed; the reference must not run off ahead of the heading.
+        let run = |anti_windup: bool| {
+            let cfg = torpedo_config(Some(HeadingReference {
+                rate_limit_radps: 0.5,
+                accel_limit_radps2: 0.5,
+                bandwidth_radps: 4.0,
+            }));
+            let mut p = VehicleParams::remus100();
+            p.fin_yaw_kg = Some(1.46);
+            let mut x = VehicleState {
+                u_mps: 0.2,
+                ..Default::default()
+            };
+            let mut st = OrientationState::default();
+            let mut lead = 0.0f64;
+            let mut saturated = 0;
+            for _ in 0..1000 {
+                if !anti_windup {
+                    st.yaw_saturated = false;
+                }
+                let out = step(&cfg, &p, &mut st, &x, Vector2::new(0.0, 0.05));
+                saturated += usize::from(out.yaw_saturated);
+                lead = lead.max(wrap_angle_rad(out.psi_d_rad - x.psi_rad).abs());
+                x = crate::model::step(&p, &x, &out.inputs, 0.01);
+            }
+            (lead, saturated)
+        };
+        let (lead_with, saturated) = run(true);
+        let (lead_without, _) = run(false);
+        assert!(
+            saturated > 100,
+            "the test must saturate ({saturated} steps)"
+        );
+        assert!(
+            lead_with < 0.5 * lead_without,
+            "lead {lead_with} rad with anti-windup, {lead_without} rad without"
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn the_model_heading_law_gives_exactly_the_desired_yaw_acceleration(
+            u in -2.5..2.5f64, v in -1.0..1.0f64, r in -1.0..1.0f64,
+            e in -3.0..3.0f64, rd in -0.5..0.5f64, add in -0.5..0.5f64,
+        ) {
+            let cfg = torpedo_config(None);
+            let p = VehicleParams::remus100();
+            let x = VehicleState { u_mps: u, v_mps: v, r_radps: r, ..Default::default() };
+            let tau = heading_law_nm(&cfg, &p, &x, e, rd, add);
+            let d = crate::model::state_derivative(&p, &x.to_array(),
+                &Inputs { surge_force_n: 0.0, yaw_moment_nm: tau });
+            let want = add - 9.0 * e - 6.0 * (r - rd);
+            prop_assert!((d[5] - want).abs() < 1e-9 * (1.0 + want.abs()), "r_dot {} want {}", d[5], want);
         }
     }
 }

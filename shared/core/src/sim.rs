@@ -4,7 +4,9 @@
 //! each vehicle turns its latest command into inputs, logs its row, and integrates to t + dt.
 //! No clocks, no I/O besides the two row sinks.
 
+use crate::exchange::{Exchange, Sample};
 use crate::formation::FormationStep;
+use crate::model::VehicleState;
 use crate::record;
 use crate::scenario::Scenario;
 use crate::vehicle::VehicleCore;
@@ -34,50 +36,81 @@ pub trait RowSink {
     fn formation(&mut self, text: &str) -> std::io::Result<()>;
 }
 
-/// Runs the scenario in one process. `on_step(k, step)` sees every coordinator step (progress).
-pub fn run_in_process(
-    sc: &Scenario,
-    sink: &mut dyn RowSink,
-    on_step: &mut dyn FnMut(u64, &FormationStep),
-) -> Result<(), SimError> {
-    let mut vehicles: Vec<VehicleCore> = sc
-        .vehicles
-        .iter()
-        .map(|v| VehicleCore::new(v, sc.orientation))
-        .collect();
-    sink.trajectory(record::TRAJECTORY_HEADER)?;
-    sink.formation(&record::formation_header(sc.n()))?;
-    let mut traj = String::with_capacity(1 << 16);
-    let mut form = String::with_capacity(1 << 14);
-    let mut positions: Vec<Vector2<f64>> = Vec::with_capacity(sc.n());
-    let mut velocities: Vec<Vector2<f64>> = Vec::with_capacity(sc.n());
-    // The coordinator runs at the control steps; the vehicles hold its last commands between.
-    let mut commands: Vec<Vector2<f64>> = vec![Vector2::zeros(); sc.n()];
+/// What sees a run as it goes: [`simulate`] calls it at each coordinator step and for each
+/// vehicle's row, and the two users ([`run_in_process`], which formats the rows, and
+/// [`crate::metrics::RunMetrics`], which keeps only figures) do with them what they need.
+pub trait SimObserver {
+    /// The coordinator's step at step `k` (time `t_s`), as recorded.
+    fn control(&mut self, k: u64, t_s: f64, step: &FormationStep) -> std::io::Result<()>;
+    /// One vehicle's row at step `k`.
+    fn row(&mut self, k: u64, row: &record::TrajectoryRecord) -> std::io::Result<()>;
+    /// Step `k` is over (every vehicle's row seen).
+    fn end_of_step(&mut self, _k: u64) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// The closed loop of a scenario in one process, tick by tick, shown to `obs`.
+pub fn simulate(sc: &Scenario, obs: &mut dyn SimObserver) -> Result<(), SimError> {
+    let mut vehicles: Vec<VehicleCore> = sc.vehicles.iter().map(VehicleCore::new).collect();
+    let n = sc.n();
+    let initial: Vec<VehicleState> = sc.vehicles.iter().map(|v| v.initial).collect();
+    let mut exchange = Exchange::of(sc);
+    let mut positions: Vec<Vector2<f64>> = Vec::with_capacity(n);
+    let mut velocities: Vec<Vector2<f64>> = Vec::with_capacity(n);
+    let mut states: Vec<VehicleState> = Vec::with_capacity(n);
+    let mut particle = Vec::with_capacity(n);
+    let mut center_integral = Vector2::zeros();
+    // The coordinator runs at the control steps; the vehicles hold what reached them between
+    // (`None`: nothing yet, they hold safe inputs).
+    let mut held: Vec<Option<Vector2<f64>>> = vec![None; n];
     for k in 0..=sc.steps {
         let t_s = sc.time_s(k);
         if sc.is_control_step(k) {
+            for (i, v) in vehicles.iter().enumerate() {
+                let state = v.measured(k);
+                exchange.uplink(k, i, Sample { state, t_s });
+            }
+            exchange.arrive(t_s);
             positions.clear();
             velocities.clear();
-            for v in &vehicles {
-                positions.push(v.state.position_m());
-                velocities.push(v.state.world_velocity_mps());
+            states.clear();
+            for (i, planned) in initial.iter().enumerate() {
+                // Over the ideal link the state of this tick; else a sample (at worst the plan).
+                let s = exchange.view(i, t_s).unwrap_or(*planned);
+                positions.push(s.position_m());
+                velocities.push(s.world_velocity_mps());
+                states.push(s);
             }
-            let step = sc.formation.step(t_s, &positions, &velocities);
-            record::push_formation_row(&mut form, t_s, &step, sc.n());
-            commands.copy_from_slice(&step.commands_mps2);
-            on_step(k, &step);
-        }
-        for (v, &command) in vehicles.iter_mut().zip(&commands) {
-            let out = v.control(command);
-            record::push_trajectory_row(
-                &mut traj,
-                &record::TrajectoryRecord::new(t_s, v.vehicle_id, &v.state, &out, command),
+            let mut step = sc.formation.step(t_s, &positions, &velocities);
+            if sc.link.is_some() {
+                step.ages_s = (0..n).map(|i| exchange.age_s(i, t_s)).collect();
+            }
+            obs.control(k, t_s, &step)?;
+            let mut commands = step.commands_mps2.clone();
+            sc.formation.correct(
+                &mut commands,
+                &states,
+                step.center_m - step.reference.position_m,
+                sc.control_period_s(),
+                &mut center_integral,
+                &mut particle,
             );
+            let sent: Vec<_> = commands.iter().map(|&u| Some(u)).collect();
+            let meant: Vec<_> = particle.iter().map(|&u| Some(u)).collect();
+            held = exchange.downlink(k, t_s, &sent, &meant);
+        }
+        for (v, order) in vehicles.iter_mut().zip(&held) {
+            v.sense_current(k);
+            let (out, command) = match *order {
+                Some(u) => (v.control(u), u),
+                None => (v.hold(), Vector2::zeros()),
+            };
+            obs.row(k, &v.record(t_s, &out, command))?;
             if k < sc.steps {
                 v.advance(&out.inputs, sc.dt_s);
                 if !v.state.is_finite() {
-                    sink.trajectory(&traj)?;
-                    sink.formation(&form)?;
+                    obs.end_of_step(k)?;
                     return Err(SimError::NonFinite {
                         vehicle_id: v.vehicle_id,
                         t_s: sc.time_s(k + 1),
@@ -85,14 +118,71 @@ pub fn run_in_process(
                 }
             }
         }
-        if traj.len() > 1 << 16 {
-            sink.trajectory(&traj)?;
-            traj.clear();
-            sink.formation(&form)?;
-            form.clear();
-        }
+        obs.end_of_step(k)?;
     }
-    sink.trajectory(&traj)?;
-    sink.formation(&form)?;
     Ok(())
+}
+
+/// Formats a run's rows into a [`RowSink`].
+struct Formatter<'a> {
+    sink: &'a mut dyn RowSink,
+    on_step: &'a mut dyn FnMut(u64, &FormationStep),
+    columns: record::TrajectoryColumns,
+    n: usize,
+    traj: String,
+    form: String,
+}
+
+impl Formatter<'_> {
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.sink.trajectory(&self.traj)?;
+        self.traj.clear();
+        self.sink.formation(&self.form)?;
+        self.form.clear();
+        Ok(())
+    }
+}
+
+impl SimObserver for Formatter<'_> {
+    fn control(&mut self, k: u64, t_s: f64, step: &FormationStep) -> std::io::Result<()> {
+        record::push_formation_row(&mut self.form, t_s, step, self.n);
+        (self.on_step)(k, step);
+        Ok(())
+    }
+
+    fn row(&mut self, _k: u64, row: &record::TrajectoryRecord) -> std::io::Result<()> {
+        record::push_trajectory_row(&mut self.traj, row, self.columns);
+        Ok(())
+    }
+
+    fn end_of_step(&mut self, _k: u64) -> std::io::Result<()> {
+        if self.traj.len() > 1 << 16 {
+            self.flush()?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the scenario in one process, writing its rows to `sink`. `on_step(k, step)` sees
+/// every coordinator step (progress).
+pub fn run_in_process(
+    sc: &Scenario,
+    sink: &mut dyn RowSink,
+    on_step: &mut dyn FnMut(u64, &FormationStep),
+) -> Result<(), SimError> {
+    let columns = sc.trajectory_columns();
+    sink.trajectory(&columns.header())?;
+    sink.formation(&sc.formation_header())?;
+    let mut f = Formatter {
+        sink,
+        on_step,
+        columns,
+        n: sc.n(),
+        traj: String::with_capacity(1 << 16),
+        form: String::with_capacity(1 << 14),
+    };
+    let result = simulate(sc, &mut f);
+    // The rows up to a failure are kept (they say where it went wrong).
+    f.flush()?;
+    result
 }

@@ -21,18 +21,66 @@ pub struct VehicleCore {
     pub orientation: OrientationState,
     /// Orientation loop parameters.
     pub config: OrientationConfig,
+    /// The current it swims in.
+    pub water: crate::current::CurrentProcess,
+    /// The world current over the present step, m/s ([`VehicleCore::sense_current`]).
+    pub current_mps: Vector2<f64>,
+    /// Its navigation: what it knows of its state ([`crate::sensing`]).
+    pub navigation: crate::sensing::Navigation,
+    /// Its estimate of its state at the present step ([`VehicleCore::sense_current`]): what
+    /// its own loops use.
+    pub measured: VehicleState,
 }
 
 impl VehicleCore {
-    /// A vehicle at its scenario initial state.
-    pub fn new(spec: &VehicleSpec, config: OrientationConfig) -> Self {
+    /// A vehicle at its scenario initial state, with its own orientation loop.
+    pub fn new(spec: &VehicleSpec) -> Self {
         Self {
             vehicle_id: spec.vehicle_id,
             params: spec.params,
             state: spec.initial,
             orientation: OrientationState::default(),
-            config,
+            config: spec.orientation,
+            water: spec.current,
+            current_mps: Vector2::zeros(),
+            navigation: spec.navigation,
+            measured: spec.initial,
         }
+    }
+
+    /// Samples the current at the start of step `k` at the vehicle's position: the current
+    /// held over the step (the physics' input, logged with the row; the vehicle's controllers
+    /// do not see it).
+    /// Its estimate of its own state is taken here too (and a fix, if one is due).
+    pub fn sense_current(&mut self, k: u64) -> Vector2<f64> {
+        self.current_mps = self.water.at(k, self.state.position_m());
+        self.measured = self.navigation.estimate(k, &self.state);
+        self.navigation.update(k, self.state.position_m());
+        self.current_mps
+    }
+
+    /// Its estimate of its state at step k (what it reports; the same as after
+    /// [`VehicleCore::sense_current`] of step k).
+    pub fn measured(&self, k: u64) -> VehicleState {
+        self.navigation.estimate(k, &self.state)
+    }
+
+    /// The row of step k at `t_s` for `out`, the command it followed and its estimate.
+    pub fn record(
+        &self,
+        t_s: f64,
+        out: &OrientationOutput,
+        command_mps2: Vector2<f64>,
+    ) -> TrajectoryRecord {
+        TrajectoryRecord::new(
+            t_s,
+            self.vehicle_id,
+            &self.state,
+            out,
+            command_mps2,
+            self.current_mps,
+        )
+        .with_estimate(&self.measured)
     }
 
     /// The inputs to hold over [t, t + dt) given the command `u_i` received for time t.
@@ -41,7 +89,7 @@ impl VehicleCore {
             &self.config,
             &self.params,
             &mut self.orientation,
-            &self.state,
+            &self.measured,
             command_mps2,
         )
     }
@@ -50,12 +98,22 @@ impl VehicleCore {
     /// `dt_s` with the row's inputs, exactly as the process that logged it did. A restarted
     /// vehicle resumes here, so its rows go on without a gap or a jump.
     pub fn resume_after(&mut self, row: &TrajectoryRecord, dt_s: f64) {
-        self.state = model::step(&self.params, &row.vehicle_state(), &row.inputs(), dt_s);
+        let current = Vector2::new(row.current_mps[0], row.current_mps[1]);
+        self.state = model::step_in_current(
+            &self.params,
+            &row.vehicle_state(),
+            &row.inputs(),
+            current,
+            dt_s,
+        );
+        // A restarted vehicle's navigation starts from a fix where it is.
+        self.navigation.restart_at(self.state.position_m());
     }
 
-    /// Integrates the dynamics over one step with `inputs` held.
+    /// Integrates the dynamics over one step with `inputs` (and the sensed current) held.
     pub fn advance(&mut self, inputs: &Inputs, dt_s: f64) {
-        self.state = model::step(&self.params, &self.state, inputs, dt_s);
+        self.state =
+            model::step_in_current(&self.params, &self.state, inputs, self.current_mps, dt_s);
     }
 
     /// Safe mode (no command to follow): zero surge force and hold the heading (the yaw rate is
@@ -66,14 +124,16 @@ impl VehicleCore {
         self.orientation = OrientationState::default();
         let k = self.config.heading;
         let p = &self.params;
-        let yaw = p.i_z_kg_m2 * (-k.k2_per_s * self.state.r_radps);
-        let yaw_moment_nm = p.max_yaw_moment_nm.map_or(yaw, |l| yaw.clamp(-l, l));
+        let yaw = p.yaw_inertia_kg_m2() * (-k.k2_per_s * self.measured.r_radps);
+        let yaw_moment_nm = p
+            .yaw_moment_limit_nm(self.state.u_mps)
+            .map_or(yaw, |l| yaw.clamp(-l, l));
         OrientationOutput {
             inputs: Inputs {
                 surge_force_n: 0.0,
                 yaw_moment_nm,
             },
-            psi_d_rad: self.state.psi_rad,
+            psi_d_rad: self.measured.psi_rad,
             psi_d_dot_radps: 0.0,
             psi_d_ddot_radps2: 0.0,
             surge_saturated: false,
@@ -90,10 +150,11 @@ mod tests {
     #[test]
     fn a_vehicle_resumed_after_its_last_row_is_exactly_where_its_predecessor_went() {
         let sc = Scenario::triangle_cut(40, 1).unwrap();
-        let mut v = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        let mut v = VehicleCore::new(&sc.vehicles[0]);
         let mut last = None;
         for k in 0..25 {
             let command = Vector2::new(0.3, -0.1 * k as f64);
+            v.sense_current(k);
             let out = v.control(command);
             last = Some(TrajectoryRecord::new(
                 sc.time_s(k),
@@ -101,10 +162,11 @@ mod tests {
                 &v.state,
                 &out,
                 command,
+                v.current_mps,
             ));
             v.advance(&out.inputs, sc.dt_s);
         }
-        let mut resumed = VehicleCore::new(&sc.vehicles[0], sc.orientation);
+        let mut resumed = VehicleCore::new(&sc.vehicles[0]);
         resumed.resume_after(&last.unwrap(), sc.dt_s);
         assert_eq!(resumed.state, v.state, "bit for bit");
         assert_ne!(resumed.state, sc.vehicles[0].initial);

@@ -114,8 +114,8 @@ impl RowFile {
             let mut body = *r;
             body.commit = 0;
             // SAFETY: `len + n <= cap`, the mapped length; the source is a distinct value.
-            // Records start at multiples of 112 bytes in a page-aligned mapping, so the commit
-            // word (offset 108) is 4-byte aligned for the atomic store.
+            // Records start at multiples of 152 bytes in a page-aligned mapping, so the commit
+            // word (offset 148) is 4-byte aligned for the atomic store.
             unsafe {
                 let at = map.as_ptr().add(self.len);
                 std::ptr::copy_nonoverlapping(body.as_bytes().as_ptr(), at, n);
@@ -325,6 +325,7 @@ mod tests {
                 },
                 rho_error_m: Vec::new(),
                 shape_error_m: t_s,
+                ages_s: Vec::new(),
                 center_error_m: 0.0,
             };
             let mut b = Vec::new();
@@ -374,6 +375,7 @@ mod tests {
                 yaw_saturated: false,
             },
             nalgebra::Vector2::new(0.5, -0.5),
+            nalgebra::Vector2::zeros(),
         );
         r.saturated = 2;
         r

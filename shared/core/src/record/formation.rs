@@ -10,11 +10,23 @@ use std::fmt::Write as _;
 
 /// Header of `formation.csv` for N vehicles.
 pub fn formation_header(n: usize) -> String {
+    formation_header_with(n, false)
+}
+
+/// Header of `formation.csv` for N vehicles, with `age_1..age_N` (how old the coordinator's
+/// information of each vehicle was, s) when `ages`.
+pub fn formation_header_with(n: usize, ages: bool) -> String {
     let mut h = String::from("t,qc_x,qc_y,qcd_x,qcd_y");
     for k in 1..n {
         let _ = write!(h, ",rho{k}_err_x,rho{k}_err_y");
     }
-    h.push_str(",shape_error,center_error,n_active\n");
+    h.push_str(",shape_error,center_error,n_active");
+    if ages {
+        for i in 1..=n {
+            let _ = write!(h, ",age_{i}");
+        }
+    }
+    h.push('\n');
     h
 }
 
@@ -29,6 +41,8 @@ pub fn formation_header(n: usize) -> String {
 pub struct FormationRecord {
     /// Fleet size the layout is for.
     pub n: usize,
+    /// The record carries every vehicle's information age (n f64 after the rho errors).
+    pub ages: bool,
 }
 
 impl FormationRecord {
@@ -39,7 +53,16 @@ impl FormationRecord {
 
     /// The layout of a fleet of `n`.
     pub fn new(n: usize) -> Self {
-        Self { n }
+        Self { n, ages: false }
+    }
+
+    /// The layout of a fleet of `n`, with the information ages when `ages`.
+    pub fn with_ages(n: usize, ages: bool) -> Self {
+        Self { n, ages }
+    }
+
+    fn ages_at(&self) -> usize {
+        Self::HEAD + 2 * self.shape_vectors()
     }
 
     fn shape_vectors(&self) -> usize {
@@ -47,7 +70,7 @@ impl FormationRecord {
     }
 
     fn values(&self) -> usize {
-        Self::HEAD + 2 * self.shape_vectors()
+        self.ages_at() + if self.ages { self.n } else { 0 }
     }
 
     /// Size of one record, bytes (a multiple of 8, so records stay 4-byte aligned in a file).
@@ -77,6 +100,12 @@ impl FormationRecord {
                 .unwrap_or(Vector2::new(f64::NAN, f64::NAN));
             out.extend_from_slice(&e.x.to_le_bytes());
             out.extend_from_slice(&e.y.to_le_bytes());
+        }
+        if self.ages {
+            for i in 0..self.n {
+                let age = f.ages_s.get(i).copied().unwrap_or(f64::NAN);
+                out.extend_from_slice(&age.to_le_bytes());
+            }
         }
         let commands = u32::try_from(f.commands_mps2.len()).unwrap_or(u32::MAX);
         out.extend_from_slice(&commands.to_le_bytes());
@@ -122,12 +151,16 @@ impl FormationRecord {
         for i in 1..5 {
             sep_num(out, Self::value(rec, i));
         }
-        for i in Self::HEAD..self.values() {
+        for i in Self::HEAD..self.ages_at() {
             sep_num(out, Self::value(rec, i));
         }
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR));
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR + 1));
-        let _ = writeln!(out, ",{}", Self::word(rec, 8 * self.values()));
+        let _ = write!(out, ",{}", Self::word(rec, 8 * self.values()));
+        for i in self.ages_at()..self.values() {
+            sep_num(out, Self::value(rec, i));
+        }
+        out.push('\n');
     }
 }
 
@@ -154,7 +187,11 @@ pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usiz
     }
     sep_num(out, f.shape_error_m);
     sep_num(out, f.center_error_m);
-    let _ = writeln!(out, ",{}", f.commands_mps2.len());
+    let _ = write!(out, ",{}", f.commands_mps2.len());
+    for &age in &f.ages_s {
+        sep_num(out, age);
+    }
+    out.push('\n');
 }
 
 /// One row of `formation.csv` as a reader gets it back.

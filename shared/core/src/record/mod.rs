@@ -9,9 +9,12 @@
 mod formation;
 mod trajectory;
 
-pub use formation::{formation_header, push_formation_row, FormationRecord, FormationRow};
+pub use formation::{
+    formation_header, formation_header_with, push_formation_row, FormationRecord, FormationRow,
+};
 pub use trajectory::{
-    push_trajectory_row, trajectory_bytes, TrajectoryRecord, TrajectoryRow, TRAJECTORY_HEADER,
+    push_trajectory_row, trajectory_bytes, TrajectoryColumns, TrajectoryRecord, TrajectoryRow,
+    TRAJECTORY_HEADER,
 };
 
 use std::path::{Path, PathBuf};

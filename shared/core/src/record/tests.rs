@@ -31,6 +31,7 @@ fn a_formation_record_formats_as_the_row_of_its_step() {
                     .map(|i| Vector2::new(v * i as f64, 0.25 + i as f64))
                     .collect(),
                 shape_error_m: 0.75,
+                ages_s: Vec::new(),
                 center_error_m: v,
                 commands_mps2: vec![Vector2::new(v, v); survivors],
             };
@@ -95,6 +96,7 @@ fn step(n: usize, survivors: usize, v: f64) -> FormationStep {
             .map(|i| Vector2::new(v * i as f64, 0.25 + i as f64))
             .collect(),
         shape_error_m: 0.75 * v,
+        ages_s: Vec::new(),
         center_error_m: v.abs(),
         commands_mps2: vec![Vector2::zeros(); survivors],
     }

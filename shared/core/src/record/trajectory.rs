@@ -8,12 +8,39 @@ use crate::orientation::OrientationOutput;
 use nalgebra::Vector2;
 use std::fmt::Write as _;
 
-/// Header of `trajectory.csv`.
+/// Header of `trajectory.csv` (the paper's columns; [`TrajectoryColumns`] appends more).
 pub const TRAJECTORY_HEADER: &str =
     "t,id,x,y,psi,u,v,r,tau_x,tau_psi,psi_d,u1,u2,sat_tau_x,sat_tau_psi\n";
 
+/// Which optional columns a run's `trajectory.csv` carries after [`TRAJECTORY_HEADER`]'s:
+/// only what its scenario needs, so that a still-water run's file is the paper's, byte for
+/// byte.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TrajectoryColumns {
+    /// `current_x,current_y`: the world-frame current held over [t, t + dt), m/s.
+    pub current: bool,
+    /// `est_x,est_y,est_psi`: the vehicle's estimate of its position (m) and heading (rad),
+    /// what it reported and steered by.
+    pub estimate: bool,
+}
+
+impl TrajectoryColumns {
+    /// The header line.
+    pub fn header(&self) -> String {
+        let mut h = TRAJECTORY_HEADER.trim_end().to_owned();
+        if self.current {
+            h.push_str(",current_x,current_y");
+        }
+        if self.estimate {
+            h.push_str(",est_x,est_y,est_psi");
+        }
+        h.push('\n');
+        h
+    }
+}
+
 /// One `trajectory.csv` row as a vehicle process logs it: the values themselves, fixed-size,
-/// `#[repr(C)]`, 112 bytes without padding. Vehicle processes append these to their part
+/// `#[repr(C)]`, 152 bytes without padding. Vehicle processes append these to their part
 /// files and the launcher formats them ([`push_trajectory_row`]) when it merges the parts:
 /// formatting 15 shortest-round-trip numbers per step was the largest share of a vehicle's
 /// tick (its code runs cold in each of the fleet's processes on a shared CPU: at N = 64 a
@@ -35,6 +62,10 @@ pub struct TrajectoryRecord {
     pub u1_mps2: f64,
     /// Commanded u_i2, m/s^2.
     pub u2_mps2: f64,
+    /// The world-frame current held over [t, t + dt), m/s (zero in still water).
+    pub current_mps: [f64; 2],
+    /// The vehicle's estimate of x, y (m) and psi (rad) (the true ones when it knows them).
+    pub estimate: [f64; 3],
     /// Vehicle id.
     pub vehicle_id: u32,
     /// Bit 0: surge force saturated; bit 1: yaw moment saturated.
@@ -50,20 +81,21 @@ const _: () = assert!(std::mem::size_of::<TrajectoryRecord>() == TrajectoryRecor
 
 impl TrajectoryRecord {
     /// Size in a part file, bytes.
-    pub const BYTES: usize = 112;
+    pub const BYTES: usize = 152;
     /// Byte offset of `commit`.
-    pub const COMMIT_OFFSET: usize = 108;
+    pub const COMMIT_OFFSET: usize = 148;
     /// The `commit` word of a complete record ("SHRW").
     pub const COMMITTED: u32 = u32::from_le_bytes(*b"SHRW");
 
     /// The row of vehicle `vehicle_id` at `t_s`: its state and the input applied over
-    /// [t, t + dt) for the command `command_mps2` (committed).
+    /// [t, t + dt) for the command `command_mps2`, in the current `current_mps` (committed).
     pub fn new(
         t_s: f64,
         vehicle_id: u32,
         x: &VehicleState,
         control: &OrientationOutput,
         command_mps2: Vector2<f64>,
+        current_mps: Vector2<f64>,
     ) -> Self {
         Self {
             t_s,
@@ -73,11 +105,19 @@ impl TrajectoryRecord {
             psi_d_rad: control.psi_d_rad,
             u1_mps2: command_mps2.x,
             u2_mps2: command_mps2.y,
+            current_mps: [current_mps.x, current_mps.y],
+            estimate: [x.x_m, x.y_m, x.psi_rad],
             vehicle_id,
             saturated: u32::from(control.surge_saturated) | (u32::from(control.yaw_saturated) << 1),
             reserved: 0,
             commit: Self::COMMITTED,
         }
+    }
+
+    /// The row with the vehicle's estimate `e` of its state.
+    pub fn with_estimate(mut self, e: &VehicleState) -> Self {
+        self.estimate = [e.x_m, e.y_m, e.psi_rad];
+        self
     }
 
     /// The vehicle state it holds.
@@ -118,8 +158,9 @@ impl TrajectoryRecord {
     }
 }
 
-/// Appends one `trajectory.csv` row: the state at `t` and the input applied over [t, t + dt).
-pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord) {
+/// Appends one `trajectory.csv` row: the state at `t` and the input applied over [t, t + dt),
+/// and the optional `columns`.
+pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord, columns: TrajectoryColumns) {
     num(out, r.t_s);
     let _ = write!(out, ",{}", r.vehicle_id);
     for v in r.state {
@@ -134,7 +175,17 @@ pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord) {
     ] {
         sep_num(out, v);
     }
-    let _ = writeln!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
+    let _ = write!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
+    if columns.current {
+        sep_num(out, r.current_mps[0]);
+        sep_num(out, r.current_mps[1]);
+    }
+    if columns.estimate {
+        for v in r.estimate {
+            sep_num(out, v);
+        }
+    }
+    out.push('\n');
 }
 
 /// Bytes of the trajectory records of a vehicle that logs `rows` rows.
@@ -193,6 +244,21 @@ pub struct TrajectoryRow {
     /// `sat_tau_psi`: 1 if the yaw moment was clamped.
     #[serde(rename = "sat_tau_psi")]
     pub yaw_saturated: u8,
+    /// `current_x`: world x of the current held over [t, t + dt), m/s (absent: still water).
+    #[serde(rename = "current_x", default)]
+    pub current_x_mps: Option<f64>,
+    /// `current_y`: world y of the current, m/s (absent: still water).
+    #[serde(rename = "current_y", default)]
+    pub current_y_mps: Option<f64>,
+    /// `est_x`: the vehicle's estimate of x, m (absent: it knows its state).
+    #[serde(rename = "est_x", default)]
+    pub est_x_m: Option<f64>,
+    /// `est_y`: its estimate of y, m.
+    #[serde(rename = "est_y", default)]
+    pub est_y_m: Option<f64>,
+    /// `est_psi`: its estimate of psi, rad.
+    #[serde(rename = "est_psi", default)]
+    pub est_psi_rad: Option<f64>,
 }
 
 impl TrajectoryRow {
@@ -200,6 +266,14 @@ impl TrajectoryRow {
     /// see [`super::read_rows`].
     pub fn read(path: &std::path::Path) -> Result<super::Rows<Self>, super::ReadError> {
         super::read_rows(path, TRAJECTORY_HEADER)
+    }
+
+    /// The current the row's step was integrated in (zero without current columns).
+    pub fn current_mps(&self) -> Vector2<f64> {
+        Vector2::new(
+            self.current_x_mps.unwrap_or(0.0),
+            self.current_y_mps.unwrap_or(0.0),
+        )
     }
 
     /// The vehicle state of the row.
@@ -237,6 +311,7 @@ mod tests {
                 yaw_saturated: false,
             },
             Vector2::new(0.5, -0.5),
+            Vector2::new(0.125, -0.25),
         );
         r.saturated = 2;
         r
@@ -245,11 +320,39 @@ mod tests {
     #[test]
     fn a_record_formats_as_the_row_it_was_made_from() {
         let mut s = String::new();
-        push_trajectory_row(&mut s, &record(0.25));
+        push_trajectory_row(&mut s, &record(0.25), TrajectoryColumns::default());
         assert_eq!(
             s,
             "0.25,3,0.25,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.5,-0.5,0,1\n"
         );
+        s.clear();
+        let current = TrajectoryColumns {
+            current: true,
+            estimate: false,
+        };
+        push_trajectory_row(&mut s, &record(0.25), current);
+        assert_eq!(
+            s,
+            "0.25,3,0.25,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.5,-0.5,0,1,0.125,-0.25\n"
+        );
+        s.clear();
+        let both = TrajectoryColumns {
+            current: true,
+            estimate: true,
+        };
+        let estimated = record(0.25).with_estimate(&VehicleState {
+            x_m: 1.5,
+            y_m: -2.0,
+            psi_rad: 0.125,
+            u_mps: 9.0,
+            v_mps: 9.0,
+            r_radps: 9.0,
+        });
+        push_trajectory_row(&mut s, &estimated, both);
+        assert!(s.ends_with(",0.125,-0.25,1.5,-2.0,0.125\n"), "{s}");
+        assert!(both
+            .header()
+            .ends_with(",current_x,current_y,est_x,est_y,est_psi\n"));
     }
 
     #[test]
@@ -279,8 +382,10 @@ mod tests {
             r.state[0] = x;
             r.u1_mps2 = u1;
             r.saturated = saturated;
-            let mut text = String::from(TRAJECTORY_HEADER);
-            push_trajectory_row(&mut text, &r);
+            let columns = TrajectoryColumns { current: t_s > 0.0, estimate: x > 0.0 };
+            r.estimate = [x, -x, u1];
+            let mut text = columns.header();
+            push_trajectory_row(&mut text, &r, columns);
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("trajectory.csv");
             std::fs::write(&path, &text).unwrap();
@@ -296,8 +401,16 @@ mod tests {
             }
             prop_assert_eq!(row.vehicle_id, id);
             prop_assert_eq!(row.u1_mps2.to_bits(), u1.to_bits());
+            if x > 0.0 {
+                prop_assert_eq!(row.est_x_m.map(f64::to_bits), Some(x.to_bits()));
+                prop_assert_eq!(row.est_psi_rad.map(f64::to_bits), Some(u1.to_bits()));
+            } else {
+                prop_assert_eq!(row.est_x_m, None);
+            }
             prop_assert_eq!(u32::from(row.surge_saturated), saturated & 1);
             prop_assert_eq!(u32::from(row.yaw_saturated), saturated >> 1);
+            let current = if t_s > 0.0 { Vector2::new(0.125, -0.25) } else { Vector2::zeros() };
+            prop_assert_eq!(row.current_mps(), current);
         }
     }
 }

@@ -6,11 +6,18 @@
 use crate::formation::{FormationController, FormationGains};
 use crate::jacobi::JacobiTransform;
 use crate::model::{VehicleParams, VehicleState};
-use crate::orientation::{HeadingGains, ObserverGains, OrientationConfig};
+use crate::orientation::{
+    HeadingCompensation, HeadingGains, HeadingReference, ObserverGains, OrientationConfig,
+};
 use crate::trajectory::Trajectory;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+mod vehicle_config;
+
+use vehicle_config::resolve_model;
+pub use vehicle_config::{AutopilotConfig, ModelConfig, Preset};
 
 /// Largest magnitude of any number of a scenario, in its own unit (m, s, m/s, kg, ...).
 pub const MAX_MAGNITUDE: f64 = 1e9;
@@ -58,41 +65,6 @@ pub enum ScenarioError {
     },
 }
 
-/// A named vehicle model preset.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Preset {
-    /// The ODIN vehicle of Section V (ERRATA item 1).
-    Odin,
-}
-
-/// A vehicle model table: a preset, explicit fields, or a preset with fields overridden.
-/// Without a preset every physical field is required.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelConfig {
-    /// Preset to start from. Default: `odin` for the fleet model, none for a per-vehicle override.
-    pub preset: Option<Preset>,
-    /// m, kg.
-    pub mass_kg: Option<f64>,
-    /// X_udot, kg (negative).
-    pub x_udot_kg: Option<f64>,
-    /// Y_vdot, kg (negative).
-    pub y_vdot_kg: Option<f64>,
-    /// X_u, kg/s (negative).
-    pub x_u_kg_per_s: Option<f64>,
-    /// Y_v, kg/s (negative).
-    pub y_v_kg_per_s: Option<f64>,
-    /// N_r, kg m^2/s (negative).
-    pub n_r_kg_m2_per_s: Option<f64>,
-    /// I_z, kg m^2.
-    pub i_z_kg_m2: Option<f64>,
-    /// Limit on |tau_x|, N. Default: none.
-    pub max_surge_force_n: Option<f64>,
-    /// Limit on |tau_psi|, N m. Default: none.
-    pub max_yaw_moment_nm: Option<f64>,
-}
-
 /// Which Jacobi transform to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -133,6 +105,9 @@ pub struct ControlConfig {
     pub center_k1_per_s2: f64,
     /// Center gain k_2^q of eq. (44), 1/s. Default 0.5.
     pub center_k2_per_s: f64,
+    /// Center integral gain k_i of [`FormationController::integrate_center`], 1/s^3: 0 is the
+    /// paper's loop, which a current pushes off the path by a steady offset. Default 0.
+    pub center_ki_per_s3: f64,
     /// Heading gain k_1^psi of eq. (50), 1/s^2. Default 9.
     pub heading_k1_per_s2: f64,
     /// Heading gain k_2^psi of eq. (50), 1/s. Default 2.25.
@@ -141,6 +116,23 @@ pub struct ControlConfig {
     pub observer_poles_per_s: [f64; 2],
     /// |u_i| below which psi_d is held, m/s^2. Default 1e-9.
     pub command_deadband_mps2: f64,
+    /// What the heading law (50) cancels: `none` (eq. 50 as printed), `munk` (plus the Munk
+    /// moment, ERRATA item 13) or `model` (the whole known model of the vehicle, for
+    /// torpedo-shaped vehicles). Default `munk`.
+    pub heading_compensation: HeadingCompensation,
+    /// A rate- and acceleration-limited reference model for the desired heading, in place of
+    /// the observer (51)-(52), e.g. `{ rate_limit_radps = 0.3, accel_limit_radps2 = 0.2,
+    /// bandwidth_radps = 1.0 }`. Default: none (the observer).
+    pub heading_reference: Option<HeadingReference>,
+    /// The coordinator cancels each vehicle's unforced dynamics (the G(psi, r) p_dot coupling
+    /// of eq. 17) and replaces them with the fleet's drag rate, so that every vehicle is the
+    /// ideal particle of eq. (30) ([`FormationController::compensate`]). Default false.
+    pub compensate_coupling: bool,
+    /// The coordinator predicts each vehicle's state from its newest sample to now when that
+    /// sample is older than a step (a slow or lossy link, a late process;
+    /// [`crate::exchange::Exchange`]); false: it holds the stale sample. Default true (a no-op
+    /// when every state is of its tick, as over the ideal link in lockstep).
+    pub predict_states: bool,
 }
 
 impl Default for ControlConfig {
@@ -152,10 +144,15 @@ impl Default for ControlConfig {
             shape_k2_per_s: f.shape_k2_per_s,
             center_k1_per_s2: f.center_k1_per_s2,
             center_k2_per_s: f.center_k2_per_s,
+            center_ki_per_s3: f.center_ki_per_s3,
             heading_k1_per_s2: h.k1_per_s2,
             heading_k2_per_s: h.k2_per_s,
             observer_poles_per_s: [-10.0, -10.0],
             command_deadband_mps2: 1e-9,
+            heading_compensation: HeadingCompensation::Munk,
+            heading_reference: None,
+            compensate_coupling: false,
+            predict_states: true,
         }
     }
 }
@@ -184,6 +181,9 @@ pub struct VehicleConfig {
     pub r_radps: f64,
     /// Per-vehicle model override (fields not given come from the fleet model).
     pub model: Option<ModelConfig>,
+    /// Per-vehicle orientation loop override (fields not given come from `[control]`): a
+    /// mixed fleet's torpedoes and ODINs each run the autopilot that suits them.
+    pub autopilot: Option<AutopilotConfig>,
 }
 
 /// The whole scenario file as written.
@@ -222,6 +222,29 @@ pub struct ScenarioConfig {
     /// Default: none.
     #[serde(default)]
     pub faults: Vec<String>,
+    /// The seed of every random draw of the run (the current, ...): one scenario and seed give
+    /// the same bytes. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// The ocean current ([`crate::current::CurrentConfig`]). Default: none (still water).
+    #[serde(default)]
+    pub current: crate::current::CurrentConfig,
+    /// Each vehicle's radius for the safety figures, m: two vehicles closer than twice it
+    /// collide (an ODIN is 0.63 m across; a REMUS 100's 1.33 m length needs 0.67). Default 0.5.
+    #[serde(default = "default_safety_radius_m")]
+    pub safety_radius_m: f64,
+    /// What the vehicles know of their own state ([`crate::sensing::SensingConfig`]). Default:
+    /// exactly.
+    #[serde(default)]
+    pub sensing: crate::sensing::SensingConfig,
+    /// The link between the vehicles and the coordinator ([`crate::link::LinkConfig`]).
+    /// Default: ideal.
+    #[serde(default)]
+    pub link: crate::link::LinkConfig,
+}
+
+fn default_safety_radius_m() -> f64 {
+    0.5
 }
 
 fn default_dt_s() -> f64 {
@@ -237,6 +260,12 @@ pub struct VehicleSpec {
     pub params: VehicleParams,
     /// Its state at t = 0.
     pub initial: VehicleState,
+    /// Its orientation loop configuration.
+    pub orientation: OrientationConfig,
+    /// The current it swims in (the scenario's, sampled at its own position).
+    pub current: crate::current::CurrentProcess,
+    /// Its navigation (what it knows of its state).
+    pub navigation: crate::sensing::Navigation,
 }
 
 /// A validated scenario: everything a run needs, consistent by construction.
@@ -263,10 +292,10 @@ pub struct Scenario {
     pub formation: FormationController,
     /// Slots: desired positions relative to the center, m, by vehicle index.
     pub slots_m: Vec<Vector2<f64>>,
-    /// The vehicles' orientation loop configuration.
-    pub orientation: OrientationConfig,
     /// Faults of the scenario's `faults` list, in time order.
     pub faults: Vec<crate::faults::Fault>,
+    /// The link's figures (`None`: ideal).
+    pub link: Option<crate::link::LinkParams>,
 }
 
 impl Scenario {
@@ -398,6 +427,12 @@ impl Scenario {
                 return Err(invalid(field, format!("must be > 0, got {x}")));
             }
         }
+        if finite("control.center_ki_per_s3", c.center_ki_per_s3)? < 0.0 {
+            return Err(invalid(
+                "control.center_ki_per_s3",
+                format!("must be >= 0, got {}", c.center_ki_per_s3),
+            ));
+        }
         for x in c.observer_poles_per_s {
             if finite("control.observer_poles_per_s", x)? >= 0.0 {
                 return Err(invalid(
@@ -412,6 +447,51 @@ impl Scenario {
                 "must be >= 0".into(),
             ));
         }
+        let check_reference = |at: &str, r: &HeadingReference| -> Result<(), ScenarioError> {
+            for (field, x) in [
+                ("rate_limit_radps", r.rate_limit_radps),
+                ("accel_limit_radps2", r.accel_limit_radps2),
+                ("bandwidth_radps", r.bandwidth_radps),
+            ] {
+                let field = format!("{at}.heading_reference.{field}");
+                if finite(&field, x)? <= 0.0 {
+                    return Err(invalid(&field, format!("must be > 0, got {x}")));
+                }
+            }
+            Ok(())
+        };
+        if let Some(r) = &c.heading_reference {
+            check_reference("control", r)?;
+        }
+        let fleet_orientation = OrientationConfig {
+            heading: HeadingGains {
+                k1_per_s2: c.heading_k1_per_s2,
+                k2_per_s: c.heading_k2_per_s,
+            },
+            observer: ObserverGains::from_poles(c.observer_poles_per_s, dt_s),
+            command_deadband_mps2: c.command_deadband_mps2,
+            compensation: c.heading_compensation,
+            reference: c.heading_reference,
+        };
+
+        if finite("safety_radius_m", config.safety_radius_m)? <= 0.0 {
+            return Err(invalid(
+                "safety_radius_m",
+                format!("must be > 0, got {}", config.safety_radius_m),
+            ));
+        }
+        for (field, x) in config.current.numbers() {
+            finite(&format!("current.{field}"), x)?;
+        }
+        config
+            .current
+            .validate()
+            .map_err(|(field, message)| invalid(&format!("current.{field}"), message))?;
+
+        config
+            .sensing
+            .validate(dt_s)
+            .map_err(|(field, message)| invalid(&format!("sensing.{field}"), message))?;
 
         // Vehicles: ids exactly 1..N, unique.
         let n = config.vehicles.len();
@@ -451,10 +531,41 @@ impl Scenario {
                 Some(m) => resolve_model(m, None, Some(&fleet_model))
                     .map_err(|(f, m)| invalid(&at(&format!("model.{f}")), m))?,
             };
+            let mut orientation = fleet_orientation;
+            if let Some(a) = &v.autopilot {
+                for (field, x) in [
+                    ("autopilot.heading_k1_per_s2", a.heading_k1_per_s2),
+                    ("autopilot.heading_k2_per_s", a.heading_k2_per_s),
+                ] {
+                    if let Some(x) = x {
+                        if finite(&at(field), x)? <= 0.0 {
+                            return Err(invalid(&at(field), format!("must be > 0, got {x}")));
+                        }
+                    }
+                }
+                if let Some(r) = &a.heading_reference {
+                    check_reference(&at("autopilot"), r)?;
+                }
+                let h = &mut orientation.heading;
+                h.k1_per_s2 = a.heading_k1_per_s2.unwrap_or(h.k1_per_s2);
+                h.k2_per_s = a.heading_k2_per_s.unwrap_or(h.k2_per_s);
+                orientation.compensation =
+                    a.heading_compensation.unwrap_or(orientation.compensation);
+                orientation.reference = a.heading_reference.or(orientation.reference);
+            }
             vehicles.push(VehicleSpec {
                 vehicle_id: v.id,
                 params,
                 initial,
+                orientation,
+                current: crate::current::CurrentProcess::new(config.current, config.seed, dt_s),
+                navigation: crate::sensing::Navigation::new(
+                    config.sensing,
+                    config.seed,
+                    v.id,
+                    dt_s,
+                    initial.position_m(),
+                ),
             });
         }
         vehicles.sort_by_key(|v| v.vehicle_id);
@@ -576,18 +687,16 @@ impl Scenario {
                 shape_k2_per_s: c.shape_k2_per_s,
                 center_k1_per_s2: c.center_k1_per_s2,
                 center_k2_per_s: c.center_k2_per_s,
+                center_ki_per_s3: c.center_ki_per_s3,
             },
             drag_rate_per_s,
             trajectory,
             center_offset_m: Vector2::zeros(),
-        };
-        let orientation = OrientationConfig {
-            heading: HeadingGains {
-                k1_per_s2: c.heading_k1_per_s2,
-                k2_per_s: c.heading_k2_per_s,
+            coupling: if c.compensate_coupling {
+                vehicles.iter().map(|v| v.params).collect()
+            } else {
+                Vec::new()
             },
-            observer: ObserverGains::from_poles(c.observer_poles_per_s, dt_s),
-            command_deadband_mps2: c.command_deadband_mps2,
         };
         let mut faults = Vec::new();
         for (i, spec) in config.faults.iter().enumerate() {
@@ -597,6 +706,11 @@ impl Scenario {
             );
         }
         faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let ids: Vec<u32> = vehicles.iter().map(|v| v.vehicle_id).collect();
+        let link = config
+            .link
+            .resolve(&ids, dt_s, control_steps, config.seed)
+            .map_err(|(field, message)| invalid(&format!("link.{field}"), message))?;
         let name = config.name.clone().unwrap_or_else(|| {
             path.file_stem().map_or_else(
                 || "scenario".to_owned(),
@@ -614,8 +728,8 @@ impl Scenario {
             vehicles,
             formation,
             slots_m,
-            orientation,
             faults,
+            link,
         })
     }
 
@@ -623,7 +737,7 @@ impl Scenario {
     /// formation loop every `control_steps`: the fleet the process loops' unit tests drive.
     #[cfg(any(test, feature = "test-support"))]
     pub fn triangle_cut(steps: u64, control_steps: u64) -> Result<Self, ScenarioError> {
-        let text = include_str!("../../../scenarios/triangle.toml").replace(
+        let text = include_str!("../../../../scenarios/triangle.toml").replace(
             "duration_s = 300.0\ndt_s = 0.01\n",
             &format!(
                 "duration_s = {}\ndt_s = 0.01\ncontrol_period_s = {}\n",
@@ -632,6 +746,24 @@ impl Scenario {
             ),
         );
         Self::from_toml_str(&text, Path::new("scenarios/triangle.toml"))
+    }
+
+    /// The layout of this run's formation records (the information ages over a link).
+    pub fn formation_layout(&self) -> crate::record::FormationRecord {
+        crate::record::FormationRecord::with_ages(self.n(), self.link.is_some())
+    }
+
+    /// The header of this run's `formation.csv`.
+    pub fn formation_header(&self) -> String {
+        crate::record::formation_header_with(self.n(), self.link.is_some())
+    }
+
+    /// The optional columns of this run's `trajectory.csv`.
+    pub fn trajectory_columns(&self) -> crate::record::TrajectoryColumns {
+        crate::record::TrajectoryColumns {
+            current: !self.config.current.is_none(),
+            estimate: !self.config.sensing.is_exact(),
+        }
     }
 
     /// Number of vehicles N.
@@ -678,51 +810,6 @@ impl Scenario {
     }
 }
 
-/// Resolves a model table against a preset (fleet) or a base model (per-vehicle override).
-/// Errors are (field, message).
-fn resolve_model(
-    m: &ModelConfig,
-    default_preset: Option<Preset>,
-    base: Option<&VehicleParams>,
-) -> Result<VehicleParams, (String, String)> {
-    let start = match (m.preset.or(default_preset), base) {
-        (Some(Preset::Odin), _) => Some(VehicleParams::odin()),
-        (None, Some(b)) => Some(*b),
-        (None, None) => None,
-    };
-    let pick = |name: &str, given: Option<f64>, from: Option<f64>| {
-        given.or(from).ok_or_else(|| {
-            (
-                name.to_owned(),
-                "required when no preset is given".to_owned(),
-            )
-        })
-    };
-    let s = start.as_ref();
-    let p = VehicleParams {
-        mass_kg: pick("mass_kg", m.mass_kg, s.map(|p| p.mass_kg))?,
-        x_udot_kg: pick("x_udot_kg", m.x_udot_kg, s.map(|p| p.x_udot_kg))?,
-        y_vdot_kg: pick("y_vdot_kg", m.y_vdot_kg, s.map(|p| p.y_vdot_kg))?,
-        x_u_kg_per_s: pick("x_u_kg_per_s", m.x_u_kg_per_s, s.map(|p| p.x_u_kg_per_s))?,
-        y_v_kg_per_s: pick("y_v_kg_per_s", m.y_v_kg_per_s, s.map(|p| p.y_v_kg_per_s))?,
-        n_r_kg_m2_per_s: pick(
-            "n_r_kg_m2_per_s",
-            m.n_r_kg_m2_per_s,
-            s.map(|p| p.n_r_kg_m2_per_s),
-        )?,
-        i_z_kg_m2: pick("i_z_kg_m2", m.i_z_kg_m2, s.map(|p| p.i_z_kg_m2))?,
-        max_surge_force_n: m
-            .max_surge_force_n
-            .or(base.and_then(|b| b.max_surge_force_n)),
-        max_yaw_moment_nm: m
-            .max_yaw_moment_nm
-            .or(base.and_then(|b| b.max_yaw_moment_nm)),
-    };
-    p.validate()
-        .map_err(|e| (e.field().to_owned(), e.reason()))?;
-    Ok(p)
-}
-
 /// 1-based line and column of a byte offset.
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = text.get(..offset.min(text.len())).unwrap_or(text);
@@ -732,40 +819,4 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn triangle_with(extra: &str) -> Result<Scenario, ScenarioError> {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let text = text.replace("dt_s = 0.01\n", &format!("dt_s = 0.01\n{extra}\n"));
-        Scenario::from_toml_str(&text, &path)
-    }
-
-    #[test]
-    fn the_control_period_defaults_to_dt_and_counts_whole_steps() {
-        let sc = triangle_with("").unwrap();
-        assert_eq!(sc.control_steps, 1);
-        assert_eq!(sc.control_period_s(), sc.dt_s);
-        assert_eq!(sc.last_control_step(), sc.steps);
-        let sc = triangle_with("control_period_s = 0.07").unwrap();
-        assert_eq!(sc.control_steps, 7);
-        assert!(sc.is_control_step(0) && sc.is_control_step(14) && !sc.is_control_step(15));
-        assert_eq!(sc.next_control_step(15), 21);
-        assert_eq!(sc.next_control_step(21), 21);
-        // 30000 steps: the last control step is 29995.
-        assert_eq!(sc.last_control_step(), 29995);
-        assert!(sc.ends_at(29995, 1) && sc.ends_at(29999, 1) && !sc.ends_at(29990, 1));
-        assert!(sc.ends_at(29998, 2) && !sc.ends_at(29994, 2));
-    }
-
-    #[test]
-    fn a_control_period_that_is_not_a_whole_number_of_steps_is_refused_naming_it() {
-        for bad in ["0.015", "0.0", "-0.1", "nan", "400.0"] {
-            let e = triangle_with(&format!("control_period_s = {bad}")).unwrap_err();
-            let msg = e.to_string();
-            assert!(msg.contains("control_period_s"), "{bad}: {msg}");
-            assert!(!msg.contains('\n'), "{bad}: {msg}");
-        }
-    }
-}
+mod tests;

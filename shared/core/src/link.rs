@@ -1,0 +1,513 @@
+//! The link between the vehicles and the coordinator: the `[link]` table of a scenario
+//! ([`LinkConfig`]), resolved against its preset to [`LinkParams`], and the pure functions of
+//! an acoustic channel the exchange ([`crate::exchange`]) is made of: the time-division
+//! schedule, the propagation delay, the range-dependent loss and half-duplex collisions.
+//!
+//! The schedule is a frame of `1 + L` slots, L the vehicles on the acoustic link: slot 0 is the
+//! coordinator's broadcast of every vehicle's command, slot `1 + j` the state report of the
+//! j-th linked vehicle (by id). A vehicle's state reaches the coordinator once per frame, at
+//! best: `(1 + L) slot_s` apart. A packet sent at `t` arrives whole at `t + packet_s +
+//! range / c`; it is lost with probability [`LinkParams::loss_probability`] of the range (a
+//! seeded draw), or, half duplex, when it arrives while its receiver is sending.
+//!
+//! A coordinator on one of the vehicles (`coordinator = { vehicle = ID }`) talks to that vehicle
+//! on board (no delay, no loss, no slot); ranges are taken from the host's position.
+//!
+//! Ranges are taken between the positions the exchange knows (what the vehicles report): a
+//! navigation error of metres moves a delay by milliseconds.
+
+use crate::current::uniform;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// Which link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinkPreset {
+    /// Every state and command arrives in the tick it is sent (the paper's, and the default).
+    #[default]
+    Ideal,
+    /// An acoustic modem: 4 s slots of 3 s packets, c = 1500 m/s, 5 % loss within 1000 m
+    /// rising to 100 % at 2000 m, half duplex (WHOI Micro-Modem class figures, see the README).
+    AcousticModem,
+}
+
+/// Where the coordinator sits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum CoordinatorSite {
+    /// On a surface vessel holding station at this world position, m.
+    SurfaceM([f64; 2]),
+    /// On board this vehicle (by id).
+    Vehicle(u32),
+}
+
+impl Default for CoordinatorSite {
+    fn default() -> Self {
+        Self::SurfaceM([0.0, 0.0])
+    }
+}
+
+/// The `[link]` table: a preset, and any of its figures overridden (only for a link that is not
+/// `ideal`). Each field's default is the preset's.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// `ideal` (default) or `acoustic-modem`.
+    pub preset: LinkPreset,
+    /// Speed of sound c, m/s (1500).
+    pub sound_speed_mps: Option<f64>,
+    /// Length of one time-division slot, s (4); a multiple of the control period.
+    pub slot_s: Option<f64>,
+    /// Duration of one packet's signal, s (3); at most `slot_s`.
+    pub packet_s: Option<f64>,
+    /// Loss probability of a packet within `nominal_range_m` (0.05).
+    pub loss_within_range: Option<f64>,
+    /// Range up to which the loss is `loss_within_range`, m (1000).
+    pub nominal_range_m: Option<f64>,
+    /// Range at which the loss reaches 1 (linearly from the nominal range), m (2000).
+    pub max_range_m: Option<f64>,
+    /// A modem cannot hear while it sends (true).
+    pub half_duplex: Option<bool>,
+    /// A vehicle whose newest command is older than this holds (safe inputs), s (3 frames).
+    pub command_timeout_s: Option<f64>,
+    /// Where the coordinator is: `{ surface_m = [x, y] }` (default [0, 0]) or `{ vehicle = ID }`.
+    pub coordinator: CoordinatorSite,
+}
+
+/// A link's figures, resolved and checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkParams {
+    /// c, m/s.
+    pub sound_speed_mps: f64,
+    /// One slot, in simulation steps.
+    pub slot_steps: u64,
+    /// One slot, s.
+    pub slot_s: f64,
+    /// One packet, s.
+    pub packet_s: f64,
+    /// Loss within the nominal range.
+    pub loss_within_range: f64,
+    /// m.
+    pub nominal_range_m: f64,
+    /// m.
+    pub max_range_m: f64,
+    /// Half duplex.
+    pub half_duplex: bool,
+    /// s.
+    pub command_timeout_s: f64,
+    /// The coordinator's place.
+    pub site: CoordinatorSite,
+    /// Per vehicle (index): its slot in the frame (1..), or `None` on board the coordinator's.
+    pub slot_of: Vec<Option<u64>>,
+    /// Slots per frame.
+    pub slots: u64,
+    /// The run's seed.
+    pub seed: u64,
+}
+
+/// The random stream of link losses (see [`crate::current::uniform`]).
+const UPLINK_STREAM: u64 = 0x6c69_6e6b_0000_0000; // "link"
+const DOWNLINK_STREAM: u64 = 0x6c69_6e6b_8000_0000;
+
+impl LinkConfig {
+    /// True for the ideal link.
+    pub fn is_ideal(&self) -> bool {
+        self.preset == LinkPreset::Ideal
+    }
+
+    /// The figures for a fleet of `ids` (ascending) with simulation step `dt_s` and control
+    /// period `control_steps` steps, or (field, why) for a value that cannot be. `None` for the
+    /// ideal link (which takes no figures).
+    pub fn resolve(
+        &self,
+        ids: &[u32],
+        dt_s: f64,
+        control_steps: u64,
+        seed: u64,
+    ) -> Result<Option<LinkParams>, (&'static str, String)> {
+        let overridden = [
+            ("sound_speed_mps", self.sound_speed_mps.is_some()),
+            ("slot_s", self.slot_s.is_some()),
+            ("packet_s", self.packet_s.is_some()),
+            ("loss_within_range", self.loss_within_range.is_some()),
+            ("nominal_range_m", self.nominal_range_m.is_some()),
+            ("max_range_m", self.max_range_m.is_some()),
+            ("half_duplex", self.half_duplex.is_some()),
+            ("command_timeout_s", self.command_timeout_s.is_some()),
+            (
+                "coordinator",
+                self.coordinator != CoordinatorSite::default(),
+            ),
+        ];
+        if self.is_ideal() {
+            if let Some((field, _)) = overridden.iter().find(|(_, set)| *set) {
+                let why = "the ideal link takes no figures: set preset = \"acoustic-modem\"";
+                return Err((field, why.to_owned()));
+            }
+            return Ok(None);
+        }
+        let c = self.sound_speed_mps.unwrap_or(1500.0);
+        let slot_s = self.slot_s.unwrap_or(4.0);
+        let packet_s = self.packet_s.unwrap_or(3.0);
+        let loss = self.loss_within_range.unwrap_or(0.05);
+        let nominal = self.nominal_range_m.unwrap_or(1000.0);
+        let max = self.max_range_m.unwrap_or(2000.0);
+        for (field, x) in [
+            ("sound_speed_mps", c),
+            ("slot_s", slot_s),
+            ("packet_s", packet_s),
+            ("loss_within_range", loss),
+            ("nominal_range_m", nominal),
+            ("max_range_m", max),
+        ] {
+            if !x.is_finite() {
+                return Err((field, format!("must be a finite number, got {x}")));
+            }
+        }
+        if c <= 0.0 {
+            return Err(("sound_speed_mps", format!("must be > 0, got {c}")));
+        }
+        let control_s = dt_s * control_steps as f64;
+        let periods = slot_s / control_s;
+        if slot_s > 86_400.0 {
+            return Err((
+                "slot_s",
+                format!("must be at most a day (86400 s), got {slot_s}"),
+            ));
+        }
+        if slot_s <= 0.0 || (periods - periods.round()).abs() > 1e-6 || periods.round() < 1.0 {
+            return Err((
+                "slot_s",
+                format!(
+                    "must be a positive multiple of the control period {control_s} s, got {slot_s}"
+                ),
+            ));
+        }
+        if !(0.0..=slot_s).contains(&packet_s) {
+            return Err((
+                "packet_s",
+                format!("must be in [0, slot_s = {slot_s}], got {packet_s}"),
+            ));
+        }
+        if !(0.0..=1.0).contains(&loss) {
+            return Err((
+                "loss_within_range",
+                format!("must be in [0, 1], got {loss}"),
+            ));
+        }
+        if nominal < 0.0 {
+            return Err(("nominal_range_m", format!("must be >= 0, got {nominal}")));
+        }
+        if max <= nominal {
+            return Err((
+                "max_range_m",
+                format!("must be > nominal_range_m = {nominal}, got {max}"),
+            ));
+        }
+        let host = match self.coordinator {
+            CoordinatorSite::Vehicle(id) => {
+                if !ids.contains(&id) {
+                    return Err(("coordinator", format!("vehicle {id} is not in the fleet")));
+                }
+                Some(id)
+            }
+            CoordinatorSite::SurfaceM(p) => {
+                if !(p[0].is_finite() && p[1].is_finite()) {
+                    return Err((
+                        "coordinator",
+                        format!("surface_m must be finite, got {p:?}"),
+                    ));
+                }
+                None
+            }
+        };
+        let mut next = 1;
+        let slot_of: Vec<Option<u64>> = ids
+            .iter()
+            .map(|&id| {
+                (Some(id) != host).then(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect();
+        let slots = next;
+        let frame_s = slots as f64 * slot_s;
+        let timeout = self.command_timeout_s.unwrap_or(3.0 * frame_s);
+        if !(timeout.is_finite() && timeout > 0.0) {
+            return Err(("command_timeout_s", format!("must be > 0, got {timeout}")));
+        }
+        let slot_steps = (periods.round() as u64)
+            .checked_mul(control_steps)
+            .filter(|s| s.checked_mul(slots).is_some())
+            .ok_or((
+                "slot_s",
+                format!("{slot_s} s is too many steps of {dt_s} s"),
+            ))?;
+        Ok(Some(LinkParams {
+            sound_speed_mps: c,
+            slot_steps,
+            slot_s,
+            packet_s,
+            loss_within_range: loss,
+            nominal_range_m: nominal,
+            max_range_m: max,
+            half_duplex: self.half_duplex.unwrap_or(true),
+            command_timeout_s: timeout,
+            site: self.coordinator,
+            slot_of,
+            slots,
+            seed,
+        }))
+    }
+}
+
+impl LinkParams {
+    /// Steps per frame.
+    pub fn frame_steps(&self) -> u64 {
+        self.slot_steps * self.slots
+    }
+
+    /// One frame, s: how often each vehicle's state can reach the coordinator.
+    pub fn frame_s(&self) -> f64 {
+        self.slot_s * self.slots as f64
+    }
+
+    /// True if the coordinator broadcasts at step k.
+    pub fn downlink_at(&self, k: u64) -> bool {
+        k.is_multiple_of(self.frame_steps())
+    }
+
+    /// True if vehicle `i` (index) reports at step k.
+    pub fn uplink_at(&self, i: usize, k: u64) -> bool {
+        self.slot_of[i].is_some_and(|s| k % self.frame_steps() == s * self.slot_steps)
+    }
+
+    /// True if vehicle `i` is on board the coordinator's vehicle (no acoustic link).
+    pub fn on_board(&self, i: usize) -> bool {
+        self.slot_of[i].is_none()
+    }
+
+    /// The index of the vehicle carrying the coordinator, if one does.
+    pub fn host(&self) -> Option<usize> {
+        self.slot_of.iter().position(Option::is_none)
+    }
+
+    /// Loss probability at `range_m`: `loss_within_range` up to the nominal range, rising
+    /// linearly to 1 at the maximum range, 1 beyond.
+    pub fn loss_probability(&self, range_m: f64) -> f64 {
+        if range_m <= self.nominal_range_m {
+            self.loss_within_range
+        } else if range_m >= self.max_range_m {
+            1.0
+        } else {
+            let f = (range_m - self.nominal_range_m) / (self.max_range_m - self.nominal_range_m);
+            self.loss_within_range + f * (1.0 - self.loss_within_range)
+        }
+    }
+
+    /// Seconds from the start of a packet's sending to its whole arrival over `range_m`.
+    pub fn travel_s(&self, range_m: f64) -> f64 {
+        self.packet_s + range_m / self.sound_speed_mps
+    }
+
+    /// True if a packet over `range_m` survives the seeded draw `index` of `stream`.
+    fn survives(&self, stream: u64, index: u64, range_m: f64) -> bool {
+        uniform(self.seed, stream, index) >= self.loss_probability(range_m)
+    }
+
+    /// The fate of vehicle `i`'s report sent at step k from `range_m`: its arrival time (s
+    /// after t_k), or `None` if it is lost (the range's draw, or, half duplex, it arrives while
+    /// the coordinator broadcasts).
+    pub fn uplink(&self, i: usize, k: u64, dt_s: f64, range_m: f64) -> Option<f64> {
+        let travel = self.travel_s(range_m);
+        if !self.survives(UPLINK_STREAM + i as u64, k, range_m) {
+            return None;
+        }
+        if self.half_duplex {
+            // The coordinator sends [t_b, t_b + packet) at each frame start t_b; the report
+            // is heard over [t + range / c, t + travel).
+            let t = k as f64 * dt_s;
+            let frame = self.frame_s();
+            let start = t + range_m / self.sound_speed_mps;
+            let first = (start / frame).floor();
+            for f in [first, first + 1.0] {
+                let tb = f * frame;
+                if overlaps((start, t + travel), (tb, tb + self.packet_s)) {
+                    return None;
+                }
+            }
+        }
+        Some(travel)
+    }
+
+    /// The fate of the broadcast of step k at vehicle `i` at `range_m`: its arrival time (s
+    /// after t_k), or `None` if lost (the draw, or, half duplex, it arrives while vehicle i
+    /// sends its own report).
+    pub fn downlink(&self, i: usize, k: u64, dt_s: f64, range_m: f64) -> Option<f64> {
+        let travel = self.travel_s(range_m);
+        if !self.survives(DOWNLINK_STREAM + i as u64, k, range_m) {
+            return None;
+        }
+        if let (true, Some(slot)) = (self.half_duplex, self.slot_of[i]) {
+            let t = k as f64 * dt_s;
+            let tx = t + slot as f64 * self.slot_s;
+            let hear = (t + range_m / self.sound_speed_mps, t + travel);
+            let frame = self.frame_s();
+            if [tx - frame, tx]
+                .iter()
+                .any(|&s| overlaps(hear, (s, s + self.packet_s)))
+            {
+                return None;
+            }
+        }
+        Some(travel)
+    }
+
+    /// The coordinator's position, given the host vehicle's (if it sits on one).
+    pub fn coordinator_at(&self, host_m: Option<Vector2<f64>>) -> Vector2<f64> {
+        match (self.site, host_m) {
+            (CoordinatorSite::SurfaceM(p), _) => Vector2::new(p[0], p[1]),
+            (CoordinatorSite::Vehicle(_), Some(p)) => p,
+            (CoordinatorSite::Vehicle(_), None) => Vector2::zeros(),
+        }
+    }
+}
+
+/// True if the open intervals (a0, a1) and (b0, b1) share time.
+fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
+    a.0 < b.1 && b.0 < a.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn modem(ids: &[u32]) -> LinkParams {
+        let c = LinkConfig {
+            preset: LinkPreset::AcousticModem,
+            ..Default::default()
+        };
+        c.resolve(ids, 0.01, 1, 7).unwrap().unwrap()
+    }
+
+    #[test]
+    fn six_vehicles_on_4_s_slots_report_every_28_s() {
+        let p = modem(&[1, 2, 3, 4, 5, 6]);
+        assert_eq!(p.slots, 7);
+        assert_eq!(p.frame_s(), 28.0);
+        assert_eq!(p.slot_steps, 400);
+        let reports: Vec<u64> = (0..6000).filter(|&k| p.uplink_at(2, k)).collect();
+        assert_eq!(reports, vec![1200, 4000]);
+        assert!(p.downlink_at(0) && p.downlink_at(2800) && !p.downlink_at(400));
+        assert_eq!(p.command_timeout_s, 84.0);
+    }
+
+    #[test]
+    fn a_coordinator_on_a_vehicle_gives_that_vehicle_no_slot() {
+        let c = LinkConfig {
+            preset: LinkPreset::AcousticModem,
+            coordinator: CoordinatorSite::Vehicle(2),
+            ..Default::default()
+        };
+        let p = c.resolve(&[1, 2, 3], 0.01, 1, 0).unwrap().unwrap();
+        assert_eq!(p.slot_of, vec![Some(1), None, Some(2)]);
+        assert_eq!(p.host(), Some(1));
+        assert_eq!(p.frame_s(), 12.0);
+    }
+
+    #[test]
+    fn loss_is_flat_within_the_nominal_range_then_rises_to_one() {
+        let p = modem(&[1]);
+        assert_eq!(p.loss_probability(10.0), 0.05);
+        assert_eq!(p.loss_probability(1000.0), 0.05);
+        assert!((p.loss_probability(1500.0) - 0.525).abs() < 1e-12);
+        assert_eq!(p.loss_probability(2000.0), 1.0);
+        assert_eq!(p.loss_probability(5000.0), 1.0);
+    }
+
+    #[test]
+    fn about_one_report_in_twenty_is_lost_within_range_and_all_beyond_it() {
+        let mut p = modem(&[1]);
+        p.half_duplex = false;
+        let lost = (0..20_000)
+            .filter(|&k| p.uplink(0, k, 0.01, 100.0).is_none())
+            .count();
+        assert!((800..1200).contains(&lost), "{lost} of 20000 lost");
+        assert!((0..1000).all(|k| p.uplink(0, k, 0.01, 2500.0).is_none()));
+        // One seed, one fate.
+        assert_eq!(p.uplink(0, 77, 0.01, 100.0), p.uplink(0, 77, 0.01, 100.0));
+    }
+
+    #[test]
+    fn a_packet_arrives_after_its_signal_and_the_sound_travel() {
+        let mut p = modem(&[1, 2]);
+        p.loss_within_range = 0.0;
+        assert_eq!(p.uplink(0, 400, 0.01, 1500.0), Some(4.0));
+        assert_eq!(p.downlink(1, 0, 0.01, 150.0), Some(3.1));
+    }
+
+    #[test]
+    fn half_duplex_loses_what_arrives_while_the_receiver_sends() {
+        // Two vehicles, slots of 4 s, packets of 3.5 s: vehicle 2 reports at 8 s, its signal
+        // heard from 8 + r/c; the broadcast at 12 s blocks it when r/c > 0.5 s.
+        let c = LinkConfig {
+            preset: LinkPreset::AcousticModem,
+            packet_s: Some(3.5),
+            loss_within_range: Some(0.0),
+            max_range_m: Some(1e5),
+            nominal_range_m: Some(5e4),
+            ..Default::default()
+        };
+        let mut p = c.resolve(&[1, 2], 0.01, 1, 0).unwrap().unwrap();
+        assert!(p.uplink(1, 800, 0.01, 600.0).is_some());
+        assert!(p.uplink(1, 800, 0.01, 900.0).is_none());
+        p.half_duplex = false;
+        assert!(p.uplink(1, 800, 0.01, 900.0).is_some());
+        // Downlink: vehicle 1 sends over [4, 7.5); the broadcast at 0 is heard over
+        // [r/c, 3.5 + r/c): blocked once r/c > 0.5 s.
+        p.half_duplex = true;
+        assert!(p.downlink(0, 0, 0.01, 600.0).is_some());
+        assert!(p.downlink(0, 0, 0.01, 900.0).is_none());
+    }
+
+    #[test]
+    fn the_ideal_link_takes_no_figures_and_bad_figures_are_named() {
+        let ideal = LinkConfig {
+            slot_s: Some(1.0),
+            ..Default::default()
+        };
+        assert_eq!(ideal.resolve(&[1], 0.01, 1, 0).unwrap_err().0, "slot_s");
+        assert_eq!(LinkConfig::default().resolve(&[1], 0.01, 1, 0), Ok(None));
+        let bad = |c: LinkConfig| {
+            LinkConfig {
+                preset: LinkPreset::AcousticModem,
+                ..c
+            }
+            .resolve(&[1, 2], 0.01, 5, 0)
+            .unwrap_err()
+            .0
+        };
+        let slot = LinkConfig {
+            slot_s: Some(0.07),
+            ..Default::default()
+        };
+        assert_eq!(bad(slot), "slot_s");
+        let packet = LinkConfig {
+            packet_s: Some(5.0),
+            ..Default::default()
+        };
+        assert_eq!(bad(packet), "packet_s");
+        let host = LinkConfig {
+            coordinator: CoordinatorSite::Vehicle(9),
+            ..Default::default()
+        };
+        assert_eq!(bad(host), "coordinator");
+        let range = LinkConfig {
+            max_range_m: Some(500.0),
+            ..Default::default()
+        };
+        assert_eq!(bad(range), "max_range_m");
+    }
+}

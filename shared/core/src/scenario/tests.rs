@@ -1,0 +1,104 @@
+//! Unit tests of scenario loading: the control period, the general model's presets and
+//! overrides, and refusals naming their field.
+
+use super::*;
+
+fn triangle_with(extra: &str) -> Result<Scenario, ScenarioError> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text.replace("dt_s = 0.01\n", &format!("dt_s = 0.01\n{extra}\n"));
+    Scenario::from_toml_str(&text, &path)
+}
+
+#[test]
+fn the_control_period_defaults_to_dt_and_counts_whole_steps() {
+    let sc = triangle_with("").unwrap();
+    assert_eq!(sc.control_steps, 1);
+    assert_eq!(sc.control_period_s(), sc.dt_s);
+    assert_eq!(sc.last_control_step(), sc.steps);
+    let sc = triangle_with("control_period_s = 0.07").unwrap();
+    assert_eq!(sc.control_steps, 7);
+    assert!(sc.is_control_step(0) && sc.is_control_step(14) && !sc.is_control_step(15));
+    assert_eq!(sc.next_control_step(15), 21);
+    assert_eq!(sc.next_control_step(21), 21);
+    // 30000 steps: the last control step is 29995.
+    assert_eq!(sc.last_control_step(), 29995);
+    assert!(sc.ends_at(29995, 1) && sc.ends_at(29999, 1) && !sc.ends_at(29990, 1));
+    assert!(sc.ends_at(29998, 2) && !sc.ends_at(29994, 2));
+}
+
+#[test]
+fn a_control_period_that_is_not_a_whole_number_of_steps_is_refused_naming_it() {
+    for bad in ["0.015", "0.0", "-0.1", "nan", "400.0"] {
+        let e = triangle_with(&format!("control_period_s = {bad}")).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("control_period_s"), "{bad}: {msg}");
+        assert!(!msg.contains('\n'), "{bad}: {msg}");
+    }
+}
+
+#[test]
+fn a_remus100_fleet_gets_the_presets_model_and_limits_and_overrides_win() {
+    let sc = triangle_with("").unwrap();
+    assert!(sc.vehicles.iter().all(|v| v.params.is_paper_form()));
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "preset = \"odin\"",
+        "preset = \"remus100\"\nfin_yaw_kg = 1.46",
+    );
+    let text = text.replacen(
+        "[[vehicles]]\nid = 2\n",
+        "[[vehicles]]\nid = 2\nmodel = { max_surge_force_n = 5.0 }\nautopilot = { heading_compensation = \"model\", heading_reference = { rate_limit_radps = 0.2, accel_limit_radps2 = 0.1, bandwidth_radps = 2.0 } }\n",
+        1,
+    );
+    let sc = Scenario::from_toml_str(&text, &path).unwrap();
+    let (a, b) = (&sc.vehicles[0], &sc.vehicles[1]);
+    assert_eq!(
+        a.params,
+        VehicleParams {
+            fin_yaw_kg: Some(1.46),
+            ..VehicleParams::remus100()
+        }
+    );
+    assert_eq!(b.params.max_surge_force_n, Some(5.0));
+    assert_eq!(
+        b.params.fin_yaw_kg,
+        Some(1.46),
+        "the rest from the fleet's model"
+    );
+    assert_eq!(a.orientation.compensation, HeadingCompensation::Munk);
+    assert_eq!(a.orientation.reference, None);
+    assert_eq!(b.orientation.compensation, HeadingCompensation::Model);
+    assert_eq!(
+        b.orientation.reference.map(|r| r.rate_limit_radps),
+        Some(0.2)
+    );
+    assert!(
+        sc.formation.coupling.is_empty(),
+        "compensation is off unless asked for"
+    );
+}
+
+#[test]
+fn bad_torpedo_settings_are_refused_naming_the_field() {
+    for (extra, field) in [
+        (
+            "[control]\nheading_reference = { rate_limit_radps = 0.0, accel_limit_radps2 = 0.1, bandwidth_radps = 1.0 }",
+            "control.heading_reference.rate_limit_radps",
+        ),
+        (
+            "[control]\nheading_reference = { rate_limit_radps = 0.1, accel_limit_radps2 = 0.1 }",
+            "bandwidth_radps",
+        ),
+        ("[control]\nheading_compensation = \"full\"", "heading_compensation"),
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+        let text = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace("[control]\n", "[gains]\n")
+            .replace("[gains]\n", &format!("{extra}\n"));
+        let e = Scenario::from_toml_str(&text, &path).unwrap_err().to_string();
+        assert!(e.contains(field), "{extra}: {e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+}
