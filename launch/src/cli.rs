@@ -158,6 +158,23 @@ pub enum Command {
         /// A results directory written by `shoal run`.
         dir: PathBuf,
     },
+    /// Write DIR/report.html again: one self-contained page of a run (its figures, vehicles,
+    /// events, plots, scenario) or of a sweep (its plots and runs).
+    #[command(after_help = "Example:\n  shoal report out/triangle")]
+    Report {
+        /// A results directory written by `shoal run` or `shoal sweep`.
+        dir: PathBuf,
+    },
+    /// Write a results directory again in another tool's format: --mcap writes DIR/run.mcap
+    /// (Foxglove) from its CSV files, events and scenario.
+    #[command(after_help = "Example:\n  shoal export out/triangle --mcap")]
+    Export {
+        /// A results directory written by `shoal run`.
+        dir: PathBuf,
+        /// Write DIR/run.mcap.
+        #[arg(long)]
+        mcap: bool,
+    },
     /// Run a base scenario over a grid or Monte Carlo draw of its fields and seeds, in-process
     /// on every core, into DIR/sweep.csv (one row per run: parameters, errors, closest
     /// approach, collisions, status). `shoal sweep merge` joins shards.

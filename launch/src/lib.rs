@@ -1,15 +1,17 @@
 //! The `shoal` launcher: the user's entry point. It validates scenarios, runs them (in one
 //! process, or as N vehicle processes plus a coordinator), supervises the processes, and writes
-//! the results directory: CSVs, `summary.json`, plots.
+//! the results directory: CSVs, `summary.json`, `run.mcap`, plots, `report.html`.
 
 pub mod bench;
 pub mod check;
 pub mod children;
 pub mod cli;
+pub mod export;
 pub mod merge;
 pub mod namespace;
 pub mod output;
 pub mod plot;
+pub mod report;
 pub mod run;
 pub mod summary;
 pub mod supervise;
@@ -121,6 +123,29 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
                 anyhow::bail!("shoal sweep: give a sweep file and --out DIR (see --help)");
             };
             crate::sweep::sweep_main(&sweep, &out, shard, jobs, keep_runs.as_ref())
+        }
+        cli::Command::Export { dir, mcap } => {
+            if !mcap {
+                return Err(BadInput("shoal export: say which format (--mcap)".into()).into());
+            }
+            let stats = export::write_run_mcap(&dir)?;
+            println!(
+                "{}: {} messages on {} channels, {} bytes",
+                dir.join(export::mcap::FILE_NAME).display(),
+                stats.messages,
+                stats.channels,
+                stats.bytes
+            );
+            Ok(())
+        }
+        cli::Command::Report { dir } => {
+            let page = if dir.join("sweep.csv").exists() {
+                report::sweep::write_sweep_report(&dir)?
+            } else {
+                report::write_run_report(&dir)?
+            };
+            println!("{}", page.display());
+            Ok(())
         }
         cli::Command::Plot { dir } => {
             let written = plot::render_run(&dir)?;

@@ -127,6 +127,15 @@ impl AtomicFile {
         }
     }
 
+    /// The writer itself, for a format that seeks back into what it wrote (MCAP's
+    /// summary offsets); the file is still committed with [`AtomicFile::commit`].
+    pub fn seekable(&mut self) -> Result<&mut BufWriter<tempfile::NamedTempFile>> {
+        match self.writer.as_mut() {
+            Some(w) => Ok(w),
+            None => bail!("{} was already committed", self.dest.display()),
+        }
+    }
+
     /// Flushes, syncs and renames the file to its final name.
     pub fn commit(mut self) -> Result<()> {
         let writer = self

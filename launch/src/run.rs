@@ -1,5 +1,5 @@
 //! `shoal run`: load and validate the scenario, prepare the results directory, execute the
-//! chosen mode, then summarise (from the written CSVs) and plot.
+//! chosen mode, then summarise (from the written CSVs), write `run.mcap` and plot.
 
 use crate::cli::Mode;
 use crate::output::{AtomicFile, OutputDir};
@@ -91,6 +91,11 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
+    // The run's own copy: the children read it (editing the source mid-run changes nothing),
+    // and the results say what they are of.
+    let source =
+        std::fs::read(&sc.source).with_context(|| format!("reading {}", sc.source.display()))?;
+    out.write("scenario.toml", &source)?;
     let progress = Progress::new(&sc, opts.quiet);
     let started = Instant::now();
     let end = match opts.mode {
@@ -100,22 +105,26 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let wall = started.elapsed();
     progress.finish();
     let summary = write_summary(&sc, &out, &opts.how(), wall, &end)?;
-    end.outcome?;
-    if opts.plots {
-        crate::plot::render_run(out.path())
-            .context("drawing plots (redraw with `shoal plot DIR`)")?;
-    }
+    write_views(out.path(), end.outcome, opts.plots)?;
     if !opts.quiet {
         print!("{}", summary.table(out.path()));
     }
     Ok(())
 }
 
-/// One in-process run of `sc` into `out_path` (replaced if it exists): the CSV files,
-/// `summary.json` and, with `plots`, the plots, as `shoal run --mode in-process --quiet`
-/// writes them. A sweep keeps the runs asked for this way.
-pub fn in_process_into(sc: &Scenario, out_path: &std::path::Path, plots: bool) -> Result<()> {
+/// One in-process run of `sc` into `out_path` (replaced if it exists): the CSV files and
+/// `summary.json`; given the scenario's text (`kept`), also `scenario.toml`, `run.mcap`, the
+/// plots and `report.html`, as `shoal run --mode in-process --quiet` writes them. A sweep
+/// keeps the runs asked for this way.
+pub fn in_process_into(
+    sc: &Scenario,
+    out_path: &std::path::Path,
+    kept: Option<&str>,
+) -> Result<()> {
     let out = OutputDir::prepare(out_path, true)?;
+    if let Some(text) = kept {
+        out.write("scenario.toml", text.as_bytes())?;
+    }
     let progress = Progress::new(sc, true);
     let started = Instant::now();
     let end = MultiEnd::without_processes(run_in_process(sc, &out, &progress));
@@ -125,10 +134,10 @@ pub fn in_process_into(sc: &Scenario, out_path: &std::path::Path, plots: bool) -
         pin: crate::supervise::Pin::None,
     };
     write_summary(sc, &out, &how, started.elapsed(), &end)?;
-    end.outcome?;
-    if plots {
-        crate::plot::render_run(out.path())
-            .context("drawing plots (redraw with `shoal plot DIR`)")?;
+    if kept.is_some() {
+        write_views(out.path(), end.outcome, true)?;
+    } else {
+        end.outcome?;
     }
     Ok(())
 }
@@ -215,6 +224,27 @@ impl RunOptions {
     }
 }
 
+/// What a user opens, from the results just written: `run.mcap`, the plots (with `plots`,
+/// when the run did not fail) and `report.html`. A failed run gets its MCAP file and page too
+/// (its rows up to the failure are what the user looks at), and then its own error.
+fn write_views(dir: &std::path::Path, outcome: Result<()>, plots: bool) -> Result<()> {
+    let mcap = crate::export::write_run_mcap(dir)
+        .context("writing run.mcap (write it again with `shoal export DIR --mcap`)");
+    let drawn = match (&outcome, plots) {
+        (Ok(()), true) => {
+            crate::plot::render_run(dir).context("drawing plots (redraw with `shoal plot DIR`)")
+        }
+        _ => Ok(Vec::new()),
+    };
+    let report = crate::report::write_run_report(dir)
+        .context("writing report.html (write it again with `shoal report DIR`)");
+    outcome?;
+    mcap?;
+    drawn?;
+    report?;
+    Ok(())
+}
+
 /// `shoal recover DIR`: turns the parts a run left when its launcher died (killed) into its
 /// results: the CSV files, `summary.json` (status `recovered`), an empty `events.jsonl` (the
 /// launcher's log died with it) and plots.
@@ -246,7 +276,7 @@ pub fn recover(dir: &std::path::Path) -> Result<()> {
     };
     let summary = write_summary(&sc, &out, &how, Duration::ZERO, &end)?;
     std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
-    crate::plot::render_run(dir).context("drawing plots (redraw with `shoal plot DIR`)")?;
+    write_views(dir, end.outcome, true)?;
     print!("{}", summary.table(dir));
     Ok(())
 }
@@ -298,10 +328,6 @@ fn run_multi(
     let logs = out.join("logs");
     std::fs::create_dir_all(&parts).context("creating the parts directory")?;
     std::fs::create_dir_all(&logs).context("creating the logs directory")?;
-    // The children read the run's own copy, so editing the source mid-run changes nothing.
-    let source =
-        std::fs::read(&sc.source).with_context(|| format!("reading {}", sc.source.display()))?;
-    out.write("scenario.toml", &source)?;
     let scenario_copy = out.join("scenario.toml");
     let coordinator_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-coordinator")?;
     let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;

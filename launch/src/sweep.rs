@@ -296,11 +296,7 @@ fn run_figures(sweep: &Sweep, run: &RunSpec, keep: Option<&Path>) -> Result<RunF
         shoal_core::sim::simulate(&sc, &mut m).map_err(|e| e.to_string())?;
         if let Some(dir) = keep {
             let dir = dir.join(format!("run-{:04}", run.index));
-            crate::run::in_process_into(&sc, &dir, true)
-                .and_then(|()| {
-                    std::fs::write(dir.join("scenario.toml"), &text)
-                        .with_context(|| format!("writing {}", dir.display()))
-                })
+            crate::run::in_process_into(&sc, &dir, Some(text.as_str()))
                 .map_err(|e| format!("keeping the run in {}: {e:#}", dir.display()))?;
         }
         Ok(m.figures())
@@ -509,6 +505,8 @@ pub fn sweep_main(
         crate::plot::sweep::render_sweep(out, &p.field, group, &metrics)
             .context("drawing the sweep's plots")?;
     }
+    crate::report::sweep::write_sweep_report(out)
+        .context("writing the sweep's report.html (again: `shoal report DIR`)")?;
     let failed = rows.iter().filter(|r| r.outcome.is_err()).count();
     eprintln!(
         "{} runs ({} failed) on {jobs} threads into {}",
@@ -658,6 +656,8 @@ pub fn merge_main(dirs: &[PathBuf], out: &Path) -> Result<()> {
     };
     std::fs::write(out.join("sweep.json"), serde_json::to_vec_pretty(&merged)?)
         .context("writing sweep.json")?;
+    crate::report::sweep::write_sweep_report(out)
+        .context("writing the sweep's report.html (again: `shoal report DIR`)")?;
     Ok(())
 }
 

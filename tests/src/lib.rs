@@ -5,6 +5,8 @@
 
 pub use rustix::process::{Pid, Signal};
 pub use shoal_core::record::{FormationRow, TrajectoryRow};
+pub mod browser;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -95,6 +97,14 @@ impl ChildGuard {
             child: Some(child),
             pgid,
         }
+    }
+
+    /// The child's stderr, to read while it runs (its output is then not in [`Finished`]).
+    pub fn take_stderr(&mut self) -> std::process::ChildStderr {
+        self.child
+            .as_mut()
+            .and_then(|c| c.stderr.take())
+            .expect("stderr piped and not taken yet")
     }
 
     /// The child's pid (also its process group id).

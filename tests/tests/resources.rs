@@ -137,7 +137,7 @@ fn a_results_disk_full_at_the_merge_keeps_the_rows_for_recover_and_writes_no_csv
     let script = format!(
         "mount -t tmpfs -o size=20M tmpfs '{disk}' && \"$0\" run '{tri}' --out '{out}' --no-plots; \
          echo \"run-exit=$?\"; ls -A '{out}' '{out}/.parts'; \
-         mount -o remount,size=64M '{disk}' && \"$0\" recover '{out}'; echo \"recover-exit=$?\"; \
+         mount -o remount,size=96M '{disk}' && \"$0\" recover '{out}'; echo \"recover-exit=$?\"; \
          ls -A '{out}'",
         disk = disk.display(),
         tri = tri.display(),
@@ -175,8 +175,17 @@ fn a_results_disk_full_at_the_merge_keeps_the_rows_for_recover_and_writes_no_csv
         f.stdout,
         f.stderr
     );
-    let after = &listing[listing.len() - 6..];
-    for name in ["summary.json", "trajectory.csv", "formation.csv"] {
+    let after = &listing[listing
+        .iter()
+        .position(|l| l.starts_with("recover-exit"))
+        .unwrap()..];
+    for name in [
+        "summary.json",
+        "trajectory.csv",
+        "formation.csv",
+        "run.mcap",
+        "report.html",
+    ] {
         assert!(after.contains(&name), "{name} after recover: {after:?}");
     }
 }

@@ -1,0 +1,9 @@
+//! Exports of a results directory into the formats of other tools: [`mcap`] writes
+//! `run.mcap` for Foxglove (its channels and schemas: [`schemas`]). `shoal run` writes it after
+//! every run; `shoal export DIR --mcap` writes it again for an existing directory.
+
+pub mod events;
+pub mod mcap;
+pub mod schemas;
+
+pub use self::mcap::{write_run_mcap, McapStats};
