@@ -267,6 +267,28 @@ pub fn run_quiet(scenario: &Path, out: &Path, mode: &str) {
     .assert_success();
 }
 
+/// The paper's first scenario in lockstep with vehicle 2 killed at 100 s (`--fault
+/// kill:2@100`), into `out` (with its plots if `plots`), which must succeed within two
+/// minutes: a run with every kind of record (rows, a reconfigured formation, events).
+pub fn triangle_with_a_kill(out: &Path, plots: bool) {
+    let tri = scenario("triangle.toml");
+    let mut args = vec![
+        "run",
+        tri.to_str().expect("a UTF-8 path"),
+        "--out",
+        out.to_str().expect("a UTF-8 path"),
+        "--mode",
+        "lockstep",
+        "--fault",
+        "kill:2@100",
+        "--quiet",
+    ];
+    if !plots {
+        args.push("--no-plots");
+    }
+    shoal(&args, Duration::from_secs(120)).assert_success();
+}
+
 /// Re-integrates every row of a results directory's `trajectory.csv` over one step with its
 /// logged inputs and compares with the vehicle's next row when that is the next step: the
 /// largest difference of any state value, and the number of consecutive pairs compared. The

@@ -97,16 +97,8 @@ fn validate(schema: &Value, value: &Value, at: &str) {
     }
 }
 
-fn summary_of(dir: &Path) -> Value {
-    summary(dir)
-}
-
 fn ns(t_s: f64) -> u64 {
     (t_s * 1e9).round() as u64
-}
-
-fn run(args: &[&str]) {
-    shoal(args, DEADLINE).assert_success();
 }
 
 #[test]
@@ -197,7 +189,9 @@ fn the_triangles_mcap_holds_every_row_on_foxglove_schemas_with_the_csvs_values()
     let polygons = &channels["/formation/polygons"].messages;
     assert_eq!(f.len(), formation.len(), "one formation message per tick");
     // The polygons at most every 0.1 s: every 10th of the triangle's 100 Hz ticks.
-    let period_s = summary_of(&out)["control_period_s"].as_f64().unwrap();
+    let period_s = shoal_tests::summary(&out)["control_period_s"]
+        .as_f64()
+        .unwrap();
     let stride = (0.1 / period_s).round() as usize;
     assert_eq!(stride, 10);
     assert_eq!(polygons.len(), formation.len().div_ceil(stride));
@@ -272,19 +266,7 @@ fn a_fault_runs_events_are_log_messages_and_export_writes_the_same_bytes_again()
     let _heavy = heavy();
     let dir = TempDir::new("mcap-faults");
     let out = dir.join("out");
-    let tri = scenario("triangle.toml");
-    run(&[
-        "run",
-        tri.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--mode",
-        "lockstep",
-        "--fault",
-        "kill:2@100",
-        "--quiet",
-        "--no-plots",
-    ]);
+    triangle_with_a_kill(&out, false);
     let events = events(&out);
     assert!(!events.is_empty());
     let channels = read_mcap(&out);

@@ -51,22 +51,7 @@ fn a_fault_runs_report_renders_in_chromium_with_every_figure_and_its_events() {
     let _heavy = heavy();
     let dir = TempDir::new("report-run");
     let out = dir.join("out");
-    let tri = scenario("triangle.toml");
-    shoal(
-        &[
-            "run",
-            tri.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mode",
-            "lockstep",
-            "--fault",
-            "kill:2@100",
-            "--quiet",
-        ],
-        DEADLINE,
-    )
-    .assert_success();
+    triangle_with_a_kill(&out, true);
     let page = out.join("report.html");
     let html = std::fs::read_to_string(&page).expect("shoal run writes report.html");
     // Nothing fetched from a network (the SVG namespace is a name, not a fetch).
