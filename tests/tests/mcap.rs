@@ -339,3 +339,20 @@ fn an_export_without_a_format_or_without_results_is_a_one_line_error() {
     assert!(errors[0].contains("scenario.toml"), "{}", errors[0]);
     assert!(!dir.join("run.mcap").exists());
 }
+
+#[test]
+fn in_a_current_each_control_message_carries_the_current_its_row_logged_on_its_schema() {
+    let dir = TempDir::new("mcap-current");
+    let out = dir.join("out");
+    run_quiet(&scenario("hexagon-current.toml"), &out, "in-process");
+    let channels = read_mcap(&out);
+    let rows = trajectory_rows(&out.join("trajectory.csv"));
+    let c = &channels["/vehicles/1/control"];
+    let mine: Vec<_> = rows.iter().filter(|r| r.vehicle_id == 1).collect();
+    assert_eq!(c.messages.len(), mine.len());
+    for (i, ((_, m), r)) in c.messages.iter().zip(&mine).enumerate() {
+        validate(&c.schema_json, m, &format!("/vehicles/1/control#{i}"));
+        assert_eq!(m["current_mps"]["x"].as_f64(), r.current_x_mps);
+        assert_eq!(m["current_mps"]["y"].as_f64(), r.current_y_mps);
+    }
+}

@@ -161,6 +161,8 @@ pub fn vehicle_control() -> Value {
     ] {
         properties.insert(name.into(), json!({"type": "boolean", "description": what}));
     }
+    // Only in a run with a current (the rows' current_x, current_y).
+    properties.insert("current_mps".into(), numbers("shoal.Vector2", &["x", "y"]));
     json!({
         "title": "shoal.VehicleControl",
         "description": "A vehicle's commanded acceleration (u_i1, u_i2), applied inputs, saturation and body velocities",
