@@ -9,7 +9,7 @@ use anyhow::Result;
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, LossCause, Source};
 use shoal_core::exchange::{Exchange, Sample};
-use shoal_core::record::FormationRecord;
+use shoal_core::record::{FormationRecord, MemberChange, TickLayout, TickMember, TickRecord};
 use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::{Clock, LazyInstant};
 use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
@@ -64,6 +64,13 @@ pub struct Coordinator<'a, Io> {
     pub(crate) exchange: Exchange,
     /// The commands before the coupling compensation (see [`shoal_core::formation::FormationController::correct`]).
     particle: Vec<Vector2<f64>>,
+    /// What the present tick changed of each vehicle's membership, and whether it re-derived
+    /// the controller (the replay record, [`TickRecord`]).
+    pub(crate) tick_changes: Vec<MemberChange>,
+    pub(crate) tick_reconfigured: bool,
+    /// Layout of the replay records, and the one being written.
+    tick_layout: TickLayout,
+    tick_bytes: Vec<u8>,
 }
 
 impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
@@ -97,7 +104,48 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             center_integral_m_s: Vector2::zeros(),
             exchange,
             particle: Vec::new(),
+            tick_changes: vec![MemberChange::default(); sc.n()],
+            tick_reconfigured: false,
+            tick_layout: TickLayout { n: sc.n() },
+            tick_bytes: Vec::with_capacity(TickLayout { n: sc.n() }.bytes()),
         }
+    }
+
+    /// Starts a tick's replay record: nothing changed yet.
+    pub(crate) fn begin_tick(&mut self) {
+        self.tick_changes.fill(MemberChange::default());
+        self.tick_reconfigured = false;
+    }
+
+    /// The replay record of tick k so far (see [`TickRecord`]): the samples held now, and
+    /// what the tick changed.
+    pub(crate) fn tick_record(&self, k: u64, stepped: bool) -> TickRecord {
+        let members = self
+            .fleet
+            .members
+            .iter()
+            .zip(&self.tick_changes)
+            .map(|(m, &change)| TickMember {
+                sample: m.latest.map(|l| (l.seq, l.incarnation)),
+                change,
+            })
+            .collect();
+        TickRecord {
+            k,
+            incarnation: self.incarnation,
+            reconfigured: self.tick_reconfigured,
+            stepped,
+            members,
+        }
+    }
+
+    /// Writes tick k's replay record (realtime), before its step: a vehicle may follow the
+    /// tick's commands even if this process dies in the step.
+    pub(crate) fn record_tick(&mut self, k: u64, stepped: bool) -> Result<()> {
+        let r = self.tick_record(k, stepped);
+        self.tick_bytes.clear();
+        self.tick_layout.push(&mut self.tick_bytes, &r);
+        self.io.record_tick(&self.tick_bytes)
     }
 
     /// Reports an event at simulation time `t_s` to the launcher.
@@ -324,6 +372,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// sent garbage: `detail` says what).
     pub(crate) fn lose(&mut self, i: usize, why: LossCause, t_s: f64, detail: Option<String>) {
         self.fleet.lose(i);
+        self.tick_changes[i].lost = Some(why.code());
         self.io.unwatch(i);
         self.changed = true;
         self.stats.vehicles_lost += 1;
@@ -344,6 +393,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// Vehicle i flies again from `t_s`.
     pub(crate) fn rejoin(&mut self, i: usize, t_s: f64) {
         self.fleet.rejoin(self.sc, i, t_s);
+        self.tick_changes[i].rejoined = true;
         self.changed = true;
         self.stats.vehicles_rejoined += 1;
         tracing::info!(vehicle_id = i + 1, t_s, "vehicle rejoined");
@@ -355,6 +405,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     pub(crate) fn reconfigure(&mut self, t_s: f64) -> Result<()> {
         let ids = self.fleet.reconfigure(self.sc)?;
         self.changed = false;
+        self.tick_reconfigured = true;
         tracing::info!(?ids, t_s, "formation reconfigured");
         let kind = EventKind::Reconfigured {
             n_active: ids.len(),

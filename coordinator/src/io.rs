@@ -59,6 +59,8 @@ pub trait CoordinatorIo {
     fn monotonic_ns(&self) -> u64;
     /// Appends one formation record.
     fn log(&mut self, record: &[u8]) -> Result<()>;
+    /// Appends one replay record (a [`shoal_core::record::TickRecord`]'s bytes; realtime).
+    fn record_tick(&mut self, record: &[u8]) -> Result<()>;
     /// Tells the launcher something happened.
     fn announce(&mut self, event: Event);
     /// Tells the launcher simulated time reached the report point `t_s`.
@@ -75,6 +77,8 @@ pub struct ProcessIo<'a> {
     pub ports: CoordinatorPorts,
     /// Its part of `formation.csv`.
     pub rows: &'a mut RowFile,
+    /// Its replay record (realtime; None: not recorded).
+    pub ticks: Option<&'a mut RowFile>,
     /// The launcher's control channel.
     pub control: &'a Control,
     /// Entry i: vehicle i + 1's process, watched.
@@ -160,6 +164,15 @@ impl CoordinatorIo for ProcessIo<'_> {
         self.rows
             .append_committed(record)
             .context("writing formation rows")
+    }
+
+    fn record_tick(&mut self, record: &[u8]) -> Result<()> {
+        match self.ticks.as_deref_mut() {
+            Some(t) => t
+                .append_committed(record)
+                .context("writing the replay record"),
+            None => Ok(()),
+        }
     }
 
     fn announce(&mut self, event: Event) {

@@ -21,6 +21,7 @@ pub mod io;
 mod lockstep;
 pub mod membership;
 mod realtime;
+pub mod replay;
 #[cfg(test)]
 mod testing;
 
@@ -88,6 +89,23 @@ pub fn run(args: &Args) -> Result<Stats> {
             .saturating_mul(layout.bytes()),
     )
     .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
+    // Realtime: what each tick consumed, for `shoal replay` (lockstep runs replay themselves).
+    let mut ticks = match args.run.timing {
+        Timing::Realtime if !args.run.no_replay_record => {
+            let path = shoal_ipc::rowfile::ticks_path(&args.run.rows);
+            let tick_layout = shoal_core::record::TickLayout { n: sc.n() };
+            let mut t = RowFile::append_tick_records_to(&path, tick_layout)
+                .with_context(|| format!("creating {}", path.display()))?;
+            t.reserve(
+                usize::try_from(ticks)
+                    .unwrap_or(usize::MAX)
+                    .saturating_mul(tick_layout.bytes()),
+            )
+            .with_context(|| format!("reserving room in {}", path.display()))?;
+            Some(t)
+        }
+        _ => None,
+    };
     announce(&FromChild::Ready);
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,
@@ -108,6 +126,7 @@ pub fn run(args: &Args) -> Result<Stats> {
     let io = ProcessIo {
         ports,
         rows: &mut rows,
+        ticks: ticks.as_mut(),
         control: &control,
         pidfds: (0..sc.n()).map(|_| None).collect(),
         misbehave: args.misbehave.map(|m| (m, Vec::new())),
@@ -132,5 +151,8 @@ pub fn run(args: &Args) -> Result<Stats> {
     let stats = c.stats;
     rows.finish()
         .with_context(|| format!("closing {}", args.run.rows.display()))?;
+    if let Some(t) = ticks {
+        t.finish().context("closing the replay record")?;
+    }
     Ok(stats)
 }

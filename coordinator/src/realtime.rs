@@ -36,6 +36,7 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
             // Half a period in: the states of tick k are in (`sched::due_ns`).
             let due = due_ns(Periodic::Coordinator, t0_ns, period_ns, k);
             let t_s = self.sc.time_s(k);
+            self.begin_tick();
             // Sleep until due, waking at once if a vehicle process dies.
             loop {
                 let watched = self.fleet.watched_active();
@@ -99,10 +100,12 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                         .is_some_and(|m| t_s - m.t_s > stale_after_s)
                 })
                 .count() as u64;
-            if active
+            let stepped = active
                 .iter()
-                .all(|&i| self.fleet.members[i].latest.is_some())
-            {
+                .all(|&i| self.fleet.members[i].latest.is_some());
+            // What this tick consumed, for an exact replay (`shoal replay`).
+            self.record_tick(k, stepped)?;
+            if stepped {
                 self.step(k, false)?;
                 self.stats.ticks += 1;
             }

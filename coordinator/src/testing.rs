@@ -108,6 +108,12 @@ pub struct FakeFleet {
     pub written: Vec<Written>,
     /// Formation records logged.
     pub records: usize,
+    /// Their bytes.
+    pub rows: Vec<Vec<u8>>,
+    /// The replay records' bytes (realtime).
+    pub ticks: Vec<u8>,
+    /// Every state a vehicle sent, in order.
+    pub sent: Vec<VehicleStateMsg>,
     /// Events announced.
     pub events: Vec<Event>,
     /// Report points announced.
@@ -153,6 +159,9 @@ impl FakeFleet {
             vehicles,
             written: Vec::new(),
             records: 0,
+            rows: Vec::new(),
+            ticks: Vec::new(),
+            sent: Vec::new(),
             events: Vec::new(),
             reports: Vec::new(),
             gos: 0,
@@ -218,6 +227,7 @@ impl FakeFleet {
             m.x_m = f64::NAN;
         }
         v.board = Some(m);
+        self.sent.push(m);
         if v.dies_after.is_some_and(|d| seq >= d) {
             v.dead = true;
         }
@@ -328,8 +338,14 @@ impl CoordinatorIo for FakeFleet {
         self.base_ns + self.clock.elapsed.get().as_nanos() as u64
     }
 
-    fn log(&mut self, _record: &[u8]) -> Result<()> {
+    fn log(&mut self, record: &[u8]) -> Result<()> {
         self.records += 1;
+        self.rows.push(record.to_vec());
+        Ok(())
+    }
+
+    fn record_tick(&mut self, record: &[u8]) -> Result<()> {
+        self.ticks.extend_from_slice(record);
         Ok(())
     }
 

@@ -126,6 +126,9 @@ pub enum Command {
         /// Skip drawing plots.
         #[arg(long)]
         no_plots: bool,
+        /// Realtime: do not keep the replay record (DIR/replay/, what `shoal replay` needs).
+        #[arg(long)]
+        no_replay_record: bool,
     },
     /// Validate a scenario and print the formation it asks for (slots, pairwise distances).
     #[command(after_help = "Example:\n  shoal check scenarios/hexagon.toml")]
@@ -174,6 +177,23 @@ pub enum Command {
         /// Write DIR/run.mcap.
         #[arg(long)]
         mcap: bool,
+    },
+    /// Re-run a realtime run exactly, from the record its processes kept (DIR/replay/): each
+    /// vehicle is fed the commands it followed, the coordinator the samples it used and the
+    /// losses and rejoins it decided, tick by tick. Writes trajectory.csv and formation.csv to
+    /// OUT and says whether they are the run's byte for byte, or where the replay diverged.
+    #[command(
+        after_help = "Example:\n  shoal run scenarios/triangle.toml --mode realtime --out out/rt\n  shoal replay out/rt --out out/rt-replay"
+    )]
+    Replay {
+        /// The results directory of a realtime run.
+        dir: PathBuf,
+        /// Where the replay writes its results.
+        #[arg(long)]
+        out: PathBuf,
+        /// Overwrite a non-empty OUT.
+        #[arg(long)]
+        force: bool,
     },
     /// Run a base scenario over a grid or Monte Carlo draw of its fields and seeds, in-process
     /// on every core, into DIR/sweep.csv (one row per run: parameters, errors, closest

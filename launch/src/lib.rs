@@ -11,6 +11,7 @@ pub mod merge;
 pub mod namespace;
 pub mod output;
 pub mod plot;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod summary;
@@ -66,6 +67,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             force,
             quiet,
             no_plots,
+            no_replay_record,
         } => {
             let restart = |policy| supervise::Restart {
                 policy,
@@ -91,8 +93,10 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
                 force,
                 quiet,
                 plots: !no_plots,
+                replay_record: !no_replay_record,
             })
         }
+        cli::Command::Replay { dir, out, force } => crate::replay::replay_main(&dir, &out, force),
         cli::Command::Check { scenario, mode } => check::check(&scenario, mode),
         cli::Command::Bench(args) => bench::bench_main(&args),
         cli::Command::BenchChild(args) => bench::child_main(&args),

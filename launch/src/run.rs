@@ -54,6 +54,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Draw plots after the run.
     pub plots: bool,
+    /// Realtime: keep the replay record (`DIR/replay/`).
+    pub replay_record: bool,
 }
 
 /// Runs a scenario end to end.
@@ -247,7 +249,7 @@ fn write_views(dir: &std::path::Path, outcome: Result<()>, plots: bool) -> Resul
 
 /// `shoal recover DIR`: turns the parts a run left when its launcher died (killed) into its
 /// results: the CSV files, `summary.json` (status `recovered`), an empty `events.jsonl` (the
-/// launcher's log died with it) and plots.
+/// launcher's log died with it) and plots; a realtime run's parts stay as its replay record.
 pub fn recover(dir: &std::path::Path) -> Result<()> {
     let parts = dir.join(".parts");
     let record = parts.join(RUN_RECORD);
@@ -275,7 +277,12 @@ pub fn recover(dir: &std::path::Path) -> Result<()> {
         ..MultiEnd::without_processes(Ok(()))
     };
     let summary = write_summary(&sc, &out, &how, Duration::ZERO, &end)?;
-    std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    let recorded = crate::merge::formation_part(&parts, 0);
+    if how.mode == Mode::Realtime && shoal_ipc::rowfile::ticks_path(&recorded).exists() {
+        crate::replay::keep_record(&sc, dir, &parts)?;
+    } else {
+        std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    }
     write_views(dir, end.outcome, true)?;
     print!("{}", summary.table(dir));
     Ok(())
@@ -370,6 +377,7 @@ fn run_multi(
             time_scale: opts.time_scale,
             incarnation,
             log_json: opts.log_json,
+            no_replay_record: !opts.replay_record,
         };
         let (program, args, log, cpu) = match role {
             Target::Coordinator => (
@@ -447,6 +455,9 @@ fn run_multi(
         // Frozen long enough for the vehicles to notice (twice their deadline, 750 ms).
         let deadline_s = opts.coordinator_deadline_ms.map_or(0.75, |ms| ms / 1e3);
         plan = plan.lockstep(Duration::from_secs_f64(2.0 * deadline_s));
+    } else {
+        let ahead = Duration::from_nanos(t0_ns.saturating_sub(shoal_ipc::clock::monotonic_ns()));
+        plan = plan.realtime(Instant::now() + ahead, opts.time_scale);
     }
     let follow = formation_part(0);
     let outcome = fleet.supervise(&mut plan, &mut log, &make_spec, || {
@@ -488,7 +499,12 @@ fn run_multi(
     log.finish();
     let jsonl = log.jsonl().context("serialising events.jsonl")?;
     out.write("events.jsonl", jsonl.as_bytes())?;
-    std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    // A realtime run keeps what its processes consumed: `shoal replay` re-runs it from there.
+    if timing == Timing::Realtime && opts.replay_record {
+        crate::replay::keep_record(sc, out.path(), &parts)?;
+    } else {
+        std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    }
     let outcome = match (outcome, coordinator_failed) {
         (Outcome::Interrupted, _) => Err(crate::Interrupted.into()),
         (Outcome::Completed, Some(msg)) => Err(anyhow::anyhow!(msg)),

@@ -211,6 +211,35 @@ pub fn shoal(args: &[&str], deadline: Duration) -> Finished {
     ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
 }
 
+/// Replays the realtime run in `out` (`shoal replay`) into a fresh `OUT-replay` beside it and
+/// asserts that its `trajectory.csv` and `formation.csv` are the run's, byte for byte; returns
+/// the replay's directory.
+pub fn assert_replays_exactly(out: &Path) -> PathBuf {
+    let replay = out.with_file_name(format!(
+        "{}-replay",
+        out.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+    ));
+    let f = shoal(
+        &[
+            "replay",
+            out.to_str().unwrap(),
+            "--out",
+            replay.to_str().unwrap(),
+            "--force",
+        ],
+        Duration::from_secs(120),
+    );
+    f.assert_success();
+    assert!(f.stdout.contains("byte for byte"), "{}", f.stdout);
+    for file in ["trajectory.csv", "formation.csv"] {
+        let a = std::fs::read(out.join(file)).unwrap();
+        let b = std::fs::read(replay.join(file)).unwrap();
+        assert!(a == b, "the replay's {file} differs from the run's");
+        assert!(!a.is_empty());
+    }
+    replay
+}
+
 /// The lines of a results directory's `events.jsonl`, parsed.
 pub fn events(dir: &Path) -> Vec<serde_json::Value> {
     let path = dir.join("events.jsonl");

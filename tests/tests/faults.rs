@@ -1,7 +1,8 @@
 //! Issue "fault tolerance": kill -9, SIGSTOP/SIGCONT, coordinator loss with restart, vehicle
 //! restart, an outside `kill -9`, and a long run with many kills, in lockstep and realtime.
 //! Each checks the detection latency bound, that the run finishes, the survivors' geometry,
-//! rejoin, that every produced row is in trajectory.csv, and that nothing is left behind.
+//! rejoin, that every produced row is in trajectory.csv, and that nothing is left behind; and
+//! each realtime run is replayed (`shoal replay`) to its exact bytes.
 
 use serde_json::Value;
 use shoal_tests::*;
@@ -147,6 +148,9 @@ fn kill_a_vehicle(mode: &str) {
     }
     assert_eq!(summary(&out)["status"], "ok");
     assert_clean(&out);
+    if mode == "realtime" {
+        assert_replays_exactly(&out);
+    }
 }
 
 #[test]
@@ -191,6 +195,9 @@ fn stop_and_continue(mode: &str) {
     let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
     assert_clean(&out);
+    if mode == "realtime" {
+        assert_replays_exactly(&out);
+    }
 }
 
 #[test]
@@ -253,6 +260,9 @@ fn coordinator_loss(mode: &str) {
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
     assert_eq!(summary(&out)["status"], "ok");
     assert_clean(&out);
+    if mode == "realtime" {
+        assert_replays_exactly(&out);
+    }
 }
 
 #[test]
@@ -300,6 +310,9 @@ fn vehicle_restart(mode: &str) {
     let tol = if mode == "lockstep" { 1e-3 } else { 0.25 };
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
     assert_clean(&out);
+    if mode == "realtime" {
+        assert_replays_exactly(&out);
+    }
 }
 
 #[test]
@@ -362,6 +375,7 @@ fn a_kill_9_from_outside_is_handled_like_an_injected_one() {
     assert!(det["detection_latency_ms"].as_f64().unwrap() < 5.0, "{det}");
     assert_geometry(&out, &[0, 1, 2, 4, 5], 0.1);
     assert_clean(&out);
+    assert_replays_exactly(&out);
 }
 
 #[test]
@@ -437,6 +451,7 @@ fn a_long_realtime_run_with_20_kills_and_restarts_finishes_with_the_full_formati
     );
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], 0.5);
     assert_clean(&out);
+    assert_replays_exactly(&out);
 }
 
 /// Peak |u| and |v| of the rows `pick` selects.
@@ -490,6 +505,7 @@ fn realtime_a_frozen_vehicle_replays_its_missed_time_in_safe_mode_and_every_row_
         u3 < 1.03 * u0 && v3 < 1.03 * v0,
         "after the thaw: {u3}, {v3} m/s; start-up: {u0}, {v0}"
     );
+    assert_replays_exactly(&out);
 }
 
 /// The rows of a run's files, byte for byte.

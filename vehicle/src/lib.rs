@@ -6,11 +6,12 @@
 //! [`run`] is the shell: it opens the ports, the row file and the launcher's channel, and
 //! hands them as a [`io::ProcessIo`] to the [`vehicle::Vehicle`] loop of the timing mode
 //! (`lockstep`, `realtime`), whose decisions are made against the [`io::VehicleIo`] trait and
-//! unit-tested with a fake world.
+//! unit-tested with a fake world. [`replay`] replays a realtime run's vehicle from its record.
 
 pub mod io;
 mod lockstep;
 mod realtime;
+pub mod replay;
 #[cfg(test)]
 mod testing;
 pub mod vehicle;

@@ -93,12 +93,15 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             // this vehicle (a command from ahead: it was frozen and is replaying the steps it
             // missed, in safe mode, as fast as it can). Only a command of its own time leaves
             // safe mode.
+            self.following = None;
             let order = match latest {
-                Some((_, _, t_cmd, o, _)) if (t_s - t_cmd).abs() <= deadline_sim_s => {
+                Some((seq, inc, t_cmd, o, _)) if (t_s - t_cmd).abs() <= deadline_sim_s => {
                     self.set_safe(false, t_s, "coordinator present");
                     if t_s - t_cmd > stale_after_s {
                         self.stats.stale_commands += 1;
                     }
+                    // What it consumed, for the replay record.
+                    self.following = Some((seq, inc));
                     o
                 }
                 Some((_, _, t_cmd, _, _)) => {

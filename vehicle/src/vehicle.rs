@@ -52,6 +52,9 @@ pub struct Vehicle<'a, Io> {
     pub period: Duration,
     /// A restarted vehicle's last logged time: it rejoins the fleet after it.
     pub resumed_at: Option<f64>,
+    /// Realtime: the command it follows at this step, (tick, coordinator incarnation), logged
+    /// with the row (the replay record; None in lockstep, where the tick says it).
+    pub following: Option<(u64, u32)>,
     /// Its counters.
     pub stats: VehicleStats,
 }
@@ -72,6 +75,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             deadline: Duration::from_millis(750),
             period: Duration::from_secs_f64(sc.dt_s),
             resumed_at: None,
+            following: None,
             stats,
         }
     }
@@ -165,6 +169,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
     pub(crate) fn control_log_advance(&mut self, k: u64, order: Order) -> Result<()> {
         let t_s = self.sc.time_s(k);
         self.core.sense_current(k);
+        let held = order == Order::Hold;
         let (out, command) = match order {
             Order::Follow(u) => (self.core.control(u), u),
             Order::Hold => {
@@ -173,7 +178,11 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             }
         };
         // The values, not their text: the launcher formats them when it merges the parts.
-        let row = self.core.record(t_s, &out, command);
+        let row = self.core.record(t_s, &out, command).with_consumed(
+            self.incarnation,
+            held,
+            self.following,
+        );
         self.io.log(&row)?;
         self.stats.rows += 1;
         if k < self.sc.steps {

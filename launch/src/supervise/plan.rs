@@ -56,7 +56,9 @@ pub struct Plan {
     pending: Vec<(Instant, Target)>,
     /// Lockstep: the fleet's time is the coordinator's (see [`Plan::lockstep`]).
     lockstep: Option<Duration>,
-    /// Lockstep: the end of a frozen coordinator's stop window, due at this wall instant.
+    /// Realtime: the fleet's t0 and its time scale (simulated s per wall s).
+    realtime: Option<(Instant, f64)>,
+    /// The end of a frozen coordinator's stop window, due at this wall instant.
     thaw: Option<(Instant, Fault)>,
 }
 
@@ -72,8 +74,17 @@ impl Plan {
             restarts: HashMap::new(),
             pending: Vec::new(),
             lockstep: None,
+            realtime: None,
             thaw: None,
         }
+    }
+
+    /// A realtime run started at wall instant `t0` at `time_scale` simulated seconds per
+    /// wall second: simulated time is the clock's, so a frozen coordinator (which reports
+    /// nothing) is thawed at its window's end by the clock.
+    pub fn realtime(mut self, t0: Instant, time_scale: f64) -> Self {
+        self.realtime = Some((t0, time_scale));
+        self
     }
 
     /// A lockstep run: while its coordinator is frozen or dead no simulated time passes, so
@@ -91,14 +102,22 @@ impl Plan {
         self.lockstep.is_some()
     }
 
-    /// Lockstep: the coordinator was just frozen by a fault: its stop window's end (taken out
-    /// of the faults) is due `frozen_for` from `now`.
+    /// The coordinator was just frozen by a fault: its stop window's end (taken out of the
+    /// faults) is due, in lockstep, `frozen_for` from `now`; in realtime, when the clock
+    /// reaches its time.
     pub fn coordinator_frozen(&mut self, now: Instant) {
-        let Some(frozen_for) = self.lockstep else {
-            return;
+        let due = match (self.lockstep, self.realtime) {
+            (Some(frozen_for), _) => now + frozen_for,
+            (None, Some((t0, scale))) => {
+                let Some(thaw) = self.first(Action::Continue, Target::Coordinator) else {
+                    return;
+                };
+                t0 + Duration::from_secs_f64((thaw.t_s / scale).max(0.0))
+            }
+            (None, None) => return,
         };
         if let Some(thaw) = self.take_first(Action::Continue, Target::Coordinator) {
-            self.thaw = Some((now + frozen_for, thaw));
+            self.thaw = Some((due, thaw));
         }
     }
 
@@ -129,6 +148,12 @@ impl Plan {
                 .faults
                 .iter()
                 .any(|f| f.target == Target::Coordinator && f.action == Action::Restart)
+    }
+
+    fn first(&self, action: Action, target: Target) -> Option<&Fault> {
+        self.faults
+            .iter()
+            .find(|f| f.action == action && f.target == target)
     }
 
     fn take_first(&mut self, action: Action, target: Target) -> Option<Fault> {
@@ -328,6 +353,26 @@ mod tests {
             "nothing brings it back a second time"
         );
         assert!(plan.take_due_faults(1e9).is_empty());
+    }
+
+    #[test]
+    fn in_realtime_a_frozen_coordinator_is_thawed_when_the_clock_reaches_its_window_end() {
+        let c = Target::Coordinator;
+        let faults = vec![
+            fault(30.0, Action::Stop, c),
+            fault(31.0, Action::Continue, c),
+        ];
+        let t0 = Instant::now();
+        // At 10x, simulated 31 s is 3.1 s of wall time after t0.
+        let mut plan = Plan::new(faults, NEVER, NEVER).realtime(t0, 10.0);
+        assert_eq!(plan.take_due_faults(30.0).len(), 1);
+        plan.coordinator_frozen(t0 + Duration::from_secs(3));
+        assert_eq!(plan.take_due_thaw(t0 + Duration::from_millis(3099)), None);
+        let thaw = plan
+            .take_due_thaw(t0 + Duration::from_millis(3100))
+            .unwrap();
+        assert_eq!((thaw.t_s, thaw.action), (31.0, Action::Continue));
+        assert!(plan.take_due_faults(1e9).is_empty(), "handed out once");
     }
 
     #[test]

@@ -31,6 +31,27 @@ pub enum LossCause {
     Invalid,
 }
 
+impl LossCause {
+    /// Its code in a replay record ([`crate::record::TickRecord`]).
+    pub fn code(self) -> u8 {
+        match self {
+            LossCause::Exited => 0,
+            LossCause::Deadline => 1,
+            LossCause::Invalid => 2,
+        }
+    }
+
+    /// The cause of a replay record's code.
+    pub fn of_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(LossCause::Exited),
+            1 => Some(LossCause::Deadline),
+            2 => Some(LossCause::Invalid),
+            _ => None,
+        }
+    }
+}
+
 /// What happened, with the fields of its kind (`kind` in the JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

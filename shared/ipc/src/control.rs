@@ -68,6 +68,9 @@ pub struct ChildArgs {
     /// Log JSON lines on stderr.
     #[arg(long)]
     pub log_json: bool,
+    /// Realtime: do not write the replay record (`shoal bench` measures what it costs).
+    #[arg(long)]
+    pub no_replay_record: bool,
 }
 
 impl ChildArgs {
@@ -91,6 +94,9 @@ impl ChildArgs {
         ];
         if self.log_json {
             a.push("--log-json".into());
+        }
+        if self.no_replay_record {
+            a.push("--no-replay-record".into());
         }
         a
     }
@@ -660,21 +666,25 @@ mod tests {
             0.001..1000.0f64,
             any::<u32>(),
             any::<bool>(),
+            any::<bool>(),
         )
             .prop_map(
-                |(path, prefix, rt, time_scale, incarnation, log_json)| ChildArgs {
-                    scenario: PathBuf::from(format!("/{path}/s.toml")),
-                    prefix: prefix.clone(),
-                    root: format!("/dev/shm/shoal/{prefix}/"),
-                    rows: PathBuf::from(format!("/{path}/rows")),
-                    timing: if rt {
-                        Timing::Realtime
-                    } else {
-                        Timing::Lockstep
-                    },
-                    time_scale,
-                    incarnation,
-                    log_json,
+                |(path, prefix, rt, time_scale, incarnation, log_json, no_replay_record)| {
+                    ChildArgs {
+                        scenario: PathBuf::from(format!("/{path}/s.toml")),
+                        prefix: prefix.clone(),
+                        root: format!("/dev/shm/shoal/{prefix}/"),
+                        rows: PathBuf::from(format!("/{path}/rows")),
+                        timing: if rt {
+                            Timing::Realtime
+                        } else {
+                            Timing::Lockstep
+                        },
+                        time_scale,
+                        incarnation,
+                        log_json,
+                        no_replay_record,
+                    }
                 },
             )
     }

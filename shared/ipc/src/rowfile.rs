@@ -73,6 +73,17 @@ impl RowFile {
         })
     }
 
+    /// Opens (or creates) a coordinator's replay record file for appending: a record cut by
+    /// the previous incarnation's death is dropped.
+    pub fn append_tick_records_to(
+        path: &std::path::Path,
+        layout: shoal_core::record::TickLayout,
+    ) -> std::io::Result<Self> {
+        Self::reopen(path, |bytes| {
+            layout.read_all(bytes).count() * layout.bytes()
+        })
+    }
+
     /// Opens (or creates) `path` and cuts it to the first `keep(contents)` bytes, to append
     /// after them.
     fn reopen(path: &std::path::Path, keep: impl Fn(&[u8]) -> usize) -> std::io::Result<Self> {
@@ -114,8 +125,8 @@ impl RowFile {
             let mut body = *r;
             body.commit = 0;
             // SAFETY: `len + n <= cap`, the mapped length; the source is a distinct value.
-            // Records start at multiples of 152 bytes in a page-aligned mapping, so the commit
-            // word (offset 148) is 4-byte aligned for the atomic store.
+            // Records start at multiples of 168 bytes in a page-aligned mapping, so the commit
+            // word (offset 164) is 4-byte aligned for the atomic store.
             unsafe {
                 let at = map.as_ptr().add(self.len);
                 std::ptr::copy_nonoverlapping(body.as_bytes().as_ptr(), at, n);
@@ -238,6 +249,14 @@ impl Drop for RowFile {
             tracing::warn!("cutting a row file to its rows: {e}");
         }
     }
+}
+
+/// The coordinator's replay record beside its part file `rows` (its [`TickRecord`]s,
+/// realtime runs only).
+///
+/// [`TickRecord`]: shoal_core::record::TickRecord
+pub fn ticks_path(rows: &std::path::Path) -> std::path::PathBuf {
+    rows.with_extension("ticks")
 }
 
 /// The last complete record of a vehicle's part file: (t, state). A restarted vehicle resumes

@@ -4,14 +4,19 @@
 //!
 //! Every row is formatted here, with shortest round-trip f64 formatting (ryu), so a row is the
 //! same bytes whichever process wrote it, and a user re-reading it gets the exact f64 back.
-//! `events.jsonl` is [`crate::event`].
+//! The coordinator's replay record of a realtime run is [`TickRecord`]. `events.jsonl` is
+//! [`crate::event`].
 
+mod divergence;
 mod formation;
+mod tick;
 mod trajectory;
 
+pub use divergence::Divergence;
 pub use formation::{
     formation_header, formation_header_with, push_formation_row, FormationRecord, FormationRow,
 };
+pub use tick::{MemberChange, TickLayout, TickMember, TickRecord};
 pub use trajectory::{
     push_trajectory_row, trajectory_bytes, TrajectoryColumns, TrajectoryRecord, TrajectoryRow,
     TRAJECTORY_HEADER,

@@ -40,7 +40,9 @@ impl TrajectoryColumns {
 }
 
 /// One `trajectory.csv` row as a vehicle process logs it: the values themselves, fixed-size,
-/// `#[repr(C)]`, 152 bytes without padding. Vehicle processes append these to their part
+/// `#[repr(C)]`, 168 bytes without padding, and what the vehicle consumed at the step (the
+/// command it followed, by tick and coordinator incarnation: the replay record of a realtime
+/// run, see `shoal replay`). Vehicle processes append these to their part
 /// files and the launcher formats them ([`push_trajectory_row`]) when it merges the parts:
 /// formatting 15 shortest-round-trip numbers per step was the largest share of a vehicle's
 /// tick (its code runs cold in each of the fleet's processes on a shared CPU: at N = 64 a
@@ -66,12 +68,22 @@ pub struct TrajectoryRecord {
     pub current_mps: [f64; 2],
     /// The vehicle's estimate of x, y (m) and psi (rad) (the true ones when it knows them).
     pub estimate: [f64; 3],
+    /// Realtime: the tick (seq) of the command it followed over [t, t + dt);
+    /// [`TrajectoryRecord::NO_COMMAND`] when it held (safe inputs) or in the other modes.
+    pub command_seq: u64,
     /// Vehicle id.
     pub vehicle_id: u32,
     /// Bit 0: surge force saturated; bit 1: yaw moment saturated.
     pub saturated: u32,
+    /// The restart count of the process that logged the row.
+    pub incarnation: u32,
+    /// [`TrajectoryRecord::FOLLOWED`] if it followed a command (`u1`, `u2`) over the step,
+    /// else [`TrajectoryRecord::HELD`] (safe inputs: zero surge force, hold the heading).
+    pub order: u16,
     /// Reserved, 0.
-    pub reserved: u32,
+    pub reserved: u16,
+    /// Realtime: the incarnation of the coordinator whose command it followed.
+    pub command_incarnation: u32,
     /// [`TrajectoryRecord::COMMITTED`] in a complete record: written last, so a record cut by
     /// its writer's death (or the zeroed tail of a file) is never taken for a row.
     pub commit: u32,
@@ -81,9 +93,15 @@ const _: () = assert!(std::mem::size_of::<TrajectoryRecord>() == TrajectoryRecor
 
 impl TrajectoryRecord {
     /// Size in a part file, bytes.
-    pub const BYTES: usize = 152;
+    pub const BYTES: usize = 168;
     /// Byte offset of `commit`.
-    pub const COMMIT_OFFSET: usize = 148;
+    pub const COMMIT_OFFSET: usize = 164;
+    /// `command_seq` of a step that followed no recorded command.
+    pub const NO_COMMAND: u64 = u64::MAX;
+    /// `order` of a step that followed its command.
+    pub const FOLLOWED: u16 = 1;
+    /// `order` of a step that held (safe inputs).
+    pub const HELD: u16 = 0;
     /// The `commit` word of a complete record ("SHRW").
     pub const COMMITTED: u32 = u32::from_le_bytes(*b"SHRW");
 
@@ -107,9 +125,13 @@ impl TrajectoryRecord {
             u2_mps2: command_mps2.y,
             current_mps: [current_mps.x, current_mps.y],
             estimate: [x.x_m, x.y_m, x.psi_rad],
+            command_seq: Self::NO_COMMAND,
             vehicle_id,
             saturated: u32::from(control.surge_saturated) | (u32::from(control.yaw_saturated) << 1),
+            incarnation: 0,
+            order: Self::FOLLOWED,
             reserved: 0,
+            command_incarnation: 0,
             commit: Self::COMMITTED,
         }
     }
@@ -117,6 +139,24 @@ impl TrajectoryRecord {
     /// The row with the vehicle's estimate `e` of its state.
     pub fn with_estimate(mut self, e: &VehicleState) -> Self {
         self.estimate = [e.x_m, e.y_m, e.psi_rad];
+        self
+    }
+
+    /// The row with what the vehicle consumed: `held` (safe inputs) or the command of tick
+    /// `command` = (seq, coordinator incarnation) it followed (None: not known, lockstep), by
+    /// the process of restart count `incarnation`.
+    pub fn with_consumed(
+        mut self,
+        incarnation: u32,
+        held: bool,
+        command: Option<(u64, u32)>,
+    ) -> Self {
+        self.incarnation = incarnation;
+        self.order = if held { Self::HELD } else { Self::FOLLOWED };
+        if let Some((seq, inc)) = command.filter(|_| !held) {
+            self.command_seq = seq;
+            self.command_incarnation = inc;
+        }
         self
     }
 
@@ -139,6 +179,50 @@ impl TrajectoryRecord {
             surge_force_n: self.surge_force_n,
             yaw_moment_nm: self.yaw_moment_nm,
         }
+    }
+
+    /// The first field in which `self` (recorded) and `other` (replayed) differ, bit for bit,
+    /// as `name: recorded A, replayed B`; None if they are the same record.
+    pub fn first_difference(&self, other: &Self) -> Option<String> {
+        let values = |r: &Self| {
+            let mut v = vec![
+                ("t", r.t_s),
+                ("x", r.state[0]),
+                ("y", r.state[1]),
+                ("psi", r.state[2]),
+                ("u", r.state[3]),
+                ("v", r.state[4]),
+                ("r", r.state[5]),
+                ("tau_x", r.surge_force_n),
+                ("tau_psi", r.yaw_moment_nm),
+                ("psi_d", r.psi_d_rad),
+                ("u1", r.u1_mps2),
+                ("u2", r.u2_mps2),
+                ("current_x", r.current_mps[0]),
+                ("current_y", r.current_mps[1]),
+                ("est_x", r.estimate[0]),
+                ("est_y", r.estimate[1]),
+                ("est_psi", r.estimate[2]),
+            ];
+            v.extend([
+                ("command_seq", r.command_seq as f64),
+                ("id", f64::from(r.vehicle_id)),
+                ("saturated", f64::from(r.saturated)),
+                ("incarnation", f64::from(r.incarnation)),
+                ("order", f64::from(r.order)),
+                ("command_incarnation", f64::from(r.command_incarnation)),
+            ]);
+            v
+        };
+        if self.as_bytes() == other.as_bytes() {
+            return None;
+        }
+        values(self)
+            .into_iter()
+            .zip(values(other))
+            .find(|((_, a), (_, b))| a.to_bits() != b.to_bits())
+            .map(|((name, a), (_, b))| format!("{name}: recorded {a}, replayed {b}"))
+            .or_else(|| Some("the records' bytes differ".to_owned()))
     }
 
     /// Its bytes as laid out in memory (and in a part file).
