@@ -2,8 +2,8 @@
 //! coordinator's prediction, imperfect navigation, and their determinism across modes.
 
 use shoal_tests::{
-    formation_rows, heavy, reintegration_error, run_quiet, scenario, shoal, summary,
-    trajectory_rows, TempDir,
+    assert_replays_exactly, formation_rows, heavy, reintegration_error, run_quiet, scenario, shoal,
+    summary, trajectory_rows, TempDir,
 };
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -238,6 +238,8 @@ fn realtime_over_an_acoustic_link_holds_the_formation_as_in_process() {
     assert!(w < 8.0, "realtime worst true shape error {w} m");
     let rows = formation_rows(&out.join("formation.csv"));
     assert!(rows.last().unwrap().t_s > 199.0);
+    // What the link delivered when is the scheduler's too: the replay reproduces it.
+    assert_replays_exactly(&out);
 }
 
 #[test]

@@ -3,7 +3,8 @@
 //! (restarted by policy) — and at the end: the run finished; no row is non-finite; no
 //! vehicle moved faster than the fleet's own start-up made it; no row was lost before a
 //! death; every row re-integrates from the one before it (within each vehicle's segments);
-//! no process and no `/dev/shm` entry is left. The suite runs 12 faults; the full soak:
+//! no process and no `/dev/shm` entry is left; and `shoal replay` reproduces its CSV files byte
+//! for byte. The suite runs 12 faults; the full soak:
 //!
 //! `SHOAL_SOAK_FAULTS=100 cargo test --release -p shoal-tests --test soak -- --ignored --nocapture`
 //!
@@ -252,6 +253,8 @@ fn soak(faults: usize, seed: u64) {
     );
     assert!(leftovers.is_empty(), "{leftovers:?}");
     assert!(orphans.is_empty(), "{orphans:?}");
+    // Whatever the faults and the scheduler did, the run replays to its exact bytes.
+    assert_replays_exactly(&out);
 }
 
 fn seed() -> u64 {

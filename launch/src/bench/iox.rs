@@ -80,6 +80,8 @@ pub struct RunSpec<'a> {
     pub realtime_time_scale: Option<f64>,
     /// Deadline for the whole run.
     pub timeout: Duration,
+    /// Realtime: keep the replay record (else `--no-replay-record`).
+    pub replay_record: bool,
 }
 
 /// Runs `shoal run` for `spec` and reads its `summary.json` (see [`read_summary`]).
@@ -94,6 +96,9 @@ fn run_shoal(spec: &RunSpec) -> Result<Summary> {
         Some(k) => cmd.args(["--mode", "realtime", "--time-scale", &format!("{k}")]),
         None => cmd.args(["--mode", "lockstep"]),
     };
+    if !spec.replay_record {
+        cmd.arg("--no-replay-record");
+    }
     let log = spec.case_dir.with_extension("log");
     let mut set = ChildSet::new();
     let mut how = Spawn::new("shoal run", &log);
@@ -104,9 +109,10 @@ fn run_shoal(spec: &RunSpec) -> Result<Summary> {
     set.wait_all(spec.timeout)?;
     let summary = read_summary(&spec.case_dir.join("summary.json"))?;
     // The CSVs are not needed for the benchmark and are large; summary.json and logs stay.
-    for f in ["trajectory.csv", "formation.csv"] {
+    for f in ["trajectory.csv", "formation.csv", "run.mcap"] {
         let _ = std::fs::remove_file(spec.case_dir.join(f));
     }
+    let _ = std::fs::remove_dir_all(spec.case_dir.join(crate::replay::RECORD_DIR));
     let _ = std::fs::remove_file(&log);
     Ok(summary)
 }

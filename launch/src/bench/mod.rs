@@ -17,12 +17,14 @@
 //! of each kind), `records` (what a case records and the derivations between records:
 //! pooling, median round, slow loop, round trip), `progress` (stderr), `report` (the
 //! outputs); the transports: `iox` (Shoal's real path, through `shoal run`), `uds`, `floor`,
-//! `timer`; `sweep` (the sweep case: a 100-run hexagon sweep on one thread and on every CPU
+//! `timer`; `export` (the MCAP export case: `run.mcap` of the 300 s triangle, timed and sized);
+//! `sweep` (the sweep case: a 100-run hexagon sweep on one thread and on every CPU
 //! against the in-process run alone); and `procs` (spawning and reaping the helper processes). This file ties them
 //! together: [`bench_main`] and [`child_main`].
 
 mod args;
 mod cdf;
+mod export;
 mod floor;
 mod iox;
 mod plan;
@@ -90,11 +92,20 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     eprintln!("shoal bench: the sweep case");
     let sweep =
         sweep::measure(&dirs.case_root.join("sweep"), args.quick).map_err(|e| format!("{e:#}"));
+    eprintln!("shoal bench: the MCAP export case");
+    let export =
+        export::measure(&dirs.case_root.join("export"), args.quick).map_err(|e| format!("{e:#}"));
     let wall_s = started.elapsed().as_secs_f64();
     machine.loadavg_end = records::loadavg_1min();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    report::write_all(&out, &machine, &records, args, &command, wall_s, &sweep)?;
-    let failed = records.iter().filter(|r| r.error.is_some()).count() + usize::from(sweep.is_err());
+    let extra = report::Extra {
+        sweep: &sweep,
+        export: &export,
+    };
+    report::write_all(&out, &machine, &records, args, &command, wall_s, &extra)?;
+    let failed = records.iter().filter(|r| r.error.is_some()).count()
+        + usize::from(sweep.is_err())
+        + usize::from(export.is_err());
     eprintln!(
         "shoal bench: done in {wall_s:.0} s; {} written{}",
         out.join("bench.md").display(),

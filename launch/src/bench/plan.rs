@@ -232,7 +232,11 @@ pub fn plan(args: &BenchArgs) -> Result<Plan> {
             } else {
                 realtime_steps(n, rate_hz, cycles, budget_s)
             };
-            for t in [Transport::Iceoryx2, Transport::TimerFloor] {
+            for t in [
+                Transport::Iceoryx2,
+                Transport::Iceoryx2Unrecorded,
+                Transport::TimerFloor,
+            ] {
                 cases.push(Case::Realtime {
                     t,
                     n,
@@ -318,7 +322,11 @@ mod tests {
         let mut out = Vec::new();
         for (i, rate_hz) in [100.0, 1000.0].into_iter().enumerate() {
             for (j, n) in [6, 32].into_iter().enumerate() {
-                for t in [Transport::Iceoryx2, Transport::TimerFloor] {
+                for t in [
+                    Transport::Iceoryx2,
+                    Transport::Iceoryx2Unrecorded,
+                    Transport::TimerFloor,
+                ] {
                     out.push((t, n, rate_hz, steps[i][j]));
                 }
             }
@@ -338,14 +346,15 @@ mod tests {
             realtime(&p),
             realtime_cases([[1429, 1200], [10_000, 10_000]])
         );
-        assert_eq!(p.cases.len(), 25 + 4 + 8);
+        assert_eq!(p.cases.len(), 25 + 4 + 12);
         // Lockstep first: the rounds run before the realtime cases.
         let (l, r) = p.split();
-        assert_eq!((l.len(), r.len()), (29, 8));
+        assert_eq!((l.len(), r.len()), (29, 12));
         assert_eq!(p.cases[..29].iter().collect::<Vec<_>>(), l);
-        // (1429 + 1200) / 100 Hz + 2 x 10 000 / 1 kHz, for iceoryx2 and the timer floor.
+        // (1429 + 1200) / 100 Hz + 2 x 10 000 / 1 kHz, for iceoryx2 with and without the
+        // replay record and the timer floor.
         assert!(
-            (p.timers_s() - 2.0 * (26.29 + 20.0)).abs() < 1e-9,
+            (p.timers_s() - 3.0 * (26.29 + 20.0)).abs() < 1e-9,
             "{}",
             p.timers_s()
         );
@@ -362,7 +371,7 @@ mod tests {
             realtime(&p),
             realtime_cases([[20_000, 20_000], [100_000, 100_000]])
         );
-        assert!((p.timers_s() - 2.0 * (400.0 + 200.0)).abs() < 1e-9);
+        assert!((p.timers_s() - 3.0 * (400.0 + 200.0)).abs() < 1e-9);
     }
 
     #[test]

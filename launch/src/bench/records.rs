@@ -33,6 +33,9 @@ pub enum Transport {
     InProcess,
     /// Realtime only: the same timer schedules with no work and no IPC.
     TimerFloor,
+    /// Realtime only: Shoal's real path without the replay record (`--no-replay-record`):
+    /// beside `iceoryx2`, what recording for `shoal replay` costs.
+    Iceoryx2Unrecorded,
 }
 
 impl Transport {
@@ -54,6 +57,7 @@ impl Transport {
             Transport::FloorUnpinned => "futex-floor-unpinned",
             Transport::InProcess => "in-process",
             Transport::TimerFloor => "timer-floor",
+            Transport::Iceoryx2Unrecorded => "iceoryx2-unrecorded",
         }
     }
 }

@@ -20,6 +20,16 @@ struct BenchJson<'a> {
     cases: &'a [CaseRecord],
     /// The sweep case (or why it failed).
     sweep: Result<&'a super::sweep::SweepBench, String>,
+    /// The MCAP export case (or why it failed).
+    export: Result<&'a super::export::ExportBench, String>,
+}
+
+/// The cases beside the plan's: the sweep and the MCAP export (each, or why it failed).
+pub struct Extra<'a> {
+    /// The sweep case.
+    pub sweep: &'a Result<super::sweep::SweepBench, String>,
+    /// The MCAP export case.
+    pub export: &'a Result<super::export::ExportBench, String>,
 }
 
 /// Writes bench.json, bench.md and the plots.
@@ -30,10 +40,11 @@ pub fn write_all(
     args: &BenchArgs,
     command: &str,
     wall_time_s: f64,
-    sweep: &Result<super::sweep::SweepBench, String>,
+    extra: &Extra,
 ) -> Result<()> {
     let doc = BenchJson {
-        sweep: sweep.as_ref().map_err(Clone::clone),
+        sweep: extra.sweep.as_ref().map_err(Clone::clone),
+        export: extra.export.as_ref().map_err(Clone::clone),
         machine,
         command,
         full: args.full,
@@ -48,9 +59,13 @@ pub fn write_all(
     let json = serde_json::to_string_pretty(&doc).context("encoding bench.json")?;
     out.write("bench.json", json.as_bytes())?;
     let mut md = markdown(machine, records, args, command, wall_time_s);
-    match sweep {
+    match extra.sweep {
         Ok(s) => md.push_str(&s.markdown()),
         Err(e) => md.push_str(&format!("\n## Sweep\n\nFAILED: {e}\n")),
+    }
+    match extra.export {
+        Ok(x) => md.push_str(&x.markdown()),
+        Err(e) => md.push_str(&format!("\n## MCAP export\n\nFAILED: {e}\n")),
     }
     out.write("bench.md", md.as_bytes())?;
     if let Err(e) = plots(out, records) {
@@ -364,6 +379,7 @@ fn markdown(
             }
         }
     }
+    replay_record_table(&mut s, records);
     let _ = writeln!(s, "\n## Method\n");
     let _ = writeln!(
         s,
@@ -567,6 +583,52 @@ mod tests {
             (bound.median - 200.0 / 3.0).abs() < 1e-9,
             "{}",
             bound.median
+        );
+    }
+}
+
+/// What the replay record costs: each realtime case's CPU per tick with the record
+/// (`iceoryx2`) beside the same case without it (`iceoryx2-unrecorded`), in this run.
+fn replay_record_table(s: &mut String, records: &[CaseRecord]) {
+    let ok =
+        |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
+    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
+        .iter()
+        .filter(|r| ok("iceoryx2", r))
+        .filter_map(|rec| {
+            records
+                .iter()
+                .filter(|r| ok("iceoryx2-unrecorded", r))
+                .find(|u| u.n == rec.n && u.rate_hz == rec.rate_hz)
+                .map(|u| (rec, u))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Recording for replay (`shoal replay`)\n\nCPU time of all the fleet's processes per coordinator tick, us, with the replay record (every realtime run keeps one) and without it (`--no-replay-record`), same run. The vehicles' rows carry what they followed in either case; the record adds the coordinator's tick record ({} + 16 N bytes per tick) and keeps the parts.\n",
+        24
+    );
+    let _ = writeln!(
+        s,
+        "| rate | N | recorded | unrecorded | recorded / unrecorded |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|");
+    for (rec, un) in pairs {
+        let ratio = if un.cpu_us_per_tick > 0.0 {
+            format!("{:.3}", rec.cpu_us_per_tick / un.cpu_us_per_tick)
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {:.1} | {:.1} | {ratio} |",
+            rec.rate_hz.unwrap_or(0.0),
+            rec.n,
+            rec.cpu_us_per_tick,
+            un.cpu_us_per_tick
         );
     }
 }

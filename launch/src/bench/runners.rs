@@ -117,6 +117,7 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                         pin: args.pin.resolve(false),
                         realtime_time_scale: None,
                         timeout,
+                        replay_record: false,
                     };
                     iox::lockstep(&spec, n, steps).map(|r| slow_loop(r, control_steps))
                 }
@@ -134,7 +135,9 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                 Transport::InProcess => {
                     in_process(n, steps, &scenario).map(|r| slow_loop(r, control_steps))
                 }
-                Transport::TimerFloor => bail!("the timer floor is a realtime case"),
+                Transport::TimerFloor | Transport::Iceoryx2Unrecorded => {
+                    bail!("{} is a realtime case", t.name())
+                }
             }
         }
         Case::Realtime {
@@ -147,7 +150,10 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
             timer_floor(n, steps, rate_hz, scratch.path())
         }
         Case::Realtime {
-            n, rate_hz, steps, ..
+            t,
+            n,
+            rate_hz,
+            steps,
         } => {
             let scenario = dirs
                 .scenarios
@@ -155,7 +161,7 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
             iox::write_scenario(&scenario, n, steps, 1)?;
             let dir = dirs
                 .case_root
-                .join(format!("iceoryx2-realtime-n{n}-{rate_hz}hz"));
+                .join(format!("{}-realtime-n{n}-{rate_hz}hz", t.name()));
             let time_scale = rate_hz * iox::DT_S;
             let spec = iox::RunSpec {
                 scenario: &scenario,
@@ -163,8 +169,11 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                 pin: args.pin.resolve(true),
                 realtime_time_scale: Some(time_scale),
                 timeout: Duration::from_secs_f64(steps as f64 / rate_hz + 60.0),
+                replay_record: t != Transport::Iceoryx2Unrecorded,
             };
-            iox::realtime(&spec, n, steps, rate_hz)
+            let mut r = iox::realtime(&spec, n, steps, rate_hz)?;
+            r.transport = t.name().into();
+            Ok(r)
         }
     }
 }
@@ -481,6 +490,6 @@ mod tests {
         let dirs = CaseDirs::create(&out).unwrap();
         let args = bench_args(&["--quick"]).unwrap();
         let e = run_case(&lockstep(Transport::TimerFloor, 1, 100, 1), &args, &dirs).unwrap_err();
-        assert_eq!(format!("{e}"), "the timer floor is a realtime case");
+        assert_eq!(format!("{e}"), "timer-floor is a realtime case");
     }
 }
