@@ -531,6 +531,52 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
     Ok(())
 }
 
+/// What the replay record costs: each realtime case's CPU per tick with the record
+/// (`iceoryx2`) beside the same case without it (`iceoryx2-unrecorded`), in this run.
+fn replay_record_table(s: &mut String, records: &[CaseRecord]) {
+    let ok =
+        |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
+    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
+        .iter()
+        .filter(|r| ok("iceoryx2", r))
+        .filter_map(|rec| {
+            records
+                .iter()
+                .filter(|r| ok("iceoryx2-unrecorded", r))
+                .find(|u| u.n == rec.n && u.rate_hz == rec.rate_hz)
+                .map(|u| (rec, u))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Recording for replay (`shoal replay`)\n\nCPU time of all the fleet's processes per coordinator tick, us, with the replay record (every realtime run keeps one) and without it (`--no-replay-record`), same run. The vehicles' rows carry what they followed in either case; the record adds the coordinator's tick record ({} + 16 N bytes per tick) and keeps the parts.\n",
+        24
+    );
+    let _ = writeln!(
+        s,
+        "| rate | N | recorded | unrecorded | recorded / unrecorded |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|");
+    for (rec, un) in pairs {
+        let ratio = if un.cpu_us_per_tick > 0.0 {
+            format!("{:.3}", rec.cpu_us_per_tick / un.cpu_us_per_tick)
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {:.1} | {:.1} | {ratio} |",
+            rec.rate_hz.unwrap_or(0.0),
+            rec.n,
+            rec.cpu_us_per_tick,
+            un.cpu_us_per_tick
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -583,52 +629,6 @@ mod tests {
             (bound.median - 200.0 / 3.0).abs() < 1e-9,
             "{}",
             bound.median
-        );
-    }
-}
-
-/// What the replay record costs: each realtime case's CPU per tick with the record
-/// (`iceoryx2`) beside the same case without it (`iceoryx2-unrecorded`), in this run.
-fn replay_record_table(s: &mut String, records: &[CaseRecord]) {
-    let ok =
-        |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
-    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
-        .iter()
-        .filter(|r| ok("iceoryx2", r))
-        .filter_map(|rec| {
-            records
-                .iter()
-                .filter(|r| ok("iceoryx2-unrecorded", r))
-                .find(|u| u.n == rec.n && u.rate_hz == rec.rate_hz)
-                .map(|u| (rec, u))
-        })
-        .collect();
-    if pairs.is_empty() {
-        return;
-    }
-    let _ = writeln!(
-        s,
-        "\n## Recording for replay (`shoal replay`)\n\nCPU time of all the fleet's processes per coordinator tick, us, with the replay record (every realtime run keeps one) and without it (`--no-replay-record`), same run. The vehicles' rows carry what they followed in either case; the record adds the coordinator's tick record ({} + 16 N bytes per tick) and keeps the parts.\n",
-        24
-    );
-    let _ = writeln!(
-        s,
-        "| rate | N | recorded | unrecorded | recorded / unrecorded |"
-    );
-    let _ = writeln!(s, "|---:|---:|---:|---:|---:|");
-    for (rec, un) in pairs {
-        let ratio = if un.cpu_us_per_tick > 0.0 {
-            format!("{:.3}", rec.cpu_us_per_tick / un.cpu_us_per_tick)
-        } else {
-            "-".into()
-        };
-        let _ = writeln!(
-            s,
-            "| {} Hz | {} | {:.1} | {:.1} | {ratio} |",
-            rec.rate_hz.unwrap_or(0.0),
-            rec.n,
-            rec.cpu_us_per_tick,
-            un.cpu_us_per_tick
         );
     }
 }
