@@ -10,8 +10,8 @@ use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(240);
 
-/// The hexagon in realtime at 10x into `out`, with `extra` arguments.
-fn realtime_hexagon(out: &Path, extra: &[&str]) {
+/// The hexagon in realtime at `time_scale` into `out`, with `extra` arguments.
+fn realtime_hexagon(out: &Path, time_scale: &str, extra: &[&str]) {
     let mut args = vec![
         "run",
         "scenarios/hexagon.toml",
@@ -22,7 +22,7 @@ fn realtime_hexagon(out: &Path, extra: &[&str]) {
         "--mode",
         "realtime",
         "--time-scale",
-        "10",
+        time_scale,
     ];
     args.extend_from_slice(extra);
     shoal(&args, DEADLINE).assert_success();
@@ -39,6 +39,7 @@ fn a_realtime_run_with_kills_freezes_and_a_coordinator_restart_replays_byte_for_
     let out = dir.join("out");
     realtime_hexagon(
         &out,
+        "10",
         &[
             "--fault",
             "kill:3@20",
@@ -73,7 +74,7 @@ fn a_record_that_does_not_hold_is_named_by_process_and_step_and_writes_no_result
     let _heavy = heavy();
     let dir = TempDir::new("diverge");
     let out = dir.join("out");
-    realtime_hexagon(&out, &["--fault", "kill:4@30"]);
+    realtime_hexagon(&out, "20", &["--fault", "kill:4@30"]);
     let pristine = std::fs::read(out.join("replay/vehicle-2.rows")).unwrap();
     // Vehicle 2's x at step 500, moved by a micrometre.
     let mut bytes = pristine.clone();
@@ -157,7 +158,7 @@ fn runs_without_a_record_are_refused_saying_how_to_reproduce_them() {
         f.stderr
     );
     let unrecorded = dir.join("unrecorded");
-    realtime_hexagon(&unrecorded, &["--no-replay-record"]);
+    realtime_hexagon(&unrecorded, "40", &["--no-replay-record"]);
     assert!(!unrecorded.join("replay").exists());
     assert!(unrecorded.join("trajectory.csv").is_file());
 }

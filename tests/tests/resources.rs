@@ -131,7 +131,7 @@ fn a_results_disk_full_at_the_merge_keeps_the_rows_for_recover_and_writes_no_csv
     std::fs::create_dir_all(&disk).unwrap();
     let out = disk.join("out");
     let tri = scenario("triangle.toml");
-    // The parts (about 14 MB, reserved at the start) fit, the CSV files (20 MB more) do not;
+    // The parts (about 15 MB, reserved at the start) fit, the CSV files (20 MB more) do not;
     // then the script lists what is there, inside the namespace, and tries `recover` once the
     // tmpfs has grown.
     let script = format!(
