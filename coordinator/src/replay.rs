@@ -221,6 +221,17 @@ mod tests {
         (ticks, c.io)
     }
 
+    /// The samples a replay takes: the states the fake vehicles sent.
+    fn sample_of(
+        sent: &[VehicleStateMsg],
+    ) -> impl Fn(usize, u64, u32) -> Option<VehicleStateMsg> + '_ {
+        move |i, step, inc| {
+            sent.iter()
+                .find(|m| m.vehicle_id as usize == i + 1 && m.seq == step && m.incarnation == inc)
+                .copied()
+        }
+    }
+
     #[test]
     fn a_realtime_coordinator_replayed_from_its_ticks_writes_the_same_records_and_commands() {
         let sc = scenario(60, 1, 3);
@@ -229,12 +240,7 @@ mod tests {
         assert!(ticks.iter().any(|t| t.members[1].change.lost.is_some()));
         assert!(ticks.iter().any(|t| t.members[1].change.rejoined));
         let sent = fleet.sent.clone();
-        let r = replay_coordinator(&sc, 0, &ticks, |i, step, inc| {
-            sent.iter()
-                .find(|m| m.vehicle_id as usize == i + 1 && m.seq == step && m.incarnation == inc)
-                .copied()
-        })
-        .unwrap();
+        let r = replay_coordinator(&sc, 0, &ticks, sample_of(&sent)).unwrap();
         assert_eq!(r.records, fleet.rows);
         let written: Vec<_> = fleet
             .written
@@ -254,12 +260,7 @@ mod tests {
         let sent = fleet.sent.clone();
         // The record says tick 40 did not step although every vehicle had a state.
         ticks[40].stepped = false;
-        let e = replay_coordinator(&sc, 0, &ticks, |i, step, inc| {
-            sent.iter()
-                .find(|m| m.vehicle_id as usize == i + 1 && m.seq == step && m.incarnation == inc)
-                .copied()
-        })
-        .unwrap_err();
+        let e = replay_coordinator(&sc, 0, &ticks, sample_of(&sent)).unwrap_err();
         assert_eq!(e.process, "the coordinator (incarnation 0)");
         assert!(e.at.starts_with("tick 40 "), "{e}");
         // A sample no vehicle sent.

@@ -28,6 +28,19 @@ fn realtime_hexagon(out: &Path, time_scale: &str, extra: &[&str]) {
     shoal(&args, DEADLINE).assert_success();
 }
 
+/// `shoal replay DIR --out OUT`, finished.
+fn replay_of(dir: &Path, out: &Path) -> Finished {
+    shoal(
+        &[
+            "replay",
+            dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        DEADLINE,
+    )
+}
+
 fn kinds(out: &Path, kind: &str) -> usize {
     events(out).iter().filter(|e| e["kind"] == kind).count()
 }
@@ -83,15 +96,7 @@ fn a_record_that_does_not_hold_is_named_by_process_and_step_and_writes_no_result
     bytes[at..at + 8].copy_from_slice(&x.to_le_bytes());
     std::fs::write(out.join("replay/vehicle-2.rows"), &bytes).unwrap();
     let replay = dir.join("replay");
-    let f = shoal(
-        &[
-            "replay",
-            out.to_str().unwrap(),
-            "--out",
-            replay.to_str().unwrap(),
-        ],
-        DEADLINE,
-    );
+    let f = replay_of(&out, &replay);
     assert_eq!(f.code(), Some(1), "{}", f.stderr);
     let line = f.stderr.trim();
     assert_eq!(line.lines().count(), 1, "{line}");
@@ -116,15 +121,7 @@ fn a_record_that_does_not_hold_is_named_by_process_and_step_and_writes_no_result
     let seq = u64::from_le_bytes(t[seq_at..seq_at + 8].try_into().unwrap());
     t[seq_at..seq_at + 8].copy_from_slice(&(seq - 1).to_le_bytes());
     std::fs::write(&ticks, &t).unwrap();
-    let f = shoal(
-        &[
-            "replay",
-            out.to_str().unwrap(),
-            "--out",
-            replay.to_str().unwrap(),
-        ],
-        DEADLINE,
-    );
+    let f = replay_of(&out, &replay);
     assert_eq!(f.code(), Some(1), "{}", f.stderr);
     assert!(
         f.stderr.contains(
