@@ -114,18 +114,29 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     Ok(())
 }
 
-/// One in-process run of `sc` into `out_path` (replaced if it exists): the CSV files and
-/// `summary.json`; given the scenario's text (`kept`), also `scenario.toml`, `run.mcap`, the
-/// plots and `report.html`, as `shoal run --mode in-process --quiet` writes them. A sweep
-/// keeps the runs asked for this way.
+/// What [`in_process_into`] writes beside a run's CSV files and `summary.json`.
+#[derive(Debug, Clone, Copy)]
+pub enum InProcessWrites<'a> {
+    /// Nothing more: the measurement's own runs (`shoal bench`).
+    RowsAndSummary,
+    /// What `shoal run --mode in-process --quiet` writes: `scenario.toml` (this text),
+    /// `run.mcap`, the plots and `report.html` (a sweep keeps the runs asked for this way).
+    AsRun {
+        /// The scenario's text.
+        scenario_text: &'a str,
+    },
+}
+
+/// One in-process run of `sc` into `out_path` (replaced if it exists): the CSV files,
+/// `summary.json` and what `writes` says.
 pub fn in_process_into(
     sc: &Scenario,
     out_path: &std::path::Path,
-    kept: Option<&str>,
+    writes: InProcessWrites,
 ) -> Result<()> {
     let out = OutputDir::prepare(out_path, true)?;
-    if let Some(text) = kept {
-        out.write("scenario.toml", text.as_bytes())?;
+    if let InProcessWrites::AsRun { scenario_text } = writes {
+        out.write("scenario.toml", scenario_text.as_bytes())?;
     }
     let progress = Progress::new(sc, true);
     let started = Instant::now();
@@ -136,10 +147,9 @@ pub fn in_process_into(
         pin: crate::supervise::Pin::None,
     };
     write_summary(sc, &out, &how, started.elapsed(), &end)?;
-    if kept.is_some() {
-        write_views(out.path(), end.outcome, true)?;
-    } else {
-        end.outcome?;
+    match writes {
+        InProcessWrites::AsRun { .. } => write_views(out.path(), end.outcome, true)?,
+        InProcessWrites::RowsAndSummary => end.outcome?,
     }
     Ok(())
 }

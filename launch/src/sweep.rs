@@ -296,8 +296,14 @@ fn run_figures(sweep: &Sweep, run: &RunSpec, keep: Option<&Path>) -> Result<RunF
         shoal_core::sim::simulate(&sc, &mut m).map_err(|e| e.to_string())?;
         if let Some(dir) = keep {
             let dir = dir.join(format!("run-{:04}", run.index));
-            crate::run::in_process_into(&sc, &dir, Some(text.as_str()))
-                .map_err(|e| format!("keeping the run in {}: {e:#}", dir.display()))?;
+            crate::run::in_process_into(
+                &sc,
+                &dir,
+                crate::run::InProcessWrites::AsRun {
+                    scenario_text: text.as_str(),
+                },
+            )
+            .map_err(|e| format!("keeping the run in {}: {e:#}", dir.display()))?;
         }
         Ok(m.figures())
     })

@@ -39,7 +39,7 @@ pub fn measure(dir: &Path, quick: bool) -> Result<ExportBench> {
     std::fs::write(&scenario, &text).context("writing the bench scenario")?;
     let sc = shoal_core::scenario::Scenario::load(&scenario)?;
     let run_dir = dir.join("run");
-    crate::run::in_process_into(&sc, &run_dir, None)?;
+    crate::run::in_process_into(&sc, &run_dir, crate::run::InProcessWrites::RowsAndSummary)?;
     // What the export attaches beside the rows.
     std::fs::write(run_dir.join("scenario.toml"), &text).context("writing the run's scenario")?;
     let mut export_s = Vec::new();

@@ -81,7 +81,11 @@ pub fn measure(dir: &Path, quick: bool) -> Result<SweepBench> {
             }
         }
         let t = Instant::now();
-        crate::run::in_process_into(&sc, &dir.join("in-process"), None)?;
+        crate::run::in_process_into(
+            &sc,
+            &dir.join("in-process"),
+            crate::run::InProcessWrites::RowsAndSummary,
+        )?;
         round[2] = t.elapsed().as_secs_f64();
         rounds.push(round);
     }
