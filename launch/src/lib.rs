@@ -94,6 +94,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
                 quiet,
                 plots: !no_plots,
                 replay_record: !no_replay_record,
+                placement: None,
             })
         }
         cli::Command::Replay { dir, out, force } => crate::replay::replay_main(&dir, &out, force),

@@ -56,6 +56,8 @@ pub struct RunOptions {
     pub plots: bool,
     /// Realtime: keep the replay record (`DIR/replay/`).
     pub replay_record: bool,
+    /// Where the processes go and why (set by `run` from `pin`).
+    pub placement: Option<crate::supervise::Placement>,
 }
 
 /// Runs a scenario end to end.
@@ -69,7 +71,6 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .into());
     }
     let mut opts = opts.clone();
-    opts.pin = opts.pin.resolve(opts.mode == Mode::Realtime);
     opts.faults = sc.faults.clone();
     for spec in &opts.fault_specs {
         opts.faults.extend(
@@ -87,12 +88,28 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     if !opts.misbehave.is_empty() && opts.mode == Mode::InProcess {
         return Err(BadInput("--misbehave needs separate processes".into()).into());
     }
-    let opts = &opts;
+    // After every check: the probe starts processes.
     let out_path = opts
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
+    use crate::supervise::{Pin, Placement};
+    let placement = match (opts.pin, opts.mode) {
+        (_, Mode::InProcess) => None,
+        (Pin::Auto, Mode::Realtime) => Some(Placement::realtime()),
+        // Measured here and now: which placement runs this fleet's pattern faster.
+        (Pin::Auto, Mode::Lockstep) => Some(crate::supervise::probe_lockstep(sc.n())),
+        (pin, _) => Some(Placement::asked(pin)),
+    };
+    opts.pin = placement
+        .as_ref()
+        .map_or(opts.pin.resolve(opts.mode == Mode::Realtime), |p| p.pin);
+    if let Some(p) = &placement {
+        tracing::debug!(pin = p.pin.name(), why = p.why, "placement");
+    }
+    opts.placement = placement;
+    let opts = &opts;
     // The run's own copy: the children read it (editing the source mid-run changes nothing),
     // and the results say what they are of.
     let source =
@@ -145,6 +162,7 @@ pub fn in_process_into(
         mode: Mode::InProcess,
         time_scale: 1.0,
         pin: crate::supervise::Pin::None,
+        placement: None,
     };
     write_summary(sc, &out, &how, started.elapsed(), &end)?;
     match writes {
@@ -215,7 +233,7 @@ impl MultiEnd {
 const RUN_RECORD: &str = "run.json";
 
 /// How a multi-process run was started: what its summary needs that its parts do not say.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct How {
     /// Its mode.
     pub mode: Mode,
@@ -223,6 +241,9 @@ pub struct How {
     pub time_scale: f64,
     /// Its placement.
     pub pin: crate::supervise::Pin,
+    /// Why that placement (multi-process runs).
+    #[serde(default)]
+    pub placement: Option<crate::supervise::Placement>,
 }
 
 impl RunOptions {
@@ -232,6 +253,7 @@ impl RunOptions {
             mode: self.mode,
             time_scale: self.time_scale,
             pin: self.pin,
+            placement: self.placement.clone(),
         }
     }
 }
@@ -586,6 +608,7 @@ fn write_summary(
         processes: end.processes.clone(),
         children_cpu_s: end.children_cpu_s,
         pin: opts.pin,
+        placement: opts.placement.clone(),
         launcher_pid: std::process::id(),
         wall_time_s,
         startup_s: end.startup_s,

@@ -97,6 +97,9 @@ pub struct Summary {
     pub children_cpu_s: Option<f64>,
     /// CPU placement.
     pub pin: Pin,
+    /// Multi-process runs: why that placement (`--pin auto`'s probe figures in lockstep).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub placement: Option<crate::supervise::Placement>,
     /// Pid of this `shoal` (it names the run's iceoryx2 prefix `shl<uid>u<pid>x<n>_`).
     pub launcher_pid: u32,
     /// Wall time of the simulation itself, s.

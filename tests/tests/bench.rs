@@ -105,7 +105,7 @@ fn quick_bench_writes_every_case() {
     }
     for rate_hz in [100.0, 1000.0] {
         for n in [6, 32] {
-            for t in ["iceoryx2", "timer-floor"] {
+            for t in ["iceoryx2", "iceoryx2-unrecorded", "timer-floor"] {
                 let found: Vec<_> = find("realtime", t, n)
                     .into_iter()
                     .filter(|c| c["rate_hz"].as_f64() == Some(rate_hz))
@@ -130,6 +130,7 @@ fn quick_bench_writes_every_case() {
     for column in [
         "iceoryx2/uds",
         "iceoryx2/floor (pinned)",
+        "iceoryx2/best floor",
         "iceoryx2/in-process",
         "iceoryx2/(floor+work)",
         "floor (unpinned)",
@@ -143,6 +144,10 @@ fn quick_bench_writes_every_case() {
     assert!(
         md.contains("Realtime jitter"),
         "bench.md lacks the realtime table"
+    );
+    assert!(
+        md.contains("## Recording for replay") && md.contains("## MCAP export"),
+        "bench.md lacks the replay record's or the export's table"
     );
     assert!(
         md.contains("Formation loop every 10 steps"),
@@ -200,6 +205,6 @@ fn with_rounds_each_lockstep_case_reports_its_median_round() {
         .lines()
         .find(|l| l.starts_with("| 3 |"))
         .expect("the N = 3 row of the lockstep table");
-    // The four ratio columns carry the range of the per-round ratios.
-    assert_eq!(row.matches(" (").count(), 4, "{row}");
+    // The five ratio columns carry the range of the per-round ratios.
+    assert_eq!(row.matches(" (").count(), 5, "{row}");
 }

@@ -149,7 +149,8 @@ pub fn lockstep(spec: &RunSpec, n: usize, steps: u64) -> Result<CaseRecord> {
     let summary = run_shoal(spec)?;
     let (c, cpu_s) = coordinator_and_cpu_s(&summary)?;
     let mut r = lockstep_record(c, cpu_s, n, steps)?;
-    r.pin = spec.pin.name().to_owned();
+    // What the run's processes got (the probed placement for `--pin auto`).
+    r.pin = summary.pin.name().to_owned();
     Ok(r)
 }
 
@@ -324,6 +325,7 @@ mod tests {
             processes,
             children_cpu_s: Some(0.0255),
             pin: crate::supervise::Pin::None,
+            placement: None,
             launcher_pid: 1,
             wall_time_s: 0.5,
             startup_s: Some(0.1),

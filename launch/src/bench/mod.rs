@@ -38,6 +38,7 @@ mod timer;
 mod uds;
 
 pub use args::{BenchArgs, ChildArgs};
+pub use runners::floor_ticks_per_s;
 
 use anyhow::{bail, Context, Result};
 use records::Machine;
@@ -69,7 +70,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
     let plan = plan::plan(args)?;
     let out = prepare_out(&args.out)?;
-    let dirs = runners::CaseDirs::create(&out)?;
+    let mut dirs = runners::CaseDirs::create(&out)?;
     let mut machine = Machine::probe();
     eprintln!(
         "shoal bench: {} cases on {} CPU(s) ({}); lockstep N = {:?}, steps {}, {} round(s); realtime 100 Hz and 1 kHz, N = 6 and 32, {:.0} s of timers; results in {}",
@@ -86,7 +87,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
         plan.timers_s(),
         out.path().display()
     );
-    let mut records = runners::run_plan(&plan, args, &dirs);
+    let mut records = runners::run_plan(&plan, args, &mut dirs);
     let round_trips = records::round_trips(&records);
     records.extend(round_trips);
     eprintln!("shoal bench: the sweep case");

@@ -139,6 +139,21 @@ fn ratio(a: Option<Rates>, b: Option<Rates>) -> String {
 /// The lockstep rate bound of a multi-process run of the work: the floor's wake-up chain,
 /// then the work itself (in-process), one after the other: 1 / (1/floor + 1/in-process), for
 /// the medians and for each round.
+/// The better of the two floors (pinned to one CPU, left to the scheduler), round by round:
+/// the fastest wake-up chain any placement gives this machine.
+fn best_floor(pinned: Option<Rates>, unpinned: Option<Rates>) -> Option<Rates> {
+    let (p, u) = (pinned?, unpinned?);
+    Some(Rates {
+        median: p.median.max(u.median),
+        rounds: p
+            .rounds
+            .iter()
+            .zip(&u.rounds)
+            .map(|(&a, &b)| a.max(b))
+            .collect(),
+    })
+}
+
 fn floor_plus_work(floor: Option<Rates>, work: Option<Rates>) -> Option<Rates> {
     let (f, w) = (floor?, work?);
     let both = |a: f64, b: f64| {
@@ -266,9 +281,12 @@ fn markdown(
     }
     let _ = writeln!(
         s,
-        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/in-process | iceoryx2/(floor+work) |"
+        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/best floor | iceoryx2/in-process | iceoryx2/(floor+work) |"
     );
-    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
     for &n in &ns {
         let get = |t| find(records, "lockstep", t, n);
         let iox = get(Transport::Iceoryx2);
@@ -276,9 +294,13 @@ fn markdown(
             rates(get(Transport::FloorPinned)),
             rates(get(Transport::InProcess)),
         );
+        let best = best_floor(
+            rates(get(Transport::FloorPinned)),
+            rates(get(Transport::FloorUnpinned)),
+        );
         let _ = writeln!(
             s,
-            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             rate(iox),
             rate(get(Transport::Uds)),
             rate(get(Transport::FloorPinned)),
@@ -286,6 +308,7 @@ fn markdown(
             rate(get(Transport::InProcess)),
             ratio(rates(iox), rates(get(Transport::Uds))),
             ratio(rates(iox), rates(get(Transport::FloorPinned))),
+            ratio(rates(iox), best),
             ratio(rates(iox), rates(get(Transport::InProcess))),
             ratio(rates(iox), bound),
         );
@@ -613,6 +636,13 @@ mod tests {
         assert_eq!(ratio(a.clone(), b), "0.60 (0.50-0.80)");
         assert_eq!(ratio(case(&[50.0]), case(&[200.0])), "0.25");
         assert_eq!(ratio(a, None), "-");
+    }
+
+    #[test]
+    fn the_best_floor_is_the_faster_placement_in_each_round() {
+        let best = best_floor(case(&[100.0, 300.0]), case(&[200.0, 150.0])).unwrap();
+        assert_eq!(best.rounds, vec![200.0, 300.0]);
+        assert!(best_floor(case(&[100.0]), None).is_none());
     }
 
     #[test]

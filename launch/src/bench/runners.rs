@@ -25,15 +25,27 @@ pub struct CaseDirs<'a> {
     pub scenarios: PathBuf,
     /// Results directories of the `shoal run` cases.
     pub case_root: PathBuf,
+    /// `--pin auto`: the lockstep placement probed for each fleet size (as `shoal run`
+    /// probes it), used by the iceoryx2 and UDS cases alike.
+    pub lockstep_pins: std::collections::BTreeMap<usize, crate::supervise::Pin>,
 }
 
 impl<'a> CaseDirs<'a> {
+    /// The placement of a lockstep case of `n` vehicles: the probed one for `--pin auto`.
+    pub fn lockstep_pin(&self, args: &BenchArgs, n: usize) -> crate::supervise::Pin {
+        self.lockstep_pins
+            .get(&n)
+            .copied()
+            .unwrap_or(args.pin.resolve(false))
+    }
+
     /// `scenarios/` and `cases/` of `out`, created.
     pub fn create(out: &'a OutputDir) -> Result<Self> {
         let dirs = Self {
             out,
             scenarios: out.join("scenarios"),
             case_root: out.join("cases"),
+            lockstep_pins: std::collections::BTreeMap::new(),
         };
         for d in [&dirs.scenarios, &dirs.case_root] {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
@@ -45,9 +57,23 @@ impl<'a> CaseDirs<'a> {
 /// Runs every case of `plan`: the lockstep ones in `args.rounds()` rounds ([`run_rounds`]),
 /// then the realtime ones once each. A case that fails is recorded as failed
 /// ([`Case::failed`]) and the run goes on.
-pub fn run_plan(plan: &Plan, args: &BenchArgs, dirs: &CaseDirs) -> Vec<CaseRecord> {
+pub fn run_plan(plan: &Plan, args: &BenchArgs, dirs: &mut CaseDirs) -> Vec<CaseRecord> {
     let rounds = args.rounds();
     let (lockstep, realtime) = plan.split();
+    if args.pin == crate::supervise::Pin::Auto {
+        for case in &lockstep {
+            if let Case::Lockstep { n, .. } = **case {
+                dirs.lockstep_pins
+                    .entry(n)
+                    .or_insert_with(|| crate::supervise::probe_lockstep(n).pin);
+            }
+        }
+        eprintln!(
+            "shoal bench: --pin auto chose, by N: {:?}",
+            dirs.lockstep_pins
+        );
+    }
+    let dirs = &*dirs;
     let mut progress = Progress::new(lockstep.len() * rounds as usize + realtime.len());
     let mut measure = |case: &Case, label: &str| {
         progress.start(label);
@@ -114,7 +140,7 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                     let spec = iox::RunSpec {
                         scenario: &scenario,
                         case_dir: &dir,
-                        pin: args.pin.resolve(false),
+                        pin: dirs.lockstep_pin(args, n),
                         realtime_time_scale: None,
                         timeout,
                         replay_record: false,
@@ -123,7 +149,7 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                 }
                 Transport::Uds => {
                     let scratch = scratch_dir(dirs.out.path())?;
-                    let pin = args.pin.resolve(false);
+                    let pin = dirs.lockstep_pin(args, n);
                     let mut r = baseline(t, n, steps, &scenario, scratch.path(), pin, timeout)?;
                     r.pin = pin.name().into();
                     Ok(r)
@@ -176,6 +202,27 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
             Ok(r)
         }
     }
+}
+
+/// The futex floor's ticks per second for a fleet of `n` over `steps` ticks, every process on
+/// one CPU (`one_cpu`) or left to the scheduler: `--pin auto`'s probe.
+pub fn floor_ticks_per_s(n: usize, steps: u64, one_cpu: bool) -> Result<f64> {
+    let scratch = tempfile::tempdir().context("creating the probe's scratch directory")?;
+    let t = if one_cpu {
+        Transport::FloorPinned
+    } else {
+        Transport::FloorUnpinned
+    };
+    let r = baseline(
+        t,
+        n,
+        steps,
+        scratch.path(),
+        scratch.path(),
+        crate::supervise::Pin::None,
+        Duration::from_secs(30),
+    )?;
+    Ok(r.ticks_per_s)
 }
 
 /// Runs a multi-process baseline (UDS or futex floor) and measures it.

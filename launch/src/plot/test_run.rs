@@ -106,6 +106,7 @@ pub(crate) fn summary_json(
         processes: Vec::new(),
         children_cpu_s: None,
         pin: Pin::Auto,
+        placement: None,
         launcher_pid: 0,
         wall_time_s: 0.0,
         startup_s: None,

@@ -1,5 +1,6 @@
-//! Where a run's processes go: the `--pin` placements, the CPU each child gets, and pinning a
-//! running process (every thread of it).
+//! Where a run's processes go: the `--pin` placements, the CPU each child gets, pinning a
+//! running process (every thread of it), and how `--pin auto` chooses a lockstep fleet's
+//! placement on the machine it runs on ([`Placement`]: by measurement, not by a constant).
 
 use shoal_ipc::sched::{cpus, pin_thread};
 
@@ -9,8 +10,10 @@ use shoal_ipc::sched::{cpus, pin_thread};
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum Pin {
-    /// The measured best for the mode: `one-cpu` for lockstep (a tick is a chain of wake-ups,
-    /// and a same-CPU wake-up costs a few us against ~50 us across vCPUs on these guests),
+    /// The measured best for the mode: lockstep, whichever of `one-cpu` and `none` runs the
+    /// fleet's futex floor faster on this machine, measured at the start of the run (a tick
+    /// is a chain of wake-ups: on one Intel guest a cross-vCPU wake-up cost ~50 us and one CPU
+    /// won 3.5x; on an AMD one the scheduler's placement wins from a few vehicles on);
     /// `none` for realtime (vehicles due at the same instant run on both CPUs at once).
     Auto,
     /// Leave placement to the scheduler.
@@ -59,6 +62,120 @@ impl Pin {
     }
 }
 
+/// What a run's placement is and why (`summary.json`'s `placement`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Placement {
+    /// The placement the processes got.
+    pub pin: Pin,
+    /// Why: asked for, the mode's rule, or the probe's figures.
+    pub why: String,
+    /// Lockstep `--pin auto`: what was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe: Option<PlacementProbe>,
+}
+
+/// The futex floor of a lockstep fleet (N + 1 processes waking each other, no work) run on one
+/// CPU and left to the scheduler, at the start of a run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlacementProbe {
+    /// Vehicles of the probe (the fleet's, at most [`PROBE_MAX_N`]).
+    pub n: usize,
+    /// Ticks of each probe.
+    pub steps: u64,
+    /// Ticks per second, every process on one CPU.
+    pub one_cpu_ticks_per_s: f64,
+    /// Ticks per second, placement left to the scheduler.
+    pub unpinned_ticks_per_s: f64,
+    /// Wall time of the whole probe, s.
+    pub probe_s: f64,
+}
+
+/// Largest fleet the probe starts (a larger one is probed at this size: the placement's
+/// ranking no longer changes, and the probe stays well under a second).
+pub const PROBE_MAX_N: usize = 64;
+
+/// How much faster the scheduler's placement must run the floor to be taken over one CPU
+/// (within that, one CPU leaves the others to the rest of the machine).
+pub const UNPINNED_MARGIN: f64 = 1.05;
+
+impl Placement {
+    /// A placement the user asked for.
+    pub fn asked(pin: Pin) -> Self {
+        Self {
+            pin,
+            why: format!("--pin {}", pin.name()),
+            probe: None,
+        }
+    }
+
+    /// `--pin auto` of a realtime run.
+    pub fn realtime() -> Self {
+        Self {
+            pin: Pin::None,
+            why: "realtime: left to the scheduler (vehicles due at the same instant use every CPU)"
+                .into(),
+            probe: None,
+        }
+    }
+
+    /// `--pin auto` of a lockstep run from the probe's figures: the scheduler's placement if
+    /// it ran the floor at least [`UNPINNED_MARGIN`] times faster, else one CPU.
+    pub fn from_probe(probe: PlacementProbe) -> Self {
+        let ratio = probe.unpinned_ticks_per_s / probe.one_cpu_ticks_per_s.max(1e-9);
+        let (pin, verdict) = if ratio >= UNPINNED_MARGIN {
+            (Pin::None, "the scheduler's placement is faster")
+        } else {
+            (Pin::OneCpu, "one CPU is as fast or faster")
+        };
+        Self {
+            pin,
+            why: format!(
+                "measured: the futex floor of {} vehicles ran {:.0} ticks/s on one CPU and {:.0} left to the scheduler ({ratio:.2}x): {verdict}",
+                probe.n, probe.one_cpu_ticks_per_s, probe.unpinned_ticks_per_s
+            ),
+            probe: Some(probe),
+        }
+    }
+
+    /// `--pin auto` of a lockstep run whose probe could not run (one CPU, or an error).
+    pub fn unprobed(why: String) -> Self {
+        Self {
+            pin: Pin::OneCpu,
+            why,
+            probe: None,
+        }
+    }
+}
+
+/// `--pin auto` for a lockstep fleet of `n` on this machine: its futex floor run both ways
+/// (left to the scheduler first, then on one CPU), the faster taken. Never an error: a
+/// machine of one CPU has nothing to choose, and a probe that fails falls back to one CPU,
+/// saying why.
+pub fn probe_lockstep(n: usize) -> Placement {
+    if cpus() < 2 {
+        return Placement::unprobed("one CPU: nothing to choose".into());
+    }
+    let n = n.clamp(1, PROBE_MAX_N);
+    // About 50 ms of ticks each at this machine's floor; the processes' start dominates.
+    let steps = (20_000 / n as u64).clamp(200, 2_000);
+    let started = std::time::Instant::now();
+    let measured = crate::bench::floor_ticks_per_s(n, steps, false)
+        .and_then(|unpinned| Ok((crate::bench::floor_ticks_per_s(n, steps, true)?, unpinned)));
+    match measured {
+        Ok((one_cpu, unpinned)) => Placement::from_probe(PlacementProbe {
+            n,
+            steps,
+            one_cpu_ticks_per_s: one_cpu,
+            unpinned_ticks_per_s: unpinned,
+            probe_s: started.elapsed().as_secs_f64(),
+        }),
+        Err(e) => {
+            tracing::warn!("the placement probe failed, one CPU taken: {e:#}");
+            Placement::unprobed(format!("the probe failed ({e:#}): one CPU"))
+        }
+    }
+}
+
 /// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
 /// skipped, and a refused placement only costs speed).
 pub fn pin_process(pid: i32, cpu: usize) {
@@ -78,6 +195,47 @@ pub fn pin_process(pid: i32, cpu: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn probe(one_cpu: f64, unpinned: f64) -> PlacementProbe {
+        PlacementProbe {
+            n: 16,
+            steps: 1000,
+            one_cpu_ticks_per_s: one_cpu,
+            unpinned_ticks_per_s: unpinned,
+            probe_s: 0.2,
+        }
+    }
+
+    #[test]
+    fn auto_takes_the_schedulers_placement_only_when_it_runs_the_floor_5_percent_faster() {
+        // This AMD guest at N = 16: the scheduler's placement 1.32x faster.
+        let p = Placement::from_probe(probe(29_004.0, 38_378.0));
+        assert_eq!(p.pin, Pin::None);
+        assert!(
+            p.why.contains("1.32x") && p.why.contains("16 vehicles"),
+            "{}",
+            p.why
+        );
+        // An Intel guest where a cross-vCPU wake-up cost ~50 us.
+        assert_eq!(
+            Placement::from_probe(probe(73_634.0, 8_579.0)).pin,
+            Pin::OneCpu
+        );
+        // Within the margin: one CPU, which leaves the others free.
+        assert_eq!(
+            Placement::from_probe(probe(10_000.0, 10_400.0)).pin,
+            Pin::OneCpu
+        );
+        assert_eq!(
+            Placement::from_probe(probe(10_000.0, 10_500.0)).pin,
+            Pin::None
+        );
+        // A floor that measured nothing cannot win.
+        assert_eq!(Placement::from_probe(probe(0.0, 0.0)).pin, Pin::OneCpu);
+        let json = serde_json::to_value(&p).unwrap();
+        assert_eq!(json["pin"], "none");
+        assert_eq!(serde_json::from_value::<Placement>(json).unwrap(), p);
+    }
 
     #[test]
     fn auto_is_one_cpu_for_lockstep_and_none_for_realtime_and_explicit_choices_stay() {
