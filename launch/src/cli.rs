@@ -111,7 +111,8 @@ pub enum Command {
         /// Granted when permitted (root, or CAP_SYS_NICE), silently normal otherwise.
         #[arg(long, default_value_t = DEFAULT_RT_PRIORITY, value_parser = clap::value_parser!(u32).range(0..=99))]
         rt_priority: u32,
-        /// CPU placement of the processes (auto: one-cpu for lockstep, none for realtime).
+        /// CPU placement of the processes (auto: lockstep, one-cpu or none, whichever runs the
+        /// fleet's futex floor faster on this machine, measured at the start; realtime, none).
         #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
         pin: crate::supervise::Pin,
         /// Directory of the shoal-vehicle and shoal-coordinator binaries (default: next to shoal).

@@ -19,9 +19,9 @@ pub struct BenchArgs {
     /// Fleet sizes of the lockstep cases, comma separated (default 1,3,6,16,64; +256 with --full).
     #[arg(long, value_delimiter = ',')]
     pub n: Option<Vec<usize>>,
-    /// CPU placement of the iceoryx2 and UDS processes, as `shoal run --pin` (auto: one-cpu
-    /// for lockstep, none for realtime; the futex floor is always measured both pinned to one
-    /// CPU and unpinned).
+    /// CPU placement of the iceoryx2 and UDS processes, as `shoal run --pin` (auto: lockstep,
+    /// probed once per N as `shoal run` probes it; realtime, none; the futex floor is always
+    /// measured both pinned to one CPU and unpinned).
     #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
     pub pin: crate::supervise::Pin,
     /// Rounds of the lockstep cases: every lockstep case runs once per round, round after

@@ -36,7 +36,8 @@ impl Pin {
         }
     }
 
-    /// `Auto` made concrete for a run in `realtime` (true) or lockstep (false) timing.
+    /// `Auto` made concrete without measuring, for a run in `realtime` (true) or lockstep
+    /// (false) timing (`shoal run` measures instead: [`probe_lockstep`]).
     pub fn resolve(self, realtime: bool) -> Pin {
         match (self, realtime) {
             (Pin::Auto, false) => Pin::OneCpu,
