@@ -11,7 +11,9 @@ mod plan;
 
 pub use events::EventLog;
 pub use fleet::{ChildSpec, Fleet, Proc, SpecFactory};
-pub use placement::{pin_process, probe_lockstep, Pin, Placement, PlacementProbe};
+pub use placement::{
+    pin_process, probe_lockstep, Pin, Placement, PlacementProbe, PROBE_MAX_N, UNPINNED_MARGIN,
+};
 pub use plan::{OnFailure, Plan, Restart, RestartPolicy};
 
 use anyhow::{bail, Context, Result};
