@@ -157,6 +157,10 @@ fn quick_bench_writes_every_case() {
         out.join("plots").join("lockstep-n3.png").exists(),
         "latency plots missing"
     );
+    assert!(
+        out.join("plots").join("scaling.png").exists(),
+        "the scaling plot is missing"
+    );
     // Nothing of the baselines is left behind.
     let left: Vec<_> = std::fs::read_dir(&out)
         .unwrap()

@@ -17,7 +17,7 @@
 //! of each kind), `records` (what a case records and the derivations between records:
 //! pooling, median round, slow loop, round trip), `progress` (stderr), `report` (the
 //! outputs); the transports: `iox` (Shoal's real path, through `shoal run`), `uds`, `floor`,
-//! `timer`; `export` (the MCAP export case: `run.mcap` of the 300 s triangle, timed and sized);
+//! `timer`; `scaling` (the figure of vehicle-steps/s against N); `export` (the MCAP export case: `run.mcap` of the 300 s triangle, timed and sized);
 //! `sweep` (the sweep case: a 100-run hexagon sweep on one thread and on every CPU
 //! against the in-process run alone); and `procs` (spawning and reaping the helper processes). This file ties them
 //! together: [`bench_main`] and [`child_main`].
@@ -33,6 +33,7 @@ mod progress;
 mod records;
 mod report;
 mod runners;
+mod scaling;
 mod sweep;
 mod timer;
 mod uds;

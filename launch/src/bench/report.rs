@@ -413,7 +413,7 @@ fn markdown(
          - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread. It formats every row as text where the processes log binary records formatted after the run, so `floor+work` is an estimate, not a strict bound (small fleets can beat it).\n\
          - **rounds** (`--rounds`, default 3): every lockstep case once per round, round after round; a case's figures are those of its median round (by ticks/s), `round_ticks_per_s` in bench.json lists every round.\n\
          - Ticks/s, every transport: whole ticks / wall time from the first tick's commands to the last's, each read when the commands are ready, before the wake-up (on one CPU the woken vehicles run inside it, and after the last tick that is their exit, not a tick); tick latency: the same instants, tick to tick; CPU per tick = RUSAGE_CHILDREN delta around the case / (steps + 1).\n\
-         - Latency plots: `plots/lockstep-n*.png` (transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
+         - Plots: `plots/scaling.png` (vehicle-steps per second against N, one line per transport and placement, log-log), `plots/lockstep-n*.png` (latency, transports side by side per N), `plots/lockstep-<transport>.png` (one curve per N), `plots/realtime.png`; CDFs resampled from each case's quantile points (0, 1 %, 5 %, ..., 99.99 %, 100 %).",
         LOCKSTEP_STEPS.0,
         LOCKSTEP_STEPS.1,
         LOCKSTEP_STEPS.2,
@@ -531,6 +531,10 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
         if !series.is_empty() {
             super::cdf::render_latency_cdfs(&dir, &format!("lockstep-{}", t.name()), &series)?;
         }
+    }
+    let lines = super::scaling::series_of(records);
+    if !lines.is_empty() {
+        super::scaling::render_scaling(&dir, &lines)?;
     }
     let series: Vec<(String, Vec<f64>)> = records
         .iter()

@@ -95,6 +95,9 @@ pub struct PlacementProbe {
 /// ranking no longer changes, and the probe stays well under a second).
 pub const PROBE_MAX_N: usize = 64;
 
+/// Runs of each placement in a probe (the best counts).
+pub const PROBE_ROUNDS: usize = 2;
+
 /// How much faster the scheduler's placement must run the floor to be taken over one CPU
 /// (within that, one CPU leaves the others to the rest of the machine).
 pub const UNPINNED_MARGIN: f64 = 1.05;
@@ -149,9 +152,9 @@ impl Placement {
 }
 
 /// `--pin auto` for a lockstep fleet of `n` on this machine: its futex floor run both ways
-/// (left to the scheduler first, then on one CPU), the faster taken. Never an error: a
-/// machine of one CPU has nothing to choose, and a probe that fails falls back to one CPU,
-/// saying why.
+/// ([`PROBE_ROUNDS`] times each, alternating, the best of each), the faster taken. Never an
+/// error: a machine of one CPU has nothing to choose, and a probe that fails falls back to one
+/// CPU, saying why.
 pub fn probe_lockstep(n: usize) -> Placement {
     if cpus() < 2 {
         return Placement::unprobed("one CPU: nothing to choose".into());
@@ -160,8 +163,16 @@ pub fn probe_lockstep(n: usize) -> Placement {
     // About 50 ms of ticks each at this machine's floor; the processes' start dominates.
     let steps = (20_000 / n as u64).clamp(200, 2_000);
     let started = std::time::Instant::now();
-    let measured = crate::bench::floor_ticks_per_s(n, steps, false)
-        .and_then(|unpinned| Ok((crate::bench::floor_ticks_per_s(n, steps, true)?, unpinned)));
+    // Twice each, alternating, the best of each: one run of either can meet a stall of the
+    // machine (a shared VM), and a stall only ever makes a run slower.
+    let measured = (|| -> anyhow::Result<(f64, f64)> {
+        let (mut one_cpu, mut unpinned) = (0.0f64, 0.0f64);
+        for _ in 0..PROBE_ROUNDS {
+            unpinned = unpinned.max(crate::bench::floor_ticks_per_s(n, steps, false)?);
+            one_cpu = one_cpu.max(crate::bench::floor_ticks_per_s(n, steps, true)?);
+        }
+        Ok((one_cpu, unpinned))
+    })();
     match measured {
         Ok((one_cpu, unpinned)) => Placement::from_probe(PlacementProbe {
             n,
