@@ -117,9 +117,17 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         self.tick_reconfigured = false;
     }
 
-    /// The replay record of tick k so far (see [`TickRecord`]): the samples held now, and
-    /// what the tick changed.
-    pub(crate) fn tick_record(&self, k: u64, stepped: bool) -> TickRecord {
+    /// Writes tick k's replay record (realtime; see [`TickRecord`]): the samples held now,
+    /// what the tick changed; before its step, since a vehicle may follow the tick's commands
+    /// even if this process dies in the step.
+    pub(crate) fn record_tick(&mut self, k: u64, stepped: bool) -> Result<()> {
+        let head = TickRecord {
+            k,
+            incarnation: self.incarnation,
+            reconfigured: self.tick_reconfigured,
+            stepped,
+            members: Vec::new(),
+        };
         let members = self
             .fleet
             .members
@@ -128,23 +136,10 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             .map(|(m, &change)| TickMember {
                 sample: m.latest.map(|l| (l.seq, l.incarnation)),
                 change,
-            })
-            .collect();
-        TickRecord {
-            k,
-            incarnation: self.incarnation,
-            reconfigured: self.tick_reconfigured,
-            stepped,
-            members,
-        }
-    }
-
-    /// Writes tick k's replay record (realtime), before its step: a vehicle may follow the
-    /// tick's commands even if this process dies in the step.
-    pub(crate) fn record_tick(&mut self, k: u64, stepped: bool) -> Result<()> {
-        let r = self.tick_record(k, stepped);
+            });
         self.tick_bytes.clear();
-        self.tick_layout.push(&mut self.tick_bytes, &r);
+        self.tick_layout
+            .push_members(&mut self.tick_bytes, &head, members);
         self.io.record_tick(&self.tick_bytes)
     }
 

@@ -62,12 +62,29 @@ impl TickLayout {
 
     /// Appends `r` (of a fleet of `self.n`), committed, to `out`.
     pub fn push(&self, out: &mut Vec<u8>, r: &TickRecord) {
-        out.extend_from_slice(&r.k.to_le_bytes());
-        out.extend_from_slice(&r.incarnation.to_le_bytes());
-        let flags = u32::from(r.reconfigured) | (u32::from(r.stepped) << 1);
+        let head = TickRecord {
+            members: Vec::new(),
+            ..*r
+        };
+        self.push_members(out, &head, r.members.iter().copied());
+    }
+
+    /// Appends the record of `head` (its `members` ignored) with the entries `members` (the
+    /// first `self.n`; missing ones as none), committed, to `out`: a writer's hot path needs
+    /// no [`TickRecord`] of its own.
+    pub fn push_members(
+        &self,
+        out: &mut Vec<u8>,
+        head: &TickRecord,
+        members: impl Iterator<Item = TickMember>,
+    ) {
+        out.extend_from_slice(&head.k.to_le_bytes());
+        out.extend_from_slice(&head.incarnation.to_le_bytes());
+        let flags = u32::from(head.reconfigured) | (u32::from(head.stepped) << 1);
         out.extend_from_slice(&flags.to_le_bytes());
-        for i in 0..self.n {
-            let m = r.members.get(i).copied().unwrap_or_default();
+        let mut members = members.chain(std::iter::repeat(TickMember::default()));
+        for _ in 0..self.n {
+            let m = members.next().unwrap_or_default();
             let (seq, inc) = m.sample.unwrap_or((NONE, 0));
             out.extend_from_slice(&seq.to_le_bytes());
             out.extend_from_slice(&inc.to_le_bytes());
