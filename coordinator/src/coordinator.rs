@@ -78,6 +78,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// a first start counts every vehicle in, a restarted one waits to hear from them.
     pub fn new(sc: &'a Scenario, io: Io, incarnation: u32, hang: Duration) -> Self {
         let layout = sc.formation_layout();
+        let tick_layout = TickLayout { n: sc.n() };
         let mut exchange = Exchange::of(sc);
         if incarnation > 0 {
             exchange.forget_plan();
@@ -106,9 +107,17 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             particle: Vec::new(),
             tick_changes: vec![MemberChange::default(); sc.n()],
             tick_reconfigured: false,
-            tick_layout: TickLayout { n: sc.n() },
-            tick_bytes: Vec::with_capacity(TickLayout { n: sc.n() }.bytes()),
+            tick_layout,
+            tick_bytes: Vec::with_capacity(tick_layout.bytes()),
         }
+    }
+
+    /// True if every vehicle of the formation has been heard of: a tick steps only then.
+    pub(crate) fn all_active_heard(&self) -> bool {
+        self.fleet
+            .members
+            .iter()
+            .all(|m| !m.active || m.latest.is_some())
     }
 
     /// Starts a tick's replay record: nothing changed yet.

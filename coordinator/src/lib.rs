@@ -44,6 +44,13 @@ pub use shoal_ipc::stats::CoordinatorStats as Stats;
 #[error("{0}")]
 pub struct BadArgs(pub String);
 
+/// Bytes of `ticks` records of `bytes` each (saturating).
+fn room(ticks: u64, bytes: usize) -> usize {
+    usize::try_from(ticks)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(bytes)
+}
+
 /// Runs the coordinator to the end of the scenario (or a stop).
 pub fn run(args: &Args) -> Result<Stats> {
     let sc = Scenario::load(&args.run.scenario)?;
@@ -83,12 +90,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         .with_context(|| format!("creating {}", args.run.rows.display()))?;
     // Room for the whole run now, not in a tick (see `RowFile::reserve`).
     let ticks = sc.steps / sc.control_steps + 1;
-    rows.reserve(
-        usize::try_from(ticks)
-            .unwrap_or(usize::MAX)
-            .saturating_mul(layout.bytes()),
-    )
-    .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
+    rows.reserve(room(ticks, layout.bytes()))
+        .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
     // Realtime: what each tick consumed, for `shoal replay` (lockstep runs replay themselves).
     let mut ticks = match args.run.timing {
         Timing::Realtime if !args.run.no_replay_record => {
@@ -96,12 +99,8 @@ pub fn run(args: &Args) -> Result<Stats> {
             let tick_layout = shoal_core::record::TickLayout { n: sc.n() };
             let mut t = RowFile::append_tick_records_to(&path, tick_layout)
                 .with_context(|| format!("creating {}", path.display()))?;
-            t.reserve(
-                usize::try_from(ticks)
-                    .unwrap_or(usize::MAX)
-                    .saturating_mul(tick_layout.bytes()),
-            )
-            .with_context(|| format!("reserving room in {}", path.display()))?;
+            t.reserve(room(ticks, tick_layout.bytes()))
+                .with_context(|| format!("reserving room in {}", path.display()))?;
             Some(t)
         }
         _ => None,

@@ -100,9 +100,7 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
                         .is_some_and(|m| t_s - m.t_s > stale_after_s)
                 })
                 .count() as u64;
-            let stepped = active
-                .iter()
-                .all(|&i| self.fleet.members[i].latest.is_some());
+            let stepped = self.all_active_heard();
             // What this tick consumed, for an exact replay (`shoal replay`).
             self.record_tick(k, stepped)?;
             if stepped {

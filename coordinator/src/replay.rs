@@ -183,8 +183,7 @@ pub fn replay_coordinator(
                 }
             )));
         }
-        let active = c.fleet.active_ids();
-        let stepped = active.iter().all(|&i| c.fleet.members[i].latest.is_some());
+        let stepped = c.all_active_heard();
         if stepped != r.stepped {
             return Err(diverged(format!(
                 "the record says it {}, the replay {}",

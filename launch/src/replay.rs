@@ -24,7 +24,7 @@ use anyhow::{Context, Result};
 use shoal_coordinator::replay::{replay_coordinator, CoordinatorReplay};
 use shoal_core::record::{Divergence, FormationRecord, TickLayout, TickRecord, TrajectoryRecord};
 use shoal_core::scenario::Scenario;
-use shoal_ipc::rowfile::ticks_path;
+use shoal_ipc::rowfile::{ticks_path, RowFile};
 use shoal_vehicle::replay::{replay_vehicle, VehicleReplay};
 use std::path::Path;
 
@@ -32,9 +32,9 @@ use std::path::Path;
 pub const RECORD_DIR: &str = "replay";
 
 /// Keeps a realtime run's parts (`parts`, merged already) as its replay record, `DIR/replay/`,
-/// each cut to its committed records (a killed process leaves its reserved tail as zeros).
+/// each cut to its committed records (a killed process leaves its reserved tail as zeros): by
+/// reopening it as its process would and closing it again.
 pub fn keep_record(sc: &Scenario, dir: &Path, parts: &Path) -> Result<()> {
-    let layout = sc.formation_layout();
     let tick_layout = TickLayout { n: sc.n() };
     for e in std::fs::read_dir(parts).with_context(|| format!("reading {}", parts.display()))? {
         let path = e?.path();
@@ -42,24 +42,18 @@ pub fn keep_record(sc: &Scenario, dir: &Path, parts: &Path) -> Result<()> {
             .file_name()
             .and_then(|n| n.to_str())
             .unwrap_or_default();
-        let bytes = || read_or_empty(&path);
-        let keep = if name.starts_with("vehicle-") && name.ends_with(".rows") {
-            TrajectoryRecord::read_all(&bytes()?).count() * TrajectoryRecord::BYTES
+        let reopened = if name.starts_with("vehicle-") && name.ends_with(".rows") {
+            RowFile::append_records_to(&path)
         } else if name.starts_with("formation-") && name.ends_with(".rows") {
-            layout.read_all(&bytes()?).count() * layout.bytes()
+            RowFile::append_formation_records_to(&path, sc.formation_layout())
         } else if name.ends_with(".ticks") {
-            tick_layout.read_all(&bytes()?).count() * tick_layout.bytes()
+            RowFile::append_tick_records_to(&path, tick_layout)
         } else {
             continue;
         };
-        let f = std::fs::OpenOptions::new()
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        if f.metadata()?.len() > keep as u64 {
-            f.set_len(keep as u64)
-                .with_context(|| format!("cutting {}", path.display()))?;
-        }
+        reopened
+            .and_then(RowFile::finish)
+            .with_context(|| format!("cutting {} to its records", path.display()))?;
     }
     let record = dir.join(RECORD_DIR);
     if record.exists() {
@@ -211,7 +205,7 @@ fn check_commands(
             {
                 continue;
             }
-            let k = (r.t_s / sc.dt_s).round() as u64;
+            let k = sc.step_of(r.t_s).unwrap_or_default();
             let written = coordinators
                 .get(r.command_incarnation as usize)
                 .and_then(|c| c.commands.get(&r.command_seq))

@@ -83,13 +83,6 @@ impl VehicleIo for ReplayIo {
     }
 }
 
-/// The step of a row's time: it must be one of the scenario's steps exactly.
-fn step_of(sc: &Scenario, t_s: f64) -> Option<u64> {
-    let k = (t_s / sc.dt_s).round();
-    (k >= 0.0 && k <= sc.steps as f64 && sc.time_s(k as u64).to_bits() == t_s.to_bits())
-        .then_some(k as u64)
-}
-
 /// Replays vehicle `id` of `sc` from its recorded rows (its part file's records, in order).
 pub fn replay_vehicle(
     sc: &Scenario,
@@ -113,7 +106,7 @@ pub fn replay_vehicle(
     let mut last_k: Option<u64> = None;
     for r in recorded {
         let process = |inc: u32| format!("vehicle {id} (incarnation {inc})");
-        let k = step_of(sc, r.t_s).ok_or_else(|| Divergence {
+        let k = sc.step_of(r.t_s).ok_or_else(|| Divergence {
             process: process(r.incarnation),
             at: format!("t = {} s", r.t_s),
             what: "a recorded row at a time that is not a step of the scenario".into(),
@@ -136,14 +129,7 @@ pub fn replay_vehicle(
             if let Some(row) = v.io.rows.last() {
                 core.resume_after(row, sc.dt_s);
             }
-            let io = std::mem::replace(
-                &mut v.io,
-                ReplayIo {
-                    rows: Vec::new(),
-                    start: Instant::now(),
-                },
-            );
-            v = Vehicle::new(sc, io, core, r.incarnation);
+            v = Vehicle::new(sc, v.io, core, r.incarnation);
         } else if last_k.is_some_and(|l| k != l + 1) {
             return Err(Divergence::at_step(
                 process(r.incarnation),
@@ -170,8 +156,16 @@ pub fn replay_vehicle(
         v.control_log_advance(k, order).map_err(|e| {
             Divergence::at_step(process(v.incarnation), "step", k, r.t_s, format!("{e:#}"))
         })?;
-        let replayed = v.io.rows.last().copied().unwrap_or(*r);
-        if let Some(what) = r.first_difference(&replayed) {
+        let Some(replayed) = v.io.rows.last() else {
+            return Err(Divergence::at_step(
+                process(v.incarnation),
+                "step",
+                k,
+                r.t_s,
+                "its step logged no row".into(),
+            ));
+        };
+        if let Some(what) = r.first_difference(replayed) {
             return Err(Divergence::at_step(
                 process(v.incarnation),
                 "step",
@@ -180,7 +174,6 @@ pub fn replay_vehicle(
                 format!("its row differs from the record in {what}"),
             ));
         }
-        out.rows.push(replayed);
         // A process that dies after sending its next state and before logging its row leaves
         // that state with the coordinator: it is this core one step on.
         if k < sc.steps {
@@ -189,6 +182,7 @@ pub fn replay_vehicle(
         }
         last_k = Some(k);
     }
+    out.rows = v.io.rows;
     Ok(out)
 }
 

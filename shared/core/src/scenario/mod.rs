@@ -776,6 +776,14 @@ impl Scenario {
         step as f64 * self.dt_s
     }
 
+    /// The step whose time is exactly `t_s` (as [`Scenario::time_s`] computes it), if one of
+    /// the run's steps is.
+    pub fn step_of(&self, t_s: f64) -> Option<u64> {
+        let k = (t_s / self.dt_s).round();
+        (k >= 0.0 && k <= self.steps as f64 && self.time_s(k as u64).to_bits() == t_s.to_bits())
+            .then_some(k as u64)
+    }
+
     /// Formation control period, s.
     pub fn control_period_s(&self) -> f64 {
         self.control_steps as f64 * self.dt_s

@@ -102,3 +102,14 @@ fn bad_torpedo_settings_are_refused_naming_the_field() {
         assert!(!e.contains('\n'), "{e}");
     }
 }
+
+#[test]
+fn every_steps_time_maps_back_to_its_step_and_no_other_time_does() {
+    let sc = Scenario::triangle_cut(2_000, 1).unwrap();
+    for k in 0..=sc.steps {
+        assert_eq!(sc.step_of(sc.time_s(k)), Some(k));
+    }
+    assert_eq!(sc.step_of(sc.time_s(7) + 1e-12), None, "between steps");
+    assert_eq!(sc.step_of(sc.time_s(sc.steps + 1)), None, "past the end");
+    assert_eq!(sc.step_of(-sc.dt_s), None, "before the start");
+}
