@@ -7,6 +7,11 @@ use shoal_ipc::stats::ProcessStats;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // First: a child whose launcher is gone must not run on (see `shoal_ipc::parent`).
+    if let Err(e) = shoal_ipc::parent::die_with_parent() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let args = shoal_coordinator::Args::parse();
     shoal_ipc::logging::init("coordinator", args.run.log_json);
     let span = tracing::info_span!("coordinator", incarnation = args.run.incarnation);

@@ -14,13 +14,19 @@ use std::fmt::Write as _;
 pub fn check(path: &std::path::Path, mode: Mode) -> Result<()> {
     let sc = Scenario::load(path)?;
     refuse_for_mode(&sc, mode, !sc.faults.is_empty())?;
-    print!("{}", describe(&sc));
-    Ok(())
+    // A reader that stops early (`shoal check big.toml | head`) is not an error, nor a panic.
+    match std::io::Write::write_all(&mut std::io::stdout(), describe(&sc).as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(anyhow::Error::new(e).context("writing to stdout"))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Why a valid scenario cannot run in `mode` (`faults`: it has faults to inject, from the
-/// scenario or the command line): a fleet larger than the messages carry, or faults in one
-/// process.
+/// scenario or the command line): a fleet larger than the protocol addresses or than this
+/// machine holds (its open files, maps, tasks, `/dev/shm` and memory:
+/// [`shoal_ipc::capacity`]), or faults in one process.
 pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), BadInput> {
     let multi = mode != Mode::InProcess;
     if multi && sc.n() > MAX_VEHICLES {
@@ -31,6 +37,17 @@ pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), Ba
             sc.n(),
             mode.name()
         )));
+    }
+    if multi {
+        shoal_ipc::capacity::MachineLimits::read()
+            .refuse(sc.n())
+            .map_err(|e| {
+                BadInput(format!(
+                    "{}: `vehicles`: {e} (--mode {}: a process per vehicle)",
+                    sc.source.display(),
+                    mode.name()
+                ))
+            })?;
     }
     if faults && !multi {
         return Err(BadInput(

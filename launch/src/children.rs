@@ -92,6 +92,17 @@ struct Member {
     stdout_open: bool,
 }
 
+/// Stack of a child's reader and waiter threads: they read lines and wait, and two per child
+/// at N = 4096 made 8192 threads (2 MiB each by default, virtual but each its own mapping).
+const WATCH_STACK_BYTES: usize = 64 << 10;
+
+fn spawn_small(f: impl FnOnce() + Send + 'static) -> std::io::Result<()> {
+    std::thread::Builder::new()
+        .stack_size(WATCH_STACK_BYTES)
+        .spawn(f)
+        .map(drop)
+}
+
 /// A set of running children (see the module doc).
 pub struct ChildSet {
     members: Vec<Member>,
@@ -137,22 +148,23 @@ impl ChildSet {
         if how.own_group {
             cmd.process_group(0);
         }
-        let (cpu, death_signal) = (how.cpu, how.death_signal);
-        // SAFETY: between fork and exec the closure makes two system calls on stack data and
-        // allocates nothing (async-signal-safe, as `pre_exec` requires).
-        unsafe {
-            cmd.pre_exec(move || {
-                // Die with the launcher even if it is SIGKILLed.
-                rustix::process::set_parent_process_death_signal(Some(death_signal))?;
-                if let Some(cpu) = cpu {
-                    let _ = shoal_ipc::sched::pin_thread(0, cpu);
-                }
-                Ok(())
-            });
-        }
+        // No `pre_exec`: with one the standard library forks this process (copying its page
+        // tables, O(children already started)); without, it uses `posix_spawn`. The child asks
+        // for its death signal itself (`shoal_ipc::parent`), and is placed from here.
+        cmd.env(
+            shoal_ipc::parent::PARENT_DEATH_ENV,
+            shoal_ipc::parent::parent_death_value(how.death_signal),
+        );
         let mut child = cmd
             .spawn()
             .with_context(|| format!("{}: cannot start {:?}", how.name, cmd.get_program()))?;
+        if let Some(cpu) = how.cpu {
+            // Before it has done anything that placement matters for (exec, start-up); a
+            // refused pin costs speed only, as a refused pin of the fleet does.
+            if let Err(e) = shoal_ipc::sched::pin_thread(child.id() as i32, cpu) {
+                tracing::warn!(child = %how.name, cpu, error = %e, "could not pin the child");
+            }
+        }
         let idx = self.members.len();
         let pid = child.id() as i32;
         // Opened before the waiter thread can reap it: the pidfd names this child for good.
@@ -161,9 +173,16 @@ impl ChildSet {
         });
         let stdout = child.stdout.take();
         let stdin = child.stdin.take();
+        // A child this set cannot watch is killed, not left running unseen.
+        let unwatched = |e: std::io::Error, what: &str| {
+            if let Some(p) = rustix::process::Pid::from_raw(pid) {
+                let _ = rustix::process::kill_process(p, Signal::KILL);
+            }
+            anyhow::Error::new(e).context(format!("{}: starting its {what} thread", how.name))
+        };
         if let Some(out) = stdout {
             let tx = self.tx.clone();
-            std::thread::spawn(move || {
+            spawn_small(move || {
                 for line in BufReader::new(out).lines() {
                     let Ok(line) = line else { break };
                     if tx.send(Raw::Line(idx, line)).is_err() {
@@ -171,17 +190,19 @@ impl ChildSet {
                     }
                 }
                 let _ = tx.send(Raw::Eof(idx));
-            });
+            })
+            .map_err(|e| unwatched(e, "output"))?;
         }
         let tx = self.tx.clone();
         let hook = self.on_exit.clone();
-        std::thread::spawn(move || {
+        spawn_small(move || {
             let status = child.wait();
             if let Some(hook) = hook {
                 hook();
             }
             let _ = tx.send(Raw::Exited(idx, status, shoal_ipc::clock::monotonic_ns()));
-        });
+        })
+        .map_err(|e| unwatched(e, "waiter"))?;
         self.members.push(Member {
             name: how.name,
             log: how.log,

@@ -4,6 +4,11 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // First: a `shoal` the bench started must not outlive it (see `shoal_ipc::parent`).
+    if let Err(e) = shoal_ipc::parent::die_with_parent() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let cli = shoal_launch::cli::Cli::parse();
     shoal_ipc::logging::init(
         "shoal",

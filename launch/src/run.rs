@@ -84,6 +84,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     if opts.mode != Mode::InProcess {
         // Before anything is written: a refused run root leaves no results directory.
         crate::namespace::check_private_dir(&crate::namespace::roots_dir())?;
+        // The fleet's open files (the coordinator's 6 per vehicle), for every child.
+        shoal_ipc::capacity::plan(sc.n())
+            .map_err(|e| BadInput(format!("{}: `vehicles`: {e}", sc.source.display())))?;
     }
     if !opts.misbehave.is_empty() && opts.mode == Mode::InProcess {
         return Err(BadInput("--misbehave needs separate processes".into()).into());
@@ -211,6 +214,8 @@ struct MultiEnd {
     events: Vec<Event>,
     /// Spawn of the first process to every process ready, s (None: never all ready).
     startup_s: Option<f64>,
+    /// The processes' memory once all were ready.
+    memory: Option<crate::summary::FleetMemory>,
     /// Recovered from a dead launcher's parts (`shoal recover`): no wall time, no counters.
     recovered: bool,
 }
@@ -224,6 +229,7 @@ impl MultiEnd {
             children_cpu_s: None,
             events: Vec::new(),
             startup_s: None,
+            memory: None,
             recovered: false,
         }
     }
@@ -475,6 +481,17 @@ fn run_multi(
     }
     let startup_s = spawn_started.elapsed().as_secs_f64();
     tracing::debug!(startup_s, n = sc.n(), "every process connected");
+    // Before the first tick, so that reading N processes' maps (~0.1 s at N = 1024) lands in
+    // no tick; start-up is over and the run's rows are already reserved.
+    let pids_of = |coordinator: bool| -> Vec<i32> {
+        fleet
+            .procs
+            .iter()
+            .filter(|p| (p.spec.role == Target::Coordinator) == coordinator)
+            .map(|p| p.pid)
+            .collect()
+    };
+    let memory = crate::summary::FleetMemory::measure(&pids_of(false), &pids_of(true));
     let t0_ns = shoal_ipc::clock::monotonic_ns() + shoal_ipc::sched::start_lead_ns(sc.n());
     fleet.broadcast(ToChild::Start { t0_ns });
     let mut log = EventLog::new(t0_ns);
@@ -548,6 +565,7 @@ fn run_multi(
         children_cpu_s,
         events: log.entries,
         startup_s: Some(startup_s),
+        memory: Some(memory),
         recovered: false,
     })
 }
@@ -597,7 +615,11 @@ fn write_summary(
         true_formation: (!exact).then_some(truth),
         formation: FormationSpec {
             jacobi: format!("{:?}", sc.config.formation.jacobi).to_lowercase(),
-            phi: sc.formation.jacobi.rows(),
+            phi: if sc.n() <= crate::summary::PHI_MAX_VEHICLES {
+                sc.formation.jacobi.rows()
+            } else {
+                Vec::new()
+            },
             rho_d_m: sc.formation.rho_d_m.iter().map(|r| [r.x, r.y]).collect(),
             slots_m: sc.slots_m.iter().map(|d| [d.x, d.y]).collect(),
         },
@@ -612,6 +634,7 @@ fn write_summary(
         launcher_pid: std::process::id(),
         wall_time_s,
         startup_s: end.startup_s,
+        memory: end.memory,
     };
     let mut json = serde_json::to_string_pretty(&summary).context("serialising summary.json")?;
     json.push('\n');

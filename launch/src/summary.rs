@@ -109,6 +109,52 @@ pub struct Summary {
     pub startup_s: Option<f64>,
     /// Coordinator ticks (formation rows, one per control period) per wall second.
     pub ticks_per_s: f64,
+    /// Multi-process modes: the processes' resident memory once every one had connected.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<FleetMemory>,
+}
+
+/// Resident memory of a run's processes, measured once all had connected (before the first
+/// tick: what start-up left; the run's rows are reserved and faulted in by then).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct FleetMemory {
+    /// Vehicle processes measured.
+    pub vehicles: usize,
+    /// PSS of all the run's processes and the launcher (each shared page split among its
+    /// mappers: what the run costs the machine), bytes.
+    pub total_pss_bytes: u64,
+    /// Mean PSS of a vehicle process, bytes.
+    pub vehicle_pss_bytes: u64,
+    /// Mean RSS of a vehicle process (shared pages counted whole), bytes.
+    pub vehicle_rss_bytes: u64,
+    /// PSS of the coordinator, bytes.
+    pub coordinator_pss_bytes: u64,
+    /// PSS of the launcher (`shoal` itself), bytes.
+    pub launcher_pss_bytes: u64,
+}
+
+impl FleetMemory {
+    /// Measures `vehicles` and `coordinators` (pids) and this process.
+    pub fn measure(vehicles: &[i32], coordinators: &[i32]) -> Self {
+        let of = |pids: &[i32]| {
+            pids.iter()
+                .filter_map(|&p| shoal_ipc::capacity::process_memory(p))
+                .fold((0u64, 0u64, 0usize), |(r, p, k), (rss, pss)| {
+                    (r + rss, p + pss, k + 1)
+                })
+        };
+        let (v_rss, v_pss, v_count) = of(vehicles);
+        let (_, c_pss, _) = of(coordinators);
+        let (_, l_pss, _) = of(&[std::process::id() as i32]);
+        Self {
+            vehicles: v_count,
+            total_pss_bytes: v_pss + c_pss + l_pss,
+            vehicle_pss_bytes: v_pss / v_count.max(1) as u64,
+            vehicle_rss_bytes: v_rss / v_count.max(1) as u64,
+            coordinator_pss_bytes: c_pss,
+            launcher_pss_bytes: l_pss,
+        }
+    }
 }
 
 /// The formation figures of the vehicles' true positions at the control ticks.
@@ -126,12 +172,16 @@ pub struct TrueFormation {
     pub worst_center_error_m: f64,
 }
 
+/// Largest fleet whose `Phi` the summary writes out.
+pub const PHI_MAX_VEHICLES: usize = 64;
+
 /// The desired formation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FormationSpec {
     /// Transform name.
     pub jacobi: String,
-    /// Phi, N rows of N (the last the centroid).
+    /// Phi, N rows of N (the last the centroid); empty for a fleet of more than
+    /// [`PHI_MAX_VEHICLES`] (N^2 numbers: 24 MB of JSON at N = 1024; `jacobi` names it).
     pub phi: Vec<Vec<f64>>,
     /// rho_d, m.
     pub rho_d_m: Vec<[f64; 2]>,

@@ -211,6 +211,34 @@ pub fn shoal(args: &[&str], deadline: Duration) -> Finished {
     ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
 }
 
+/// [`shoal`] with its open-files limit (soft and hard) set to `files`, and without the
+/// privilege to raise it (CAP_SYS_RESOURCE dropped from the bounding set, so the exec'd
+/// `shoal` lacks it even when the tests run as root): a machine that holds fewer processes
+/// than the fleet asks for.
+pub fn shoal_with_files_limit(args: &[&str], files: u64, deadline: Duration) -> Finished {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = Command::new(bin("shoal"));
+    cmd.args(args)
+        .current_dir(repo_root())
+        .env("RUST_LOG", "warn");
+    // SAFETY: two system calls on stack data between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            // Fails without CAP_SETPCAP: then there is no CAP_SYS_RESOURCE to drop either.
+            let _ = rustix::thread::remove_capability_from_bounding_set(
+                rustix::thread::CapabilitySet::SYS_RESOURCE,
+            );
+            let limit = rustix::process::Rlimit {
+                current: Some(files),
+                maximum: Some(files),
+            };
+            rustix::process::setrlimit(rustix::process::Resource::Nofile, limit)?;
+            Ok(())
+        });
+    }
+    ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
+}
+
 /// Replays the realtime run in `out` (`shoal replay`) into a fresh `OUT-replay` beside it and
 /// asserts that its `trajectory.csv` and `formation.csv` are the run's, byte for byte; returns
 /// the replay's directory.

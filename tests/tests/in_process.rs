@@ -1,7 +1,10 @@
 //! Issue "pure core and the paper's two scenarios": the in-process mode of `shoal run`, the
 //! paper's two simulations, determinism, and bad input.
 
-use shoal_tests::{formation_rows, header, scenario, shoal, summary, trajectory_rows, TempDir};
+use shoal_tests::{
+    formation_rows, header, scenario, shoal, shoal_with_files_limit, summary, trajectory_rows,
+    TempDir,
+};
 use std::time::Duration;
 
 const DEADLINE: Duration = Duration::from_secs(120);
@@ -291,26 +294,31 @@ fn ring_scenario(path: &std::path::Path, n: usize, extra: &str) {
 }
 
 #[test]
-fn check_refuses_exactly_what_run_refuses_naming_the_fleet_limit() {
+fn check_refuses_exactly_what_run_refuses_naming_the_machines_limit() {
     let dir = TempDir::new("limit");
     let big = dir.join("big.toml");
     ring_scenario(&big, 300, "");
     let big_arg = big.to_str().unwrap();
+    // 300 vehicles need 64 + 6 * 300 open files in the coordinator; allow 500.
     for args in [
         vec!["check", big_arg],
         vec!["check", big_arg, "--mode", "realtime"],
         vec!["run", big_arg, "--out", dir.join("out").to_str().unwrap()],
     ] {
-        let f = shoal(&args, DEADLINE);
+        let f = shoal_with_files_limit(&args, 500, DEADLINE);
         assert_eq!(f.code(), Some(2), "{args:?}: {}", f.stderr);
         assert_eq!(f.stderr.trim().lines().count(), 1, "one line: {}", f.stderr);
         assert!(
-            f.stderr.contains("300 vehicles") && f.stderr.contains("at most 256"),
+            f.stderr.contains(
+                "300 vehicles need 1864 open files in the coordinator, and the hard RLIMIT_NOFILE allows 500"
+            ),
             "{args:?}: {}",
             f.stderr
         );
     }
     assert!(!dir.join("out").exists(), "no results directory");
+    // Under the machine's own limits, the same fleet passes.
+    shoal(&["check", big_arg], DEADLINE).assert_success();
     // One process carries any fleet.
     shoal(&["check", big_arg, "--mode", "in-process"], DEADLINE).assert_success();
     // Faults need processes: check refuses them in-process as run does.

@@ -39,7 +39,7 @@ pub struct BadArgs(pub String);
 
 /// Runs the vehicle process to the end of the scenario (or a stop).
 pub fn run(args: &Args) -> Result<Stats> {
-    let sc = Scenario::load(&args.run.scenario)?;
+    let mut sc = Scenario::load(&args.run.scenario)?;
     let n = sc.n();
     let spec = sc
         .vehicles
@@ -50,6 +50,11 @@ pub fn run(args: &Args) -> Result<Stats> {
                 args.id
             ))
         })?;
+    let mut core = VehicleCore::new(spec);
+    // Fleet-wide bounds first, then this process keeps its own vehicle only.
+    let bounds = StateBounds::of(&sc);
+    sc.keep_only_vehicle(args.id);
+    let sc = sc;
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
         return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
@@ -58,9 +63,8 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, StateBounds::of(&sc))
+    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, bounds)
         .context("opening the vehicle's iceoryx2 ports")?;
-    let mut core = VehicleCore::new(spec);
     // A restarted vehicle continues its own file from where its last logged row took it (its
     // state integrated over that row's step with that row's inputs, as its predecessor did).
     let resumed = if args.run.incarnation > 0 {
@@ -80,6 +84,8 @@ pub fn run(args: &Args) -> Result<Stats> {
     // Room for the whole run now, not in a tick (see `RowFile::reserve`).
     rows.reserve(record::trajectory_bytes(sc.steps + 1))
         .with_context(|| format!("reserving room in {}", args.run.rows.display()))?;
+    // Start-up's garbage (the scenario's text and document) is not kept resident for the run.
+    shoal_ipc::memory::trim_heap();
     announce(&FromChild::Ready);
     let t0_ns = match control.wait_start(Duration::from_secs(120)) {
         Ok(t0) => t0,

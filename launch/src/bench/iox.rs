@@ -151,6 +151,8 @@ pub fn lockstep(spec: &RunSpec, n: usize, steps: u64) -> Result<CaseRecord> {
     let mut r = lockstep_record(c, cpu_s, n, steps)?;
     // What the run's processes got (the probed placement for `--pin auto`).
     r.pin = summary.pin.name().to_owned();
+    r.startup_s = summary.startup_s;
+    r.memory = summary.memory;
     Ok(r)
 }
 
@@ -330,6 +332,7 @@ mod tests {
             wall_time_s: 0.5,
             startup_s: Some(0.1),
             ticks_per_s: 102.0,
+            memory: None,
         }
     }
 

@@ -70,6 +70,10 @@ fn prepare_out(path: &Path) -> Result<crate::output::OutputDir> {
 pub fn bench_main(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
     let plan = plan::plan(args)?;
+    // The largest fleet decides the machine's limits (refused here, as `shoal run` refuses).
+    if let Some(&n) = plan.ns.iter().max() {
+        shoal_ipc::capacity::plan(n).map_err(|e| crate::BadInput(format!("--n {n}: {e}")))?;
+    }
     let out = prepare_out(&args.out)?;
     let mut dirs = runners::CaseDirs::create(&out)?;
     let mut machine = Machine::probe();

@@ -422,10 +422,11 @@ mod tests {
     #[test]
     fn fleet_sizes_of_0_or_above_max_vehicles_or_none_are_bad_input() {
         let too_many = (MAX_VEHICLES + 1).to_string();
+        let too_many_said = format!("--n {too_many}:");
         for (n, said) in [
             ("0", "--n 0:"),
             ("3,0", "--n 0:"),
-            (too_many.as_str(), "--n 257:"),
+            (too_many.as_str(), too_many_said.as_str()),
         ] {
             let e = plan_of(&["--n", n]).unwrap_err();
             assert_eq!(crate::exit_code_for(&e), 2, "{e:#}");

@@ -112,6 +112,12 @@ pub struct CaseRecord {
     /// are those of the median round.
     #[serde(skip_serializing_if = "Vec::is_empty", default)]
     pub round_ticks_per_s: Vec<f64>,
+    /// Shoal's lockstep cases: spawn of the first process to every process connected, s.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub startup_s: Option<f64>,
+    /// Shoal's lockstep cases: the processes' resident memory once all had connected.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub memory: Option<crate::summary::FleetMemory>,
     /// Why the case failed (its numbers are then 0).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub error: Option<String>,
@@ -143,6 +149,8 @@ impl CaseRecord {
             cycles: None,
             missed_deadlines: None,
             round_ticks_per_s: Vec::new(),
+            startup_s: None,
+            memory: None,
             error: None,
             cdf: p.cdf.clone(),
         }

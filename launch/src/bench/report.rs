@@ -403,6 +403,7 @@ fn markdown(
         }
     }
     replay_record_table(&mut s, records);
+    scaling_table(&mut s, records);
     let _ = writeln!(s, "\n## Method\n");
     let _ = writeln!(
         s,
@@ -556,6 +557,45 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
         super::cdf::render_latency_cdfs(&dir, "realtime", &series)?;
     }
     Ok(())
+}
+
+/// How Shoal's lockstep fleet grows: start-up, tick rate and resident memory against N, from
+/// the iceoryx2 lockstep cases (one row per N, its median round).
+fn scaling_table(s: &mut String, records: &[CaseRecord]) {
+    let rows: Vec<&CaseRecord> = records
+        .iter()
+        .filter(|r| {
+            r.transport == "iceoryx2" && r.mode == "lockstep" && r.error.is_none() && r.n > 1
+        })
+        .filter(|r| r.memory.is_some() && r.startup_s.is_some())
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Scaling with the fleet (Shoal, lockstep)\n\nStart-up: spawn of the first process to every process connected. Memory: PSS (shared pages split among the processes mapping them: what the fleet costs the machine) of every process and the launcher, once all had connected; per vehicle, its mean PSS and RSS.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| N | placement | start-up, s | ticks/s | vehicle-steps/s | memory, MiB | per vehicle PSS, KiB | per vehicle RSS, KiB |"
+    );
+    let _ = writeln!(s, "|---:|---|---:|---:|---:|---:|---:|---:|");
+    for r in rows {
+        let m = r.memory.unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.2} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} |",
+            r.n,
+            r.pin,
+            r.startup_s.unwrap_or(0.0),
+            r.ticks_per_s,
+            r.ticks_per_s * r.n as f64,
+            m.total_pss_bytes as f64 / (1 << 20) as f64,
+            m.vehicle_pss_bytes as f64 / 1024.0,
+            m.vehicle_rss_bytes as f64 / 1024.0
+        );
+    }
 }
 
 /// What the replay record costs: each realtime case's CPU per tick with the record

@@ -111,6 +111,7 @@ pub(crate) fn summary_json(
         wall_time_s: 0.0,
         startup_s: None,
         ticks_per_s: 0.0,
+        memory: None,
     };
     let mut value = serde_json::to_value(&summary).unwrap();
     value["extra"] = serde_json::json!({"ignored": true});

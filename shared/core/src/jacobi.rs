@@ -73,8 +73,20 @@ pub enum JacobiError {
 /// A validated, invertible N x N Jacobi transform (shape rows + centroid row) and its inverse.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JacobiTransform {
-    phi: DMatrix<f64>,
-    phi_inv: DMatrix<f64>,
+    form: Form,
+}
+
+/// How a transform is held: the paper's and custom rows as matrices, the Helmert rows by their
+/// closed form (O(N) to build and to apply instead of O(N^2): at N = 1024 the two dense
+/// matrices were 16 MiB in every process and most of a lockstep tick).
+#[derive(Debug, Clone, PartialEq)]
+enum Form {
+    Dense {
+        phi: DMatrix<f64>,
+        phi_inv: DMatrix<f64>,
+    },
+    /// `scales[k - 1]` = 1 / sqrt(k (k + 1)), the scale of shape row k = 1..N-1.
+    Helmert { scales: Vec<f64> },
 }
 
 impl JacobiTransform {
@@ -98,46 +110,34 @@ impl JacobiTransform {
 
     /// The orthonormal Helmert shape rows for any N >= 2 (ERRATA item 17): row k is
     /// (1, .., 1 [k times], -k, 0, ..) / sqrt(k (k + 1)); completed by the centroid row.
+    ///
+    /// The shape rows R are orthonormal and orthogonal to the centroid row, so the inverse is
+    /// known, Phi^-1 = [R^T | 1] (R R^T = I, R 1 = 0, (1/N) 1^T 1 = 1), and the condition
+    /// number is sqrt(N): nothing to check, and no matrix to build. Every process of a fleet
+    /// builds its scenario's transform at start-up, and the coordinator applies it twice a tick.
     pub fn helmert(n: usize) -> Result<Self, JacobiError> {
         if n < 2 {
             return Err(JacobiError::TooFewVehicles { n });
         }
-        let rows: Vec<Vec<f64>> = (1..n)
-            .map(|k| {
-                let scale = 1.0 / ((k * (k + 1)) as f64).sqrt();
-                (0..n)
-                    .map(|j| match j.cmp(&k) {
-                        std::cmp::Ordering::Less => scale,
-                        std::cmp::Ordering::Equal => -(k as f64) * scale,
-                        std::cmp::Ordering::Greater => 0.0,
-                    })
-                    .collect()
-            })
+        let scales = (1..n)
+            .map(|k| 1.0 / ((k * (k + 1)) as f64).sqrt())
             .collect();
-        // The shape rows are orthonormal and orthogonal to the centroid row, so the inverse is
-        // known: Phi^-1 = [R^T | 1] (R R^T = I, R 1 = 0, (1/N) 1^T 1 = 1), and the condition
-        // number is sqrt(N). Built directly, not by an SVD and an LU inverse: every process
-        // of an N = 256 fleet builds the transform at start-up, and that took ~30 % of it.
-        let mut phi = DMatrix::zeros(n, n);
-        let mut phi_inv = DMatrix::zeros(n, n);
-        for (i, row) in rows.iter().enumerate() {
-            for (j, &x) in row.iter().enumerate() {
-                phi[(i, j)] = x;
-                phi_inv[(j, i)] = x;
-            }
-        }
-        for j in 0..n {
-            phi[(n - 1, j)] = 1.0 / n as f64;
-            phi_inv[(j, n - 1)] = 1.0;
-        }
-        Ok(Self { phi, phi_inv })
+        Ok(Self {
+            form: Form::Helmert { scales },
+        })
     }
 
     /// The trivial transform of a single vehicle: no shape, the center is the vehicle.
     pub fn single() -> Self {
+        Self::dense(
+            DMatrix::from_element(1, 1, 1.0),
+            DMatrix::from_element(1, 1, 1.0),
+        )
+    }
+
+    fn dense(phi: DMatrix<f64>, phi_inv: DMatrix<f64>) -> Self {
         Self {
-            phi: DMatrix::from_element(1, 1, 1.0),
-            phi_inv: DMatrix::from_element(1, 1, 1.0),
+            form: Form::Dense { phi, phi_inv },
         }
     }
 
@@ -195,39 +195,72 @@ impl JacobiTransform {
             });
         }
         let phi_inv = phi.clone().try_inverse().ok_or(JacobiError::Singular)?;
-        Ok(Self { phi, phi_inv })
+        Ok(Self::dense(phi, phi_inv))
     }
 
     /// The number of vehicles N.
     pub fn n(&self) -> usize {
-        self.phi.nrows()
+        match &self.form {
+            Form::Dense { phi, .. } => phi.nrows(),
+            Form::Helmert { scales } => scales.len() + 1,
+        }
     }
 
-    /// `Phi` (N x N, last row the centroid).
-    pub fn phi(&self) -> &DMatrix<f64> {
-        &self.phi
+    /// `Phi` (N x N, last row the centroid), built for the asking (O(N^2): for tests and
+    /// reports, not for a tick).
+    pub fn phi(&self) -> DMatrix<f64> {
+        match &self.form {
+            Form::Dense { phi, .. } => phi.clone(),
+            Form::Helmert { scales } => {
+                let n = scales.len() + 1;
+                DMatrix::from_fn(n, n, |i, j| helmert_entry(scales, i, j))
+            }
+        }
     }
 
-    /// `Phi^-1`.
-    pub fn phi_inv(&self) -> &DMatrix<f64> {
-        &self.phi_inv
+    /// `Phi^-1`, built for the asking like [`JacobiTransform::phi`].
+    pub fn phi_inv(&self) -> DMatrix<f64> {
+        match &self.form {
+            Form::Dense { phi_inv, .. } => phi_inv.clone(),
+            // [R^T | 1]: entry (j, i) of the inverse is entry (i, j) of a shape row.
+            Form::Helmert { scales } => {
+                let n = scales.len() + 1;
+                DMatrix::from_fn(n, n, |j, i| {
+                    if i == n - 1 {
+                        1.0
+                    } else {
+                        helmert_entry(scales, i, j)
+                    }
+                })
+            }
+        }
     }
 
     /// Eq. (18): per-vehicle world vectors (positions, velocities, or forces) to Jacobi
     /// coordinates. Returns the N-1 shape vectors and the center component.
     pub fn forward(&self, p: &[Vector2<f64>]) -> (Vec<Vector2<f64>>, Vector2<f64>) {
-        let mut out = apply(&self.phi, p);
-        let center = out.pop().unwrap_or_else(Vector2::zeros);
-        (out, center)
+        match &self.form {
+            Form::Dense { phi, .. } => {
+                let mut out = apply(phi, p);
+                let center = out.pop().unwrap_or_else(Vector2::zeros);
+                (out, center)
+            }
+            Form::Helmert { scales } => helmert_forward(scales, p),
+        }
     }
 
     /// The inverse of [`JacobiTransform::forward`]: `[p_1 .. p_N]^T = Phi^-1 [rho; q_c]`
     /// (eq. 21, and `U = Phi^-1 F` in Section IV.C).
     pub fn inverse(&self, rho: &[Vector2<f64>], center: Vector2<f64>) -> Vec<Vector2<f64>> {
-        let mut stacked = Vec::with_capacity(rho.len() + 1);
-        stacked.extend_from_slice(rho);
-        stacked.push(center);
-        apply(&self.phi_inv, &stacked)
+        match &self.form {
+            Form::Dense { phi_inv, .. } => {
+                let mut stacked = Vec::with_capacity(rho.len() + 1);
+                stacked.extend_from_slice(rho);
+                stacked.push(center);
+                apply(phi_inv, &stacked)
+            }
+            Form::Helmert { scales } => helmert_inverse(scales, rho, center),
+        }
     }
 
     /// Slots: each vehicle's desired position relative to the formation center, `Phi^-1 [rho_d; 0]`.
@@ -242,10 +275,72 @@ impl JacobiTransform {
 
     /// The shape rows as plain vectors (for reports and plots), centroid row included last.
     pub fn rows(&self) -> Vec<Vec<f64>> {
+        let phi = self.phi();
         (0..self.n())
-            .map(|i| self.phi.row(i).iter().copied().collect())
+            .map(|i| phi.row(i).iter().copied().collect())
             .collect()
     }
+}
+
+/// Entry (i, j) of the Helmert `Phi`: shape row k = i + 1 is scale_k on columns j < k and
+/// -k scale_k on column k; the last row is the centroid's 1/N.
+fn helmert_entry(scales: &[f64], i: usize, j: usize) -> f64 {
+    let n = scales.len() + 1;
+    if i == n - 1 {
+        return 1.0 / n as f64;
+    }
+    let k = i + 1;
+    match j.cmp(&k) {
+        std::cmp::Ordering::Less => scales[i],
+        std::cmp::Ordering::Equal => -(k as f64) * scales[i],
+        std::cmp::Ordering::Greater => 0.0,
+    }
+}
+
+/// Helmert [`JacobiTransform::forward`] in O(N): rho_k = scale_k (p_1 + .. + p_k - k p_{k+1})
+/// (0-based p) from a running sum; the center is summed as `apply` sums the centroid row, so
+/// it is the same to the bit as the matrix form's.
+fn helmert_forward(scales: &[f64], p: &[Vector2<f64>]) -> (Vec<Vector2<f64>>, Vector2<f64>) {
+    let n = scales.len() + 1;
+    debug_assert_eq!(p.len(), n);
+    let inv_n = 1.0 / n as f64;
+    let mut rho = Vec::with_capacity(n.saturating_sub(1));
+    let mut prefix = Vector2::zeros();
+    let mut center = Vector2::zeros();
+    for (j, pj) in p.iter().enumerate() {
+        if j > 0 {
+            rho.push(scales[j - 1] * (prefix - j as f64 * pj));
+        }
+        prefix += pj;
+        center += inv_n * pj;
+    }
+    (rho, center)
+}
+
+/// Helmert [`JacobiTransform::inverse`] in O(N): p_j = sum_{k > j} scale_k rho_k - j scale_j
+/// rho_j + q_c (rho 1-based, the second term for j >= 1), the first from a running sum taken
+/// from the last vehicle back.
+fn helmert_inverse(
+    scales: &[f64],
+    rho: &[Vector2<f64>],
+    center: Vector2<f64>,
+) -> Vec<Vector2<f64>> {
+    let n = scales.len() + 1;
+    debug_assert_eq!(rho.len(), n - 1);
+    let mut out = vec![Vector2::zeros(); n];
+    let mut suffix = Vector2::zeros();
+    for j in (0..n).rev() {
+        let own = if j > 0 {
+            -(j as f64) * scales[j - 1] * rho[j - 1]
+        } else {
+            Vector2::zeros()
+        };
+        out[j] = suffix + own + center;
+        if j > 0 {
+            suffix += scales[j - 1] * rho[j - 1];
+        }
+    }
+    out
 }
 
 /// `out_i = sum_j m_ij p_j` for 2-vectors; a fixed summation order keeps results identical
@@ -401,6 +496,29 @@ mod tests {
             let back = t.inverse(&rho, qc);
             for (a, b) in p.iter().zip(&back) {
                 prop_assert!((a - b).norm() < 1e-9);
+            }
+        }
+
+        #[test]
+        fn helmert_closed_form_applies_as_its_matrices_do(
+            n in 2usize..40,
+            raw in prop::collection::vec((-1e3..1e3f64, -1e3..1e3f64), 40),
+        ) {
+            let t = JacobiTransform::helmert(n).unwrap();
+            let p: Vec<_> = raw[..n].iter().map(|&(x, y)| Vector2::new(x, y)).collect();
+            let mut by_matrix = apply(&t.phi(), &p);
+            let center_by_matrix = by_matrix.pop().unwrap();
+            let (rho, center) = t.forward(&p);
+            // The center is summed as the matrix form sums it: the same to the bit.
+            prop_assert_eq!(center, center_by_matrix);
+            for (a, b) in rho.iter().zip(&by_matrix) {
+                prop_assert!((a - b).norm() < 1e-9, "forward: {a:?} vs {b:?}");
+            }
+            let mut stacked = rho.clone();
+            stacked.push(center);
+            let back_by_matrix = apply(&t.phi_inv(), &stacked);
+            for (a, b) in t.inverse(&rho, center).iter().zip(&back_by_matrix) {
+                prop_assert!((a - b).norm() < 1e-9, "inverse: {a:?} vs {b:?}");
             }
         }
 

@@ -108,6 +108,7 @@ impl RowFile {
         if self.len + bytes > self.cap() {
             self.grow(bytes)?;
         }
+        self.populate(bytes);
         Ok(())
     }
 
@@ -120,6 +121,7 @@ impl RowFile {
         let n = TrajectoryRecord::BYTES;
         if self.len + n > self.cap() {
             self.grow(n)?;
+            self.populate(ROW_POPULATE_AHEAD_BYTES);
         }
         if let Some(map) = &self.map {
             let mut body = *r;
@@ -158,6 +160,7 @@ impl RowFile {
         }
         if self.len + n > self.cap() {
             self.grow(n)?;
+            self.populate(ROW_POPULATE_AHEAD_BYTES);
         }
         if let Some(map) = &self.map {
             let mut commit = [0u8; 4];
@@ -183,6 +186,7 @@ impl RowFile {
             len,
         };
         rows.grow(0)?;
+        rows.populate(0);
         Ok(rows)
     }
 
@@ -192,7 +196,6 @@ impl RowFile {
 
     /// Maps the file again with room for at least `extra` more bytes.
     fn grow(&mut self, extra: usize) -> std::io::Result<()> {
-        use rustix::mm::Advice;
         let old = self.cap();
         let want = (self.len + extra).max(old + ROW_CHUNK_BYTES);
         let cap = want.div_ceil(ROW_CHUNK_BYTES) * ROW_CHUNK_BYTES;
@@ -211,23 +214,37 @@ impl RowFile {
         }
         self.map = None;
         let map = SharedMap::new(&self.file, cap)?;
-        // Fault in the pages the next rows go to now, up to ROW_POPULATE_AHEAD_BYTES, and turn
-        // off read-ahead for the rest. Measured here (ext4, N = 6 lockstep on one CPU): the
-        // first write fault on a freshly reserved file took 0.35-0.6 ms, and crossing a
-        // file's first MiB cost every process another ~0.5 ms in one tick (fault-time
-        // read-ahead of the zero pages); faulted in at start, neither lands in a tick, and the
-        // run's rows take no page fault at all (+6 % ticks/s at N = 6). Both are hints:
-        // failing them (populate: Linux < 5.14) costs speed only.
+        // Read-ahead off: faulting a page of a fresh file read ahead its zero pages (crossing
+        // a file's first MiB cost every process ~0.5 ms in one tick). A hint: failing it
+        // costs speed only.
+        let _ = map.advise(0, cap, rustix::mm::Advice::Random);
+        self.map = Some(map);
+        Ok(())
+    }
+
+    /// Faults in the pages of the next `bytes` (at least the page the next row goes to, at
+    /// most [`ROW_POPULATE_AHEAD_BYTES`]) now, not in a tick. Measured here (ext4, N = 6
+    /// lockstep on one CPU): the first write fault on a freshly reserved file took
+    /// 0.35-0.6 ms; faulted in at start, the run's rows take no page fault at all (+6 % ticks/s
+    /// at N = 6). Only what is asked for: faulting in a whole 1 MiB chunk for a short run's
+    /// 170 KB of rows cost every vehicle 1 MiB of resident page cache (1 GiB at N = 1024).
+    /// A hint: failing it (populate: Linux < 5.14) costs speed only.
+    fn populate(&self, bytes: usize) {
+        let Some(map) = &self.map else { return };
+        let cap = map.len();
         let from = self.len & !(PAGE_BYTES - 1);
-        let ahead = (cap - from).min(ROW_POPULATE_AHEAD_BYTES);
-        let _ = map.advise(0, cap, Advice::Random);
-        if map.advise(from, ahead, Advice::LinuxPopulateWrite).is_err() && self.len < cap {
+        let ahead = (cap - from)
+            .min(ROW_POPULATE_AHEAD_BYTES)
+            .min((self.len + bytes.max(1)).next_multiple_of(PAGE_BYTES) - from);
+        if map
+            .advise(from, ahead, rustix::mm::Advice::LinuxPopulateWrite)
+            .is_err()
+            && self.len < cap
+        {
             // SAFETY: `len < cap`, within the mapping; the byte past every row written is zero
             // and written with zero (faulting its page in now, not in a tick).
             unsafe { std::ptr::write_volatile(map.as_ptr().add(self.len), 0u8) };
         }
-        self.map = Some(map);
-        Ok(())
     }
 
     /// Unmaps and cuts the file to the rows written (also done on drop; this reports errors).

@@ -766,9 +766,21 @@ impl Scenario {
         }
     }
 
-    /// Number of vehicles N.
+    /// Number of vehicles N (counted by the slots, one per vehicle, so that a vehicle
+    /// process's [`Scenario::keep_only_vehicle`] view still knows its fleet).
     pub fn n(&self) -> usize {
-        self.vehicles.len()
+        self.slots_m.len()
+    }
+
+    /// A vehicle process's view: only vehicle `vehicle_id`'s spec (at index 0 of `vehicles`)
+    /// and none of the vehicles as written in `config`. Every vehicle parses the whole
+    /// scenario, and each keeping every vehicle's spec (~1.1 KB each) made a fleet's memory
+    /// grow as N^2: 1.2 MB per process at N = 1024, ~4.5 MB at N = 4096 (18 GB in all).
+    /// The fleet-wide figures (N, the formation, the times) are unchanged.
+    pub fn keep_only_vehicle(&mut self, vehicle_id: u32) {
+        self.vehicles.retain(|v| v.vehicle_id == vehicle_id);
+        self.vehicles.shrink_to_fit();
+        self.config.vehicles = Vec::new();
     }
 
     /// Simulation time of step k, s (computed, never accumulated, so every process agrees).

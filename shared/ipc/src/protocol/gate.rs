@@ -1,7 +1,7 @@
-//! The lockstep gate page and the launcher's [`GateBell`].
+//! The lockstep gate (a header page and one word per vehicle, sized by the fleet) and the
+//! launcher's [`GateBell`].
 
 use super::error::ProtocolError;
-use super::messages::MAX_VEHICLES;
 use super::names::IpcNamespace;
 use crate::futex::WAKE_ALL;
 use crate::shm::SharedMap;
@@ -9,8 +9,9 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-/// The lockstep wake-up gate: one shared page (`/dev/shm/<prefix>shoal_gate`, removed with the
-/// run's other segments) holding the futex words and the board announcements. The values travel
+/// The lockstep wake-up gate: one shared segment (`/dev/shm/<prefix>shoal_gate`, removed with the
+/// run's other segments) holding the futex words (this header, its first page) and the board
+/// announcements (one word per vehicle after it, so the fleet has no fixed limit). The values travel
 /// on iceoryx2 blackboards; the gate says when to look (iceoryx2's event services cost a Unix
 /// datagram per wake-up plus a scan of the event bit set) and which board incarnation to read.
 /// Vehicles bump `arrived` after writing a state and wake the coordinator only when the count
@@ -32,22 +33,29 @@ pub(crate) struct GatePage {
     pub(crate) exits: AtomicU32,
     /// Generation + 1 of the command board to read (0: none yet).
     pub(crate) command_board: AtomicU32,
-    /// Entry i: generation + 1 of vehicle i + 1's state board (0: none yet).
-    pub(crate) state_boards: [AtomicU32; MAX_VEHICLES],
 }
 
-/// The gate is one page.
-const GATE_BYTES: usize = 4096;
-const _: () = assert!(std::mem::size_of::<GatePage>() <= GATE_BYTES);
+/// The header's page; the state board words start after it (a page of their own, so that the
+/// announcements a restart writes never share a cache line with the per-tick futex words).
+const HEADER_BYTES: usize = 4096;
+const _: () = assert!(std::mem::size_of::<GatePage>() <= HEADER_BYTES);
+
+/// Bytes of the gate of a fleet of `n`: the header page, then one word per vehicle, in pages.
+pub(crate) fn gate_bytes(n: usize) -> usize {
+    HEADER_BYTES + (n * std::mem::size_of::<AtomicU32>()).div_ceil(HEADER_BYTES) * HEADER_BYTES
+}
 
 pub(crate) struct Gate {
-    /// One page holding a `GatePage`.
+    /// The header page, then `n` state board words.
     map: SharedMap,
+    /// State board words mapped.
+    n: usize,
 }
 
 impl Gate {
-    /// Maps (creating if needed) the gate page of the namespace.
-    pub(crate) fn open(ns: &IpcNamespace) -> Result<Self, ProtocolError> {
+    /// Maps (creating or growing it if needed) the gate of the namespace for a fleet of `n`
+    /// (0: the header only, as the launcher's bell needs).
+    pub(crate) fn open(ns: &IpcNamespace, n: usize) -> Result<Self, ProtocolError> {
         use rustix::fs::Mode;
         use rustix::shm::OFlags;
         let err = |what: &'static str| {
@@ -63,22 +71,37 @@ impl Gate {
             Mode::RUSR | Mode::WUSR,
         )
         .map_err(err("shm_open"))?;
+        let bytes = gate_bytes(n);
         let size = rustix::fs::fstat(&fd).map_err(err("fstat"))?.st_size;
-        // A fresh page is zero-filled; growing it never changes existing words.
-        if size < GATE_BYTES as i64 {
-            rustix::fs::ftruncate(&fd, GATE_BYTES as u64).map_err(err("ftruncate"))?;
+        // A fresh segment is zero-filled; growing it never changes existing words (every
+        // process of a fleet asks for the same size, the launcher's bell for the header only).
+        if size < bytes as i64 {
+            rustix::fs::ftruncate(&fd, bytes as u64).map_err(err("ftruncate"))?;
         }
-        let map = SharedMap::new(&fd, GATE_BYTES).map_err(|e| ProtocolError::Ipc {
+        let map = SharedMap::new(&fd, bytes).map_err(|e| ProtocolError::Ipc {
             what: "lockstep gate: mmap".into(),
-            detail: e.to_string(),
+            detail: format!("{e}{}", super::error::shm_full_hint(super::error::SHM_DIR)),
         })?;
-        Ok(Self { map })
+        Ok(Self { map, n })
     }
 
     pub(crate) fn page(&self) -> &GatePage {
         // SAFETY: a page-aligned page mapped in `open` for as long as `self`; a fresh page is
         // zeroed, a valid `GatePage`; only atomics are accessed.
         unsafe { &*self.map.as_ptr().cast::<GatePage>() }
+    }
+
+    /// Entry i: generation + 1 of vehicle i + 1's state board (0: none yet).
+    pub(crate) fn state_boards(&self) -> &[AtomicU32] {
+        // SAFETY: `open` mapped `gate_bytes(n)` bytes, the header page and then at least `n`
+        // aligned u32 words, for as long as `self`; zeroed words are valid atomics, and only
+        // atomics are accessed.
+        unsafe {
+            std::slice::from_raw_parts(
+                self.map.as_ptr().add(HEADER_BYTES).cast::<AtomicU32>(),
+                self.n,
+            )
+        }
     }
 
     /// Waits (shared futex) while `word` still holds `seen`, at most `timeout`. True if the
@@ -151,7 +174,7 @@ impl GateBell {
     /// Maps (creating if needed) the gate of the namespace.
     pub fn open(ns: &IpcNamespace) -> Result<Self, ProtocolError> {
         Ok(Self {
-            gate: Gate::open(ns)?,
+            gate: Gate::open(ns, 0)?,
         })
     }
 

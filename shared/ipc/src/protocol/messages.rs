@@ -9,8 +9,10 @@ use shoal_core::bounds::StateBounds;
 /// Version of the message layouts below; a peer with another version is refused.
 pub const PROTOCOL_VERSION: u32 = 2;
 
-/// Largest fleet the fixed-size messages carry.
-pub const MAX_VEHICLES: usize = 256;
+/// Largest fleet the protocol addresses: a bound on what a hostile or mistyped N can make a
+/// process allocate (the gate's words, the command board's entries), far above what a machine
+/// runs (the machine's own limits are planned first: `shoal_ipc::capacity`).
+pub const MAX_VEHICLES: usize = 1 << 16;
 
 /// `flags` bit of [`VehicleStateMsg`]: the vehicle is in safe mode (coordinator lost).
 pub const STATE_FLAG_SAFE_MODE: u32 = 1;

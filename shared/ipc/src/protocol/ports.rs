@@ -59,9 +59,8 @@ impl VehiclePorts {
             &Limits::state(),
             &[(STATE_KEY, VehicleStateMsg::UNWRITTEN)],
         )?;
-        let gate = Gate::open(ns)?;
-        gate.page().state_boards[vehicle_id as usize - 1]
-            .store(state.generation + 1, Ordering::SeqCst);
+        let gate = Gate::open(ns, n)?;
+        gate.state_boards()[vehicle_id as usize - 1].store(state.generation + 1, Ordering::SeqCst);
         let exits_seen = gate.page().exits.load(Ordering::SeqCst);
         Ok(Self {
             vehicle_id,
@@ -192,7 +191,7 @@ impl CoordinatorPorts {
             &Limits::command(n),
             &entries,
         )?;
-        let gate = Gate::open(ns)?;
+        let gate = Gate::open(ns, n)?;
         gate.page()
             .command_board
             .store(commands.generation + 1, Ordering::SeqCst);
@@ -215,7 +214,7 @@ impl CoordinatorPorts {
     fn follow_vehicles(&self) {
         let mut states = self.states.borrow_mut();
         for (i, board) in states.iter_mut().enumerate() {
-            let word = self.gate.page().state_boards[i].load(Ordering::SeqCst);
+            let word = self.gate.state_boards()[i].load(Ordering::SeqCst);
             let vehicle_id = i as u32 + 1;
             follow_board(board, &self.states_failed[i], word, |generation| {
                 ReadBoard::open(
