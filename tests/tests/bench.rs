@@ -4,11 +4,12 @@
 use shoal_tests::{heavy, shoal, TempDir};
 use std::time::Duration;
 
-const TRANSPORTS: [&str; 5] = [
+const TRANSPORTS: [&str; 6] = [
     "iceoryx2",
     "uds",
     "futex-floor-pinned",
     "futex-floor-unpinned",
+    "futex-floor-split",
     "in-process",
 ];
 const LOCKSTEP_N: [u64; 5] = [1, 3, 6, 16, 64];
@@ -201,9 +202,9 @@ fn with_rounds_each_lockstep_case_reports_its_median_round() {
             "not the median round: {case}"
         );
     }
-    // 5 transports at N = 3, their round trip copies (N = 1 is not asked for: none), and the
+    // 6 transports at N = 3, their round trip copies (N = 1 is not asked for: none), and the
     // 2 slow-loop cases.
-    assert_eq!(lockstep, 7, "lockstep cases in {text}");
+    assert_eq!(lockstep, 8, "lockstep cases in {text}");
     let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
     let row = md
         .lines()

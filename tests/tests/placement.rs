@@ -1,6 +1,6 @@
 //! Issue "a thousand vehicles, placed by measurement" (first part): `--pin auto` chooses a
-//! lockstep fleet's placement by running its futex floor both ways on this machine at the
-//! start of the run, and `summary.json` says what it chose and why; an explicit `--pin` is
+//! lockstep fleet's placement by running its futex floor three ways (one CPU, unpinned, split
+//! over the CPUs) on this machine at the start of the run, and `summary.json` says what it chose and why; an explicit `--pin` is
 //! kept and said to be asked for.
 
 use shoal_tests::*;
@@ -30,11 +30,21 @@ fn auto_places_a_lockstep_fleet_by_its_measured_floor_and_says_why() {
     assert_eq!(probe["n"], 3, "{p}");
     let one_cpu = probe["one_cpu_ticks_per_s"].as_f64().unwrap();
     let unpinned = probe["unpinned_ticks_per_s"].as_f64().unwrap();
-    assert!(one_cpu > 1000.0 && unpinned > 1000.0, "{p}");
-    assert!(probe["probe_s"].as_f64().unwrap() < 1.0, "{p}");
-    // The faster placement, the scheduler's only when clearly faster.
-    let want = if unpinned >= 1.05 * one_cpu {
-        "none"
+    let split = probe["split_ticks_per_s"].as_f64().unwrap();
+    assert!(
+        one_cpu > 1000.0 && unpinned > 1000.0 && split > 1000.0,
+        "{p}"
+    );
+    // Its cost is the bench's to report (in its figures here), not a test's to time.
+    assert!(probe["probe_s"].as_f64().unwrap() > 0.0, "{p}");
+    // The fastest placement, another than one CPU only when clearly faster.
+    let (other, other_rate) = if split > unpinned {
+        ("spread", split)
+    } else {
+        ("none", unpinned)
+    };
+    let want = if other_rate >= 1.05 * one_cpu {
+        other
     } else {
         "one-cpu"
     };

@@ -56,7 +56,7 @@ fn error_lines(f: &Finished) -> Vec<&str> {
 }
 
 #[test]
-fn a_full_dev_shm_is_named_in_one_line_and_leaves_no_results() {
+fn a_dev_shm_too_small_for_the_fleet_is_refused_up_front_in_one_line_and_leaves_no_results() {
     require_root_and_unshare();
     let _heavy = heavy();
     let dir = TempDir::new("full-shm");
@@ -73,14 +73,17 @@ fn a_full_dev_shm_is_named_in_one_line_and_leaves_no_results() {
             "--no-plots",
         ],
     );
-    assert_eq!(f.code(), Some(1), "{}", f.stderr);
+    // Planned before anything starts (`shoal_ipc::capacity`): 4 processes need 4 x 32 KiB.
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
     let errors = error_lines(&f);
     assert_eq!(errors.len(), 1, "{}", f.stderr);
-    assert!(errors[0].contains("/dev/shm is full"), "{}", errors[0]);
-    assert!(errors[0].contains("KiB free of 64 KiB"), "{}", errors[0]);
-    for name in ["summary.json", "trajectory.csv", "formation.csv", ".parts"] {
-        assert!(!out.join(name).exists(), "{name} left in {}", out.display());
-    }
+    assert!(
+        errors[0]
+            .contains("3 vehicles need 131072 bytes of /dev/shm, and its free space allows 65536"),
+        "{}",
+        errors[0]
+    );
+    assert!(!out.exists(), "a refused run leaves no results directory");
 }
 
 #[test]

@@ -10,7 +10,8 @@ pub struct BenchArgs {
     /// is replaced; any other non-empty directory is refused).
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
-    /// Longer runs (10^5 realtime cycles per case) and N = 256.
+    /// Longer runs (10^5 realtime cycles per case), N = 256, and a 256-vehicle realtime fleet
+    /// at 100 Hz.
     #[arg(long)]
     pub full: bool,
     /// Tiny durations (a smoke test of the harness; the figures mean little).
@@ -19,9 +20,13 @@ pub struct BenchArgs {
     /// Fleet sizes of the lockstep cases, comma separated (default 1,3,6,16,64; +256 with --full).
     #[arg(long, value_delimiter = ',')]
     pub n: Option<Vec<usize>>,
+    /// Fleet sizes of the realtime cases (at 100 Hz and 1 kHz), comma separated (default 6,32;
+    /// --full adds 256 at 100 Hz).
+    #[arg(long, value_delimiter = ',')]
+    pub realtime_n: Option<Vec<usize>>,
     /// CPU placement of the iceoryx2 and UDS processes, as `shoal run --pin` (auto: lockstep,
     /// probed once per N as `shoal run` probes it; realtime, none; the futex floor is always
-    /// measured both pinned to one CPU and unpinned).
+    /// measured three ways: pinned to one CPU, unpinned, and split over the CPUs).
     #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
     pub pin: crate::supervise::Pin,
     /// Rounds of the lockstep cases: every lockstep case runs once per round, round after

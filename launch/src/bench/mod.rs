@@ -71,7 +71,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
     let plan = plan::plan(args)?;
     // The largest fleet decides the machine's limits (refused here, as `shoal run` refuses).
-    if let Some(&n) = plan.ns.iter().max() {
+    if let Some(n) = plan.cases.iter().map(plan::Case::n).max() {
         shoal_ipc::capacity::plan(n).map_err(|e| crate::BadInput(format!("--n {n}: {e}")))?;
     }
     let out = prepare_out(&args.out)?;

@@ -33,6 +33,10 @@ const REALTIME_RATES_HZ: [f64; 2] = [100.0, 1000.0];
 /// Fleet sizes of the realtime cases.
 const REALTIME_NS: [usize; 2] = [6, 32];
 
+/// `--full`: the large realtime fleet, at 100 Hz, for just its cycles (10^5 wake-ups over its
+/// N + 1 processes: 390 steps), not the budget the small fleets fill.
+const REALTIME_BIG_N: usize = 256;
+
 /// One planned case.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Case {
@@ -61,6 +65,13 @@ pub enum Case {
 }
 
 impl Case {
+    /// Its fleet size.
+    pub fn n(&self) -> usize {
+        match *self {
+            Case::Lockstep { n, .. } | Case::Realtime { n, .. } => n,
+        }
+    }
+
     /// The record of this case when it failed with `e`.
     pub fn failed(&self, e: &anyhow::Error) -> CaseRecord {
         match *self {
@@ -225,8 +236,15 @@ pub fn plan(args: &BenchArgs) -> Result<Plan> {
     } else {
         (10_000, 12.0)
     };
+    let realtime_ns = args.realtime_n.clone().unwrap_or(REALTIME_NS.to_vec());
+    let max = shoal_ipc::protocol::MAX_VEHICLES;
+    if let Some(bad) = realtime_ns.iter().find(|&&n| n == 0 || n > max) {
+        return Err(
+            crate::BadInput(format!("--realtime-n {bad}: fleet sizes are 1..={max}")).into(),
+        );
+    }
     for rate_hz in REALTIME_RATES_HZ {
-        for n in REALTIME_NS {
+        for &n in &realtime_ns {
             let steps = if args.quick {
                 QUICK_REALTIME_STEPS
             } else {
@@ -244,6 +262,18 @@ pub fn plan(args: &BenchArgs) -> Result<Plan> {
                     steps,
                 });
             }
+        }
+    }
+    if args.full && args.realtime_n.is_none() {
+        let (n, rate_hz) = (REALTIME_BIG_N, REALTIME_RATES_HZ[0]);
+        let steps = realtime_steps(n, rate_hz, cycles, 0.0);
+        for t in [Transport::Iceoryx2, Transport::TimerFloor] {
+            cases.push(Case::Realtime {
+                t,
+                n,
+                rate_hz,
+                steps,
+            });
         }
     }
     Ok(Plan { ns, cases })
@@ -346,11 +376,11 @@ mod tests {
             realtime(&p),
             realtime_cases([[1429, 1200], [10_000, 10_000]])
         );
-        assert_eq!(p.cases.len(), 25 + 4 + 12);
+        assert_eq!(p.cases.len(), 30 + 4 + 12);
         // Lockstep first: the rounds run before the realtime cases.
         let (l, r) = p.split();
-        assert_eq!((l.len(), r.len()), (29, 12));
-        assert_eq!(p.cases[..29].iter().collect::<Vec<_>>(), l);
+        assert_eq!((l.len(), r.len()), (34, 12));
+        assert_eq!(p.cases[..34].iter().collect::<Vec<_>>(), l);
         // (1429 + 1200) / 100 Hz + 2 x 10 000 / 1 kHz, for iceoryx2 with and without the
         // replay record and the timer floor.
         assert!(
@@ -361,17 +391,18 @@ mod tests {
     }
 
     #[test]
-    fn the_full_plan_adds_n_256_and_ten_times_the_realtime_cycles() {
+    fn the_full_plan_adds_n_256_ten_times_the_realtime_cycles_and_a_256_vehicle_realtime_fleet() {
         let p = plan_of(&["--full"]).unwrap();
         assert_eq!(p.ns, vec![1, 3, 6, 16, 64, 256]);
         let mut want = every_transport(&p.ns, |n| lockstep_steps(n, false));
         want.extend(slow(&[6, 64], false));
         assert_eq!(lockstep(&p), want);
-        assert_eq!(
-            realtime(&p),
-            realtime_cases([[20_000, 20_000], [100_000, 100_000]])
-        );
-        assert!((p.timers_s() - 3.0 * (400.0 + 200.0)).abs() < 1e-9);
+        let mut want = realtime_cases([[20_000, 20_000], [100_000, 100_000]]);
+        // 10^5 wake-ups over 257 processes: 390 steps at 100 Hz, with its timer floor.
+        want.push((Transport::Iceoryx2, 256, 100.0, 390));
+        want.push((Transport::TimerFloor, 256, 100.0, 390));
+        assert_eq!(realtime(&p), want);
+        assert!((p.timers_s() - 3.0 * (400.0 + 200.0) - 2.0 * 3.9).abs() < 1e-9);
     }
 
     #[test]
@@ -388,8 +419,8 @@ mod tests {
                 assert_eq!(found, vec![&(t, n, 100, 1)], "{t:?} N = {n}");
             }
         }
-        assert_eq!(cases[25..], slow(&[6, 64], true)[..]);
-        assert_eq!(cases[25].2, 1000, "quick slow loop: 100 ticks of 10 steps");
+        assert_eq!(cases[30..], slow(&[6, 64], true)[..]);
+        assert_eq!(cases[30].2, 1000, "quick slow loop: 100 ticks of 10 steps");
         assert_eq!(realtime(&p), realtime_cases([[50, 50], [50, 50]]));
     }
 
@@ -406,6 +437,27 @@ mod tests {
     }
 
     #[test]
+    fn realtime_n_replaces_the_realtime_fleets_and_is_checked() {
+        let p = plan_of(&["--realtime-n", "256"]).unwrap();
+        let rt = realtime(&p);
+        assert_eq!(rt.len(), 6, "{rt:?}");
+        assert!(rt.iter().all(|c| c.1 == 256));
+        // 100 Hz for 12 s: 1200 steps (more than 10^4 cycles need over 257 processes).
+        assert_eq!(rt[0], (Transport::Iceoryx2, 256, 100.0, 1200));
+        // --full with its own list: no extra 256-vehicle fleet.
+        let full = plan_of(&["--full", "--realtime-n", "6"]).unwrap();
+        assert!(realtime(&full).iter().all(|c| c.1 == 6));
+        for bad in ["0", "70000"] {
+            let e = plan_of(&["--realtime-n", bad]).unwrap_err();
+            assert_eq!(crate::exit_code_for(&e), 2, "{e:#}");
+            assert!(
+                format!("{e}").starts_with(&format!("--realtime-n {bad}:")),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
     fn the_slow_loop_runs_at_each_of_6_and_64_asked_for_in_the_lists_order() {
         let p = plan_of(&["--n", "64,1,6", "--full"]).unwrap();
         assert_eq!(p.ns, vec![64, 1, 6], "--n wins over --full's fleets");
@@ -416,7 +468,7 @@ mod tests {
             .collect();
         assert_eq!(slow_ns, vec![64, 64, 6, 6]);
         let p = plan_of(&["--n", "1"]).unwrap();
-        assert_eq!(lockstep(&p)[5..], slow(&[1], false)[..]);
+        assert_eq!(lockstep(&p)[6..], slow(&[1], false)[..]);
     }
 
     #[test]
@@ -519,12 +571,13 @@ mod tests {
         let p = plan_of(&["--quick", "--n", "6"]).unwrap();
         let labels: Vec<String> = p.cases.iter().map(Case::label).collect();
         assert_eq!(labels[0], "lockstep iceoryx2 N=6 (100 steps)");
-        assert_eq!(labels[4], "lockstep in-process N=6 (100 steps)");
+        assert_eq!(labels[4], "lockstep futex-floor-split N=6 (100 steps)");
+        assert_eq!(labels[5], "lockstep in-process N=6 (100 steps)");
         assert_eq!(
-            labels[5],
+            labels[6],
             "lockstep iceoryx2 N=6 (1000 steps, coordinator every 10)"
         );
-        assert_eq!(labels[7], "realtime iceoryx2 100 Hz N=6 (50 steps)");
+        assert_eq!(labels[8], "realtime iceoryx2 100 Hz N=6 (50 steps)");
         assert_eq!(
             labels.last().map(String::as_str),
             Some("realtime timer-floor 1000 Hz N=32 (50 steps)")

@@ -29,6 +29,9 @@ pub enum Transport {
     FloorPinned,
     /// Futexes, placement left to the scheduler.
     FloorUnpinned,
+    /// Futexes, the fleet split over the CPUs (`--pin spread`: the coordinator on CPU 0, each
+    /// CPU its share of the vehicles): one cross-CPU wake-up per CPU and tick, not per vehicle.
+    FloorSplit,
     /// One process, no IPC.
     InProcess,
     /// Realtime only: the same timer schedules with no work and no IPC.
@@ -40,11 +43,12 @@ pub enum Transport {
 
 impl Transport {
     /// Every lockstep transport, in table order.
-    pub const ALL: [Transport; 5] = [
+    pub const ALL: [Transport; 6] = [
         Transport::Iceoryx2,
         Transport::Uds,
         Transport::FloorPinned,
         Transport::FloorUnpinned,
+        Transport::FloorSplit,
         Transport::InProcess,
     ];
 
@@ -55,6 +59,7 @@ impl Transport {
             Transport::Uds => "uds",
             Transport::FloorPinned => "futex-floor-pinned",
             Transport::FloorUnpinned => "futex-floor-unpinned",
+            Transport::FloorSplit => "futex-floor-split",
             Transport::InProcess => "in-process",
             Transport::TimerFloor => "timer-floor",
             Transport::Iceoryx2Unrecorded => "iceoryx2-unrecorded",
@@ -537,6 +542,7 @@ mod tests {
                 "uds",
                 "futex-floor-pinned",
                 "futex-floor-unpinned",
+                "futex-floor-split",
                 "in-process"
             ]
         );

@@ -141,17 +141,22 @@ fn ratio(a: Option<Rates>, b: Option<Rates>) -> String {
 /// the medians and for each round.
 /// The better of the two floors (pinned to one CPU, left to the scheduler), round by round:
 /// the fastest wake-up chain any placement gives this machine.
-fn best_floor(pinned: Option<Rates>, unpinned: Option<Rates>) -> Option<Rates> {
-    let (p, u) = (pinned?, unpinned?);
-    Some(Rates {
-        median: p.median.max(u.median),
-        rounds: p
-            .rounds
-            .iter()
-            .zip(&u.rounds)
-            .map(|(&a, &b)| a.max(b))
-            .collect(),
-    })
+/// The best of the floor's placements measured, round by round (a placement not measured
+/// is left out; none measured: none).
+fn best_floor(placements: &[Option<Rates>]) -> Option<Rates> {
+    let mut measured = placements.iter().flatten();
+    let first = measured.next()?.clone();
+    Some(measured.fold(first, |best, r| {
+        Rates {
+            median: best.median.max(r.median),
+            rounds: best
+                .rounds
+                .iter()
+                .zip(&r.rounds)
+                .map(|(&a, &b)| a.max(b))
+                .collect(),
+        }
+    }))
 }
 
 fn floor_plus_work(floor: Option<Rates>, work: Option<Rates>) -> Option<Rates> {
@@ -281,11 +286,11 @@ fn markdown(
     }
     let _ = writeln!(
         s,
-        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/best floor | iceoryx2/in-process | iceoryx2/(floor+work) |"
+        "| N | iceoryx2 | uds | floor (pinned) | floor (unpinned) | floor (split) | in-process | iceoryx2/uds | iceoryx2/floor (pinned) | iceoryx2/best floor | iceoryx2/in-process | iceoryx2/(floor+work) |"
     );
     let _ = writeln!(
         s,
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for &n in &ns {
         let get = |t| find(records, "lockstep", t, n);
@@ -294,17 +299,19 @@ fn markdown(
             rates(get(Transport::FloorPinned)),
             rates(get(Transport::InProcess)),
         );
-        let best = best_floor(
+        let best = best_floor(&[
             rates(get(Transport::FloorPinned)),
             rates(get(Transport::FloorUnpinned)),
-        );
+            rates(get(Transport::FloorSplit)),
+        ]);
         let _ = writeln!(
             s,
-            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             rate(iox),
             rate(get(Transport::Uds)),
             rate(get(Transport::FloorPinned)),
             rate(get(Transport::FloorUnpinned)),
+            rate(get(Transport::FloorSplit)),
             rate(get(Transport::InProcess)),
             ratio(rates(iox), rates(get(Transport::Uds))),
             ratio(rates(iox), rates(get(Transport::FloorPinned))),
@@ -402,6 +409,7 @@ fn markdown(
             }
         }
     }
+    realtime_against_floor_table(&mut s, records);
     replay_record_table(&mut s, records);
     scaling_table(&mut s, records);
     let _ = writeln!(s, "\n## Method\n");
@@ -409,7 +417,7 @@ fn markdown(
         s,
         "- **iceoryx2**: Shoal's real binaries, `shoal run SCENARIO --mode lockstep --quiet --no-plots --force --pin P` on a generated scenario (N ODINs, Helmert transform, slots on a circle of radius max(10, 2N) m, straight line, dt = 0.01 s, steps = clamp({}/N, {}, {})); figures from its `summary.json` (coordinator `(ticks - 1) / tick_span_s`, `tick_us`; CPU from `children_cpu_s`). Vehicles and coordinator write their CSV rows as in any run (the merged CSVs are deleted afterwards; `cases/*/summary.json` stay).\n\
          - **uds**: the same exchange over Unix datagram sockets (abstract names): N vehicle processes and a coordinator, lockstep; 88-byte `VehicleStateMsg` up, 16-byte command down per vehicle; the same `FormationController::step`, `VehicleCore::control` + `advance`; like the real path, the coordinator appends its binary formation record and each vehicle its binary trajectory record per tick, to mapped row files (`shoal_ipc::rowfile::RowFile`). Blocking `recv` with timeouts. Same scenario and steps. Placement as `--pin`.\n\
-         - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler.\n\
+         - **futex floor**: N + 1 processes, no payload, no work: the last vehicle to arrive wakes the coordinator (one FUTEX_WAKE), the coordinator releases the tick and wakes all vehicles (one FUTEX_WAKE), shared page in a memfd. Pinned: every process on CPU {}; unpinned: left to the scheduler; split: the coordinator on CPU 0, vehicles round-robin over the CPUs.\n\
          - **timer floor** (realtime): N + 1 threads of one process at the realtime processes' scheduling (1 us timer slack, SCHED_FIFO when permitted), each sleeping to the due instants of one of Shoal's processes (vehicles staggered over the first 40 % of the period, coordinator at 50 %) and doing nothing else.\n\
          - **in-process**: `sim::run_in_process` with a sink that discards the (formatted) rows; CPU of the thread. It formats every row as text where the processes log binary records formatted after the run, so `floor+work` is an estimate, not a strict bound (small fleets can beat it).\n\
          - **rounds** (`--rounds`, default 3): every lockstep case once per round, round after round; a case's figures are those of its median round (by ticks/s), `round_ticks_per_s` in bench.json lists every round.\n\
@@ -559,6 +567,47 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
     Ok(())
 }
 
+/// Each realtime iceoryx2 case beside the timer floor of the same schedules in this run: its
+/// p99.9 lateness as a multiple of the floor's, and both missed-deadline counts.
+fn realtime_against_floor_table(s: &mut String, records: &[CaseRecord]) {
+    let ok =
+        |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
+    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
+        .iter()
+        .filter(|r| ok("iceoryx2", r))
+        .filter_map(|iox| {
+            records
+                .iter()
+                .filter(|r| ok("timer-floor", r))
+                .find(|f| f.n == iox.n && f.rate_hz == iox.rate_hz)
+                .map(|f| (iox, f))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n### Realtime against the timer floor\n\n| rate | N | cycles | p99.9 iceoryx2 / floor | missed: iceoryx2 | missed: floor |\n|---:|---:|---:|---:|---:|---:|"
+    );
+    for (iox, floor) in pairs {
+        let ratio = if floor.p999_us > 0.0 {
+            format!("{:.2}", iox.p999_us / floor.p999_us)
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {} | {ratio} | {} | {} |",
+            iox.rate_hz.unwrap_or(0.0),
+            iox.n,
+            iox.cycles.unwrap_or(0),
+            iox.missed_deadlines.unwrap_or(0),
+            floor.missed_deadlines.unwrap_or(0)
+        );
+    }
+}
+
 /// How Shoal's lockstep fleet grows: start-up, tick rate and resident memory against N, from
 /// the iceoryx2 lockstep cases (one row per N, its median round).
 fn scaling_table(s: &mut String, records: &[CaseRecord]) {
@@ -683,10 +732,18 @@ mod tests {
     }
 
     #[test]
-    fn the_best_floor_is_the_faster_placement_in_each_round() {
-        let best = best_floor(case(&[100.0, 300.0]), case(&[200.0, 150.0])).unwrap();
-        assert_eq!(best.rounds, vec![200.0, 300.0]);
-        assert!(best_floor(case(&[100.0]), None).is_none());
+    fn the_best_floor_is_the_fastest_placement_measured_in_each_round() {
+        let best = best_floor(&[
+            case(&[100.0, 300.0]),
+            case(&[200.0, 150.0]),
+            case(&[150.0, 350.0]),
+        ])
+        .unwrap();
+        assert_eq!(best.rounds, vec![200.0, 350.0]);
+        // A placement that failed leaves the others; none measured, no best.
+        let two = best_floor(&[case(&[100.0]), None, case(&[120.0])]).unwrap();
+        assert_eq!(two.rounds, vec![120.0]);
+        assert!(best_floor(&[None, None]).is_none());
     }
 
     #[test]

@@ -154,7 +154,7 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
                     r.pin = pin.name().into();
                     Ok(r)
                 }
-                Transport::FloorPinned | Transport::FloorUnpinned => {
+                Transport::FloorPinned | Transport::FloorUnpinned | Transport::FloorSplit => {
                     let scratch = scratch_dir(dirs.out.path())?;
                     baseline(t, n, steps, &scenario, scratch.path(), args.pin, timeout)
                 }
@@ -204,14 +204,15 @@ pub fn run_case(case: &Case, args: &BenchArgs, dirs: &CaseDirs) -> Result<CaseRe
     }
 }
 
-/// The futex floor's ticks per second for a fleet of `n` over `steps` ticks, every process on
-/// one CPU (`one_cpu`) or left to the scheduler: `--pin auto`'s probe.
-pub fn floor_ticks_per_s(n: usize, steps: u64, one_cpu: bool) -> Result<f64> {
+/// The futex floor's ticks per second for a fleet of `n` over `steps` ticks placed as `pin`
+/// says (`one-cpu`, `none`, `spread`: the split): `--pin auto`'s probe.
+pub fn floor_ticks_per_s(n: usize, steps: u64, pin: crate::supervise::Pin) -> Result<f64> {
+    use crate::supervise::Pin;
     let scratch = tempfile::tempdir().context("creating the probe's scratch directory")?;
-    let t = if one_cpu {
-        Transport::FloorPinned
-    } else {
-        Transport::FloorUnpinned
+    let t = match pin {
+        Pin::OneCpu => Transport::FloorPinned,
+        Pin::Spread => Transport::FloorSplit,
+        Pin::None | Pin::Auto => Transport::FloorUnpinned,
     };
     let r = baseline(
         t,
@@ -236,13 +237,16 @@ fn baseline(
     timeout: Duration,
 ) -> Result<CaseRecord> {
     let page = match t {
-        Transport::FloorPinned | Transport::FloorUnpinned => Some(floor::create_page()?),
+        Transport::FloorPinned | Transport::FloorUnpinned | Transport::FloorSplit => {
+            Some(floor::create_page()?)
+        }
         _ => None,
     };
     let one_cpu = procs::cpus() - 1;
     let cpu_for = |index: usize| match t {
         Transport::FloorPinned => Some(one_cpu),
         Transport::FloorUnpinned => None,
+        Transport::FloorSplit => crate::supervise::Pin::Spread.cpu_for(index),
         _ => pin.cpu_for(index),
     };
     let socket = format!("shoal-bench-{}-n{n}", std::process::id());
@@ -317,6 +321,8 @@ fn baseline(
     r.cpu_us_per_tick = cpu_s * 1e6 / (steps + 1) as f64;
     r.pin = match t {
         Transport::FloorPinned => "one-cpu".into(),
+        Transport::FloorSplit => "spread".into(),
+        Transport::Uds => pin.name().into(),
         _ => "none".into(),
     };
     Ok(r)

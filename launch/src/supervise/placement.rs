@@ -10,10 +10,10 @@ use shoal_ipc::sched::{cpus, pin_thread};
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum Pin {
-    /// The measured best for the mode: lockstep, whichever of `one-cpu` and `none` runs the
-    /// fleet's futex floor faster on this machine, measured at the start of the run (a tick
-    /// is a chain of wake-ups: on one Intel guest a cross-vCPU wake-up cost ~50 us and one CPU
-    /// won 3.5x; on an AMD one the scheduler's placement wins from a few vehicles on);
+    /// The measured best for the mode: lockstep, whichever of `one-cpu`, `none` and `spread`
+    /// runs the fleet's futex floor fastest on this machine, measured at the start of the run
+    /// (a tick is a chain of wake-ups: on one Intel guest a cross-vCPU wake-up cost ~50 us and
+    /// one CPU won 3.5x; on an AMD one the scheduler's placement wins from a few vehicles on);
     /// `none` for realtime (vehicles due at the same instant run on both CPUs at once).
     Auto,
     /// Leave placement to the scheduler.
@@ -21,7 +21,9 @@ pub enum Pin {
     /// Every child on the last CPU: wake-ups stay on one core (cheap on these VMs), the other
     /// core is left to the launcher and the rest of the machine.
     OneCpu,
-    /// The coordinator on CPU 0, vehicles round-robin over all CPUs.
+    /// The fleet split over the CPUs: the coordinator on CPU 0, vehicles round-robin over all
+    /// CPUs, so each CPU runs its own share and a tick's wake-all crosses to each other CPU
+    /// once (the kernel queues the wake-ups of one CPU behind one interrupt).
     Spread,
 }
 
@@ -76,7 +78,7 @@ pub struct Placement {
 }
 
 /// The futex floor of a lockstep fleet (N + 1 processes waking each other, no work) run on one
-/// CPU and left to the scheduler, at the start of a run.
+/// CPU, left to the scheduler and split over the CPUs, at the start of a run.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlacementProbe {
     /// Vehicles of the probe (the fleet's, at most [`PROBE_MAX_N`]).
@@ -87,6 +89,10 @@ pub struct PlacementProbe {
     pub one_cpu_ticks_per_s: f64,
     /// Ticks per second, placement left to the scheduler.
     pub unpinned_ticks_per_s: f64,
+    /// Ticks per second, the fleet split over the CPUs (`spread`; absent from summaries of
+    /// runs before it was probed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split_ticks_per_s: Option<f64>,
     /// Wall time of the whole probe, s.
     pub probe_s: f64,
 }
@@ -98,8 +104,8 @@ pub const PROBE_MAX_N: usize = 64;
 /// Runs of each placement in a probe (the best counts).
 pub const PROBE_ROUNDS: usize = 2;
 
-/// How much faster the scheduler's placement must run the floor to be taken over one CPU
-/// (within that, one CPU leaves the others to the rest of the machine).
+/// How much faster another placement must run the floor to be taken over one CPU (within
+/// that, one CPU leaves the others to the rest of the machine).
 pub const UNPINNED_MARGIN: f64 = 1.05;
 
 impl Placement {
@@ -122,19 +128,34 @@ impl Placement {
         }
     }
 
-    /// `--pin auto` of a lockstep run from the probe's figures: the scheduler's placement if
-    /// it ran the floor at least [`UNPINNED_MARGIN`] times faster, else one CPU.
+    /// `--pin auto` of a lockstep run from the probe's figures: the faster of the scheduler's
+    /// placement and the split if it ran the floor at least [`UNPINNED_MARGIN`] times faster
+    /// than one CPU, else one CPU.
     pub fn from_probe(probe: PlacementProbe) -> Self {
-        let ratio = probe.unpinned_ticks_per_s / probe.one_cpu_ticks_per_s.max(1e-9);
+        let one = probe.one_cpu_ticks_per_s.max(1e-9);
+        let (other, other_rate) = match probe.split_ticks_per_s {
+            Some(split) if split > probe.unpinned_ticks_per_s => (Pin::Spread, split),
+            _ => (Pin::None, probe.unpinned_ticks_per_s),
+        };
+        let ratio = other_rate / one;
         let (pin, verdict) = if ratio >= UNPINNED_MARGIN {
-            (Pin::None, "the scheduler's placement is faster")
+            (
+                other,
+                match other {
+                    Pin::Spread => "the split over the CPUs is fastest",
+                    _ => "the scheduler's placement is fastest",
+                },
+            )
         } else {
             (Pin::OneCpu, "one CPU is as fast or faster")
         };
+        let split = probe
+            .split_ticks_per_s
+            .map_or(String::new(), |t| format!(", {t:.0} split over the CPUs"));
         Self {
             pin,
             why: format!(
-                "measured: the futex floor of {} vehicles ran {:.0} ticks/s on one CPU and {:.0} left to the scheduler ({ratio:.2}x): {verdict}",
+                "measured: the futex floor of {} vehicles ran {:.0} ticks/s on one CPU, {:.0} left to the scheduler{split} (best other / one CPU {ratio:.2}x): {verdict}",
                 probe.n, probe.one_cpu_ticks_per_s, probe.unpinned_ticks_per_s
             ),
             probe: Some(probe),
@@ -151,8 +172,9 @@ impl Placement {
     }
 }
 
-/// `--pin auto` for a lockstep fleet of `n` on this machine: its futex floor run both ways
-/// ([`PROBE_ROUNDS`] times each, alternating, the best of each), the faster taken. Never an
+/// `--pin auto` for a lockstep fleet of `n` on this machine: its futex floor run three ways
+/// (one CPU, unpinned, split; [`PROBE_ROUNDS`] times each, alternating, the best of each),
+/// the fastest taken as [`Placement::from_probe`] says. Never an
 /// error: a machine of one CPU has nothing to choose, and a probe that fails falls back to one
 /// CPU, saying why.
 pub fn probe_lockstep(n: usize) -> Placement {
@@ -165,20 +187,23 @@ pub fn probe_lockstep(n: usize) -> Placement {
     let started = std::time::Instant::now();
     // Twice each, alternating, the best of each: one run of either can meet a stall of the
     // machine (a shared VM), and a stall only ever makes a run slower.
-    let measured = (|| -> anyhow::Result<(f64, f64)> {
-        let (mut one_cpu, mut unpinned) = (0.0f64, 0.0f64);
+    let measured = (|| -> anyhow::Result<(f64, f64, f64)> {
+        let (mut one_cpu, mut unpinned, mut split) = (0.0f64, 0.0f64, 0.0f64);
+        let floor = |pin| crate::bench::floor_ticks_per_s(n, steps, pin);
         for _ in 0..PROBE_ROUNDS {
-            unpinned = unpinned.max(crate::bench::floor_ticks_per_s(n, steps, false)?);
-            one_cpu = one_cpu.max(crate::bench::floor_ticks_per_s(n, steps, true)?);
+            unpinned = unpinned.max(floor(Pin::None)?);
+            one_cpu = one_cpu.max(floor(Pin::OneCpu)?);
+            split = split.max(floor(Pin::Spread)?);
         }
-        Ok((one_cpu, unpinned))
+        Ok((one_cpu, unpinned, split))
     })();
     match measured {
-        Ok((one_cpu, unpinned)) => Placement::from_probe(PlacementProbe {
+        Ok((one_cpu, unpinned, split)) => Placement::from_probe(PlacementProbe {
             n,
             steps,
             one_cpu_ticks_per_s: one_cpu,
             unpinned_ticks_per_s: unpinned,
+            split_ticks_per_s: Some(split),
             probe_s: started.elapsed().as_secs_f64(),
         }),
         Err(e) => {
@@ -214,8 +239,38 @@ mod tests {
             steps: 1000,
             one_cpu_ticks_per_s: one_cpu,
             unpinned_ticks_per_s: unpinned,
+            split_ticks_per_s: None,
             probe_s: 0.2,
         }
+    }
+
+    #[test]
+    fn auto_takes_the_split_when_it_beats_both_others_and_says_so() {
+        let with_split = |split| PlacementProbe {
+            split_ticks_per_s: Some(split),
+            ..probe(8_000.0, 9_000.0)
+        };
+        let p = Placement::from_probe(with_split(11_000.0));
+        assert_eq!(p.pin, Pin::Spread);
+        assert!(
+            p.why.contains("11000 split over the CPUs") && p.why.contains("1.38x"),
+            "{}",
+            p.why
+        );
+        // The scheduler's placement ahead of the split: it is taken.
+        assert_eq!(Placement::from_probe(with_split(8_500.0)).pin, Pin::None);
+        // Neither 5 % ahead of one CPU: one CPU.
+        let close = PlacementProbe {
+            split_ticks_per_s: Some(8_300.0),
+            ..probe(8_000.0, 8_100.0)
+        };
+        assert_eq!(Placement::from_probe(close).pin, Pin::OneCpu);
+        // An older summary, without the split, still reads.
+        let mut json = serde_json::to_value(probe(1.0, 2.0)).unwrap();
+        assert!(json.get("split_ticks_per_s").is_none());
+        json["n"] = 16.into();
+        let old: PlacementProbe = serde_json::from_value(json).unwrap();
+        assert_eq!(old.split_ticks_per_s, None);
     }
 
     #[test]
