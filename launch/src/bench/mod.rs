@@ -78,7 +78,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     let mut dirs = runners::CaseDirs::create(&out)?;
     let mut machine = Machine::probe();
     eprintln!(
-        "shoal bench: {} cases on {} CPU(s) ({}); lockstep N = {:?}, steps {}, {} round(s); realtime 100 Hz and 1 kHz, N = 6 and 32, {:.0} s of timers; results in {}",
+        "shoal bench: {} cases on {} CPU(s) ({}); lockstep N = {:?}, steps {}, {} round(s); realtime {}, {:.0} s of timers; results in {}",
         plan.cases.len(),
         machine.nproc,
         machine.cpu_model,
@@ -89,6 +89,7 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(" "),
         args.rounds(),
+        plan.realtime_label(),
         plan.timers_s(),
         out.path().display()
     );

@@ -146,6 +146,31 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// The realtime cases' rates and fleets, e.g. `100 Hz N = 6, 32; 1000 Hz N = 6, 32`.
+    pub fn realtime_label(&self) -> String {
+        let mut by_rate: Vec<(f64, Vec<usize>)> = Vec::new();
+        for c in &self.cases {
+            if let Case::Realtime { n, rate_hz, .. } = *c {
+                match by_rate.iter_mut().find(|(r, _)| *r == rate_hz) {
+                    Some((_, ns)) if ns.contains(&n) => {}
+                    Some((_, ns)) => ns.push(n),
+                    None => by_rate.push((rate_hz, vec![n])),
+                }
+            }
+        }
+        if by_rate.is_empty() {
+            return "none".into();
+        }
+        by_rate
+            .iter()
+            .map(|(r, ns)| {
+                let ns: Vec<String> = ns.iter().map(usize::to_string).collect();
+                format!("{r} Hz N = {}", ns.join(", "))
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
     /// The lockstep cases (run once per round) and the realtime ones (run once), each in plan
     /// order.
     pub fn split(&self) -> (Vec<&Case>, Vec<&Case>) {
@@ -403,6 +428,14 @@ mod tests {
         want.push((Transport::TimerFloor, 256, 100.0, 390));
         assert_eq!(realtime(&p), want);
         assert!((p.timers_s() - 3.0 * (400.0 + 200.0) - 2.0 * 3.9).abs() < 1e-9);
+        assert_eq!(
+            p.realtime_label(),
+            "100 Hz N = 6, 32, 256; 1000 Hz N = 6, 32"
+        );
+        assert_eq!(
+            plan_of(&[]).unwrap().realtime_label(),
+            "100 Hz N = 6, 32; 1000 Hz N = 6, 32"
+        );
     }
 
     #[test]

@@ -569,6 +569,11 @@ pub enum StartError {
     Signals(std::io::Error),
 }
 
+/// How often a child waiting for `start` looks at the signal flag. Every vehicle waits there
+/// through the fleet's start-up: polling every 50 ms, 3000 of them woke 60,000 times a second
+/// between them while the fleet was still starting.
+pub const START_SIGNAL_POLL: Duration = Duration::from_millis(250);
+
 impl Control {
     /// Installs the SIGTERM/SIGINT handlers and starts reading stdin.
     pub fn from_stdin() -> Result<Self, StartError> {
@@ -631,7 +636,8 @@ impl Control {
         ALONE.load(Ordering::SeqCst)
     }
 
-    /// Blocks until `start <t0_ns>` arrives.
+    /// Blocks until `start <t0_ns>` arrives. A stop line or EOF ends the wait at once (the
+    /// reader drops the channel); a signal within [`START_SIGNAL_POLL`].
     pub fn wait_start(&self, timeout: Duration) -> Result<u64, StartError> {
         let deadline = Instant::now() + timeout;
         loop {
@@ -642,7 +648,7 @@ impl Control {
             if left.is_zero() {
                 return Err(StartError::Timeout(timeout));
             }
-            match self.start.recv_timeout(left.min(Duration::from_millis(50))) {
+            match self.start.recv_timeout(left.min(START_SIGNAL_POLL)) {
                 Ok(t0) => return Ok(t0),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => return Err(StartError::Stopped),
