@@ -2,8 +2,8 @@
 //! paper's two simulations, determinism, and bad input.
 
 use shoal_tests::{
-    formation_rows, header, scenario, shoal, shoal_with_files_limit, summary, trajectory_rows,
-    TempDir,
+    formation_rows, header, ring_scenario, scenario, shoal, shoal_with_files_limit, summary,
+    trajectory_rows, TempDir,
 };
 use std::time::Duration;
 
@@ -267,30 +267,6 @@ fn each_bad_input_exits_2_with_a_one_line_message_and_no_results() {
         "{}",
         missing.stderr
     );
-}
-
-/// A ring of `n` ODINs (Helmert transform, slots on a circle), 1 s long.
-fn ring_scenario(path: &std::path::Path, n: usize, extra: &str) {
-    let r = 2.0 * n as f64;
-    let angle = |i: usize| 2.0 * std::f64::consts::PI * i as f64 / n as f64;
-    let slots: Vec<String> = (0..n)
-        .map(|i| format!("[{:?}, {:?}]", r * angle(i).cos(), r * angle(i).sin()))
-        .collect();
-    let mut s = format!(
-        "name = \"ring\"\nduration_s = 1.0\ndt_s = 0.01\n{extra}\n[vehicle_model]\npreset = \"odin\"\n\n\
-         [formation]\njacobi = \"helmert\"\nslots_m = [{}]\n\n\
-         [trajectory]\nkind = \"line\"\nstart_m = [0.0, 0.0]\nvelocity_mps = [1.0, 0.0]\n",
-        slots.join(", ")
-    );
-    for i in 0..n {
-        s.push_str(&format!(
-            "\n[[vehicles]]\nid = {}\nx_m = {:?}\ny_m = {:?}\n",
-            i + 1,
-            r * angle(i).cos() + 0.5,
-            r * angle(i).sin()
-        ));
-    }
-    std::fs::write(path, s).unwrap();
 }
 
 #[test]
