@@ -238,6 +238,9 @@ impl MultiEnd {
 /// The file in `.parts/` that says how a run was started.
 const RUN_RECORD: &str = "run.json";
 
+/// The file in `.parts/` the vehicle processes read the scenario from (its JSON form).
+const VEHICLE_SCENARIO: &str = "scenario.json";
+
 /// How a multi-process run was started: what its summary needs that its parts do not say.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct How {
@@ -384,6 +387,10 @@ fn run_multi(
     // How the run was started, for `shoal recover` if this launcher dies.
     let record = serde_json::to_vec_pretty(&opts.how()).context("serialising run.json")?;
     std::fs::write(parts.join(RUN_RECORD), record).context("writing .parts/run.json")?;
+    // The vehicles read the scenario in its exact JSON form (see `Scenario::config_json`).
+    let vehicle_scenario = parts.join(VEHICLE_SCENARIO);
+    std::fs::write(&vehicle_scenario, sc.config_json())
+        .with_context(|| format!("writing {}", vehicle_scenario.display()))?;
     let log_name = |base: String, inc: u32| {
         if inc == 0 {
             logs.join(format!("{base}.log"))
@@ -404,7 +411,10 @@ fn run_multi(
                      rendezvous_at: Option<f64>|
      -> ChildSpec {
         let run = ChildArgs {
-            scenario: scenario_copy.clone(),
+            scenario: match role {
+                Target::Vehicle(_) => vehicle_scenario.clone(),
+                Target::Coordinator => scenario_copy.clone(),
+            },
             prefix: prefix.clone(),
             root: root.clone(),
             rows: match role {

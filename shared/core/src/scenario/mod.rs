@@ -299,13 +299,55 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// Reads, parses and validates a scenario file.
+    /// Reads, parses and validates a scenario file: TOML, or (a `.json` file) the same
+    /// fields as [`Scenario::config_json`] writes them.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|io| ScenarioError::Read {
             path: path.to_owned(),
             io,
         })?;
-        Self::from_toml_str(&text, path)
+        if path.extension().is_some_and(|e| e == "json") {
+            Self::from_json_str(&text, path)
+        } else {
+            Self::from_toml_str(&text, path)
+        }
+    }
+
+    /// The configuration as JSON, its name made explicit: what `shoal run` hands its vehicle
+    /// processes. Every vehicle parses the whole scenario, N vehicles' tables, so a fleet's
+    /// start-up parses N^2 of them; JSON parses several times faster than TOML. Exact: every
+    /// number is written shortest-round-trip and read back to the bit (serde_json's
+    /// `float_roundtrip`), so the scenario read back equals this one.
+    pub fn config_json(&self) -> String {
+        let mut config = self.config.clone();
+        config.name = Some(self.name.clone());
+        // A config of finite numbers, strings, tables and arrays always serialises.
+        serde_json::to_string(&config).unwrap_or_default()
+    }
+
+    /// Parses and validates the JSON form of a scenario ([`Scenario::config_json`]).
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let mut de = serde_json::Deserializer::from_str(text);
+        let config: ScenarioConfig = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let field = e.path().to_string();
+            let inner = e.into_inner();
+            ScenarioError::Syntax {
+                path: path.to_owned(),
+                line: inner.line(),
+                column: inner.column(),
+                field: if field.is_empty() || field == "." {
+                    String::new()
+                } else {
+                    format!("`{field}`: ")
+                },
+                // Its message without serde_json's own " at line L column C".
+                message: {
+                    let m = inner.to_string();
+                    m.split(" at line ").next().unwrap_or(&m).to_owned()
+                },
+            }
+        })?;
+        Self::from_config(config, path)
     }
 
     /// Parses and validates scenario text; `path` is used in messages and for the default name.

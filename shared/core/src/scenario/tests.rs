@@ -113,3 +113,71 @@ fn every_steps_time_maps_back_to_its_step_and_no_other_time_does() {
     assert_eq!(sc.step_of(sc.time_s(sc.steps + 1)), None, "past the end");
     assert_eq!(sc.step_of(-sc.dt_s), None, "before the start");
 }
+
+#[test]
+fn every_shipped_scenario_reads_back_from_its_json_form_as_the_same_scenario() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        // Sweep files (`sweep-*.toml`) describe runs of a base scenario, not a scenario.
+        if path.extension().is_none_or(|e| e != "toml") || name.starts_with("sweep-") {
+            continue;
+        }
+        let sc = Scenario::load(&path).unwrap();
+        let json = sc.config_json();
+        let back = Scenario::from_json_str(&json, &path).unwrap();
+        // Equal to the bit: every number, the derived formation, the vehicles' processes.
+        let mut expected = sc.clone();
+        expected.config.name = Some(sc.name.clone());
+        assert_eq!(back, expected, "{}", path.display());
+        seen += 1;
+    }
+    assert!(seen >= 8, "only {seen} scenarios in {}", dir.display());
+}
+
+#[test]
+fn a_json_scenario_file_is_read_as_json_and_its_errors_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+    let sc = Scenario::load(&path).unwrap();
+    let json_path = dir.path().join("tri.json");
+    std::fs::write(&json_path, sc.config_json()).unwrap();
+    assert_eq!(Scenario::load(&json_path).unwrap().steps, sc.steps);
+    let bad = sc
+        .config_json()
+        .replace("\"dt_s\":0.01", "\"dt_s\":\"fast\"");
+    let e = Scenario::from_json_str(&bad, &json_path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`dt_s`: invalid type"), "{e}");
+    assert!(!e.contains(" at line "), "one position only: {e}");
+}
+
+proptest::proptest! {
+    #[test]
+    fn any_numbers_read_back_from_the_json_form_to_the_bit(
+        xs in proptest::collection::vec(-1e6..1e6f64, 3),
+        psi in -3.0..3.0f64,
+        dt_exp in 1u32..4,
+    ) {
+        let dt_s = 10f64.powi(-(dt_exp as i32)) * 3.0;
+        let mut text = format!(
+            "duration_s = {:?}\ndt_s = {dt_s:?}\n[formation]\njacobi = \"paper3\"\nslots_m = [[{:?}, 0.0], [0.0, {:?}], [1.5, 2.5]]\n[trajectory]\nkind = \"line\"\nstart_m = [0.0, 0.0]\nvelocity_mps = [1.0, 0.0]\n",
+            dt_s * 7.0, xs[0] / 1e3, xs[1] / 1e3
+        );
+        for (i, x) in xs.iter().enumerate() {
+            text.push_str(&format!("[[vehicles]]\nid = {}\nx_m = {x:?}\ny_m = {:?}\npsi_rad = {psi:?}\n", i + 1, x / 7.0));
+        }
+        let path = Path::new("p.toml");
+        let sc = Scenario::from_toml_str(&text, path).unwrap();
+        let back = Scenario::from_json_str(&sc.config_json(), path).unwrap();
+        let mut expected = sc.clone();
+        expected.config.name = Some(sc.name.clone());
+        proptest::prop_assert_eq!(back, expected);
+    }
+}
