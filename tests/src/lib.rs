@@ -211,6 +211,19 @@ pub fn shoal(args: &[&str], deadline: Duration) -> Finished {
     ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
 }
 
+/// `shoal run SCENARIO --out OUT --quiet EXTRA..` within `deadline`, asserted to succeed.
+pub fn run_scenario(scenario: &Path, out: &Path, extra: &[&str], deadline: Duration) {
+    let mut args = vec![
+        "run",
+        scenario.to_str().expect("a UTF-8 path"),
+        "--out",
+        out.to_str().expect("a UTF-8 path"),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    shoal(&args, deadline).assert_success();
+}
+
 /// [`shoal`] with its open-files limit (soft and hard) set to `files`, and without the
 /// privilege to raise it (CAP_SYS_RESOURCE dropped from the bounding set, so the exec'd
 /// `shoal` lacks it even when the tests run as root): a machine that holds fewer processes

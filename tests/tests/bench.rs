@@ -135,6 +135,7 @@ fn quick_bench_writes_every_case() {
         "iceoryx2/in-process",
         "iceoryx2/(floor+work)",
         "floor (unpinned)",
+        "floor (split)",
     ] {
         assert!(md.contains(column), "bench.md lacks the column {column}");
     }
@@ -149,6 +150,11 @@ fn quick_bench_writes_every_case() {
     assert!(
         md.contains("## Recording for replay") && md.contains("## MCAP export"),
         "bench.md lacks the replay record's or the export's table"
+    );
+    assert!(
+        md.contains("### Realtime against the timer floor")
+            && md.contains("## Scaling with the fleet"),
+        "bench.md lacks the realtime-against-floor or the scaling table"
     );
     assert!(
         md.contains("Formation loop every 10 steps"),

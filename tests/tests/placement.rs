@@ -7,16 +7,10 @@ use shoal_tests::*;
 use std::time::Duration;
 
 fn run(out: &std::path::Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec![
-        "run",
-        "scenarios/triangle.toml",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--no-plots",
-    ];
+    let mut args = vec!["--no-plots"];
     args.extend_from_slice(extra);
-    shoal(&args, Duration::from_secs(120)).assert_success();
+    let triangle = scenario("triangle.toml");
+    run_scenario(&triangle, out, &args, Duration::from_secs(120));
     summary(out)
 }
 

@@ -47,16 +47,9 @@ fn assert_plots(out: &Path) {
 }
 
 fn run(scenario: &Path, out: &Path, extra: &[&str]) {
-    let mut args = vec![
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--force",
-    ];
+    let mut args = vec!["--force"];
     args.extend_from_slice(extra);
-    shoal(&args, DEADLINE).assert_success();
+    run_scenario(scenario, out, &args, DEADLINE);
 }
 
 #[test]

@@ -11,16 +11,9 @@ const N: usize = 1024;
 const DEADLINE: Duration = Duration::from_secs(300);
 
 fn run(scenario: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec![
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--no-plots",
-    ];
+    let mut args = vec!["--no-plots"];
     args.extend_from_slice(extra);
-    shoal(&args, DEADLINE).assert_success();
+    run_scenario(scenario, out, &args, DEADLINE);
     summary(out)
 }
 

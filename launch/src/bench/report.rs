@@ -567,22 +567,31 @@ fn plots(out: &crate::output::OutputDir, records: &[CaseRecord]) -> Result<()> {
     Ok(())
 }
 
-/// Each realtime iceoryx2 case beside the timer floor of the same schedules in this run: its
-/// p99.9 lateness as a multiple of the floor's, and both missed-deadline counts.
-fn realtime_against_floor_table(s: &mut String, records: &[CaseRecord]) {
+/// Each realtime iceoryx2 case that did not fail beside the `other` transport's case of the
+/// same fleet and rate in this run, where that one did not fail either.
+fn realtime_pairs<'a>(
+    records: &'a [CaseRecord],
+    other: &str,
+) -> Vec<(&'a CaseRecord, &'a CaseRecord)> {
     let ok =
         |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
-    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
+    records
         .iter()
         .filter(|r| ok("iceoryx2", r))
         .filter_map(|iox| {
             records
                 .iter()
-                .filter(|r| ok("timer-floor", r))
-                .find(|f| f.n == iox.n && f.rate_hz == iox.rate_hz)
-                .map(|f| (iox, f))
+                .filter(|r| ok(other, r))
+                .find(|o| o.n == iox.n && o.rate_hz == iox.rate_hz)
+                .map(|o| (iox, o))
         })
-        .collect();
+        .collect()
+}
+
+/// Each realtime iceoryx2 case beside the timer floor of the same schedules in this run: its
+/// p99.9 lateness as a multiple of the floor's, and both missed-deadline counts.
+fn realtime_against_floor_table(s: &mut String, records: &[CaseRecord]) {
+    let pairs = realtime_pairs(records, "timer-floor");
     if pairs.is_empty() {
         return;
     }
@@ -650,19 +659,7 @@ fn scaling_table(s: &mut String, records: &[CaseRecord]) {
 /// What the replay record costs: each realtime case's CPU per tick with the record
 /// (`iceoryx2`) beside the same case without it (`iceoryx2-unrecorded`), in this run.
 fn replay_record_table(s: &mut String, records: &[CaseRecord]) {
-    let ok =
-        |t: &str, r: &&CaseRecord| r.mode == "realtime" && r.transport == t && r.error.is_none();
-    let pairs: Vec<(&CaseRecord, &CaseRecord)> = records
-        .iter()
-        .filter(|r| ok("iceoryx2", r))
-        .filter_map(|rec| {
-            records
-                .iter()
-                .filter(|r| ok("iceoryx2-unrecorded", r))
-                .find(|u| u.n == rec.n && u.rate_hz == rec.rate_hz)
-                .map(|u| (rec, u))
-        })
-        .collect();
+    let pairs = realtime_pairs(records, "iceoryx2-unrecorded");
     if pairs.is_empty() {
         return;
     }

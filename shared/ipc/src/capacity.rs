@@ -263,16 +263,10 @@ fn pids_cgroup_room() -> Option<u64> {
 }
 
 fn meminfo_available() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kib: u64 = s
-        .lines()
-        .find_map(|l| l.strip_prefix("MemAvailable:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kib * 1024)
+    kib_field(
+        &std::fs::read_to_string("/proc/meminfo").ok()?,
+        "MemAvailable:",
+    )
 }
 
 /// Resident memory of process `pid` now, bytes: (RSS, PSS) from `/proc/PID/smaps_rollup` (PSS
@@ -280,18 +274,20 @@ fn meminfo_available() -> Option<u64> {
 /// costs the machine; its RSS counts the shared binary and segments once per process).
 pub fn process_memory(pid: i32) -> Option<(u64, u64)> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-    let field = |name: &str| -> Option<u64> {
-        let kib: u64 = s
-            .lines()
-            .find_map(|l| l.strip_prefix(name))?
-            .trim()
-            .trim_end_matches("kB")
-            .trim()
-            .parse()
-            .ok()?;
-        Some(kib * 1024)
-    };
-    Some((field("Rss:")?, field("Pss:")?))
+    Some((kib_field(&s, "Rss:")?, kib_field(&s, "Pss:")?))
+}
+
+/// The bytes of a `Name:   123 kB` line of a `/proc` file.
+fn kib_field(text: &str, name: &str) -> Option<u64> {
+    let kib: u64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix(name))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kib * 1024)
 }
 
 #[cfg(test)]
