@@ -341,22 +341,16 @@ pub fn run_quiet(scenario: &Path, out: &Path, mode: &str) {
 /// kill:2@100`), into `out` (with its plots if `plots`), which must succeed within two
 /// minutes: a run with every kind of record (rows, a reconfigured formation, events).
 pub fn triangle_with_a_kill(out: &Path, plots: bool) {
-    let tri = scenario("triangle.toml");
-    let mut args = vec![
-        "run",
-        tri.to_str().expect("a UTF-8 path"),
-        "--out",
-        out.to_str().expect("a UTF-8 path"),
-        "--mode",
-        "lockstep",
-        "--fault",
-        "kill:2@100",
-        "--quiet",
-    ];
+    let mut args = vec!["--mode", "lockstep", "--fault", "kill:2@100"];
     if !plots {
         args.push("--no-plots");
     }
-    shoal(&args, Duration::from_secs(120)).assert_success();
+    run_scenario(
+        &scenario("triangle.toml"),
+        out,
+        &args,
+        Duration::from_secs(120),
+    );
 }
 
 /// Re-integrates every row of a results directory's `trajectory.csv` over one step with its

@@ -16,7 +16,8 @@ pub fn parent_death_value(signal: rustix::process::Signal) -> String {
     format!("{}:{}", signal.as_raw(), std::process::id())
 }
 
-/// Asks for the death signal [`PARENT_DEATH_ENV`] names, and takes it at once if that parent
+/// Asks for the death signal [`PARENT_DEATH_ENV`] names (and removes the variable from this
+/// process's environment), and takes it at once if that parent
 /// is already gone (it died before this call: the kernel would never send it). Nothing to do
 /// without the variable (a binary started by hand); a malformed one is an error for the caller
 /// to report, never a silent orphan.
@@ -24,6 +25,10 @@ pub fn die_with_parent() -> std::io::Result<()> {
     let Some(value) = std::env::var_os(PARENT_DEATH_ENV) else {
         return Ok(());
     };
+    // For this process only: a child it starts some other way than the launcher's `ChildSet`
+    // (which sets its own) must not read this process's parent as its own and end itself.
+    // Called first thing in `main`, before any other thread exists.
+    std::env::remove_var(PARENT_DEATH_ENV);
     let bad = || {
         std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
@@ -53,5 +58,21 @@ mod tests {
     fn the_value_names_the_signal_and_this_process() {
         let v = parent_death_value(rustix::process::Signal::TERM);
         assert_eq!(v, format!("15:{}", std::process::id()));
+    }
+
+    #[test]
+    fn the_variable_is_taken_once_and_not_handed_on_and_a_bad_one_is_an_error() {
+        let parent = rustix::process::getppid().unwrap().as_raw_nonzero().get();
+        std::env::set_var(PARENT_DEATH_ENV, format!("15:{parent}"));
+        die_with_parent().unwrap();
+        assert!(
+            std::env::var_os(PARENT_DEATH_ENV).is_none(),
+            "left for a grandchild"
+        );
+        std::env::set_var(PARENT_DEATH_ENV, "TERM");
+        let e = die_with_parent().unwrap_err();
+        assert!(e.to_string().contains("expected SIGNAL:PID"), "{e}");
+        // Nothing to do without it.
+        assert!(die_with_parent().is_ok());
     }
 }
