@@ -130,6 +130,59 @@ pub enum Command {
         /// Realtime: do not keep the replay record (DIR/replay/, what `shoal replay` needs).
         #[arg(long)]
         no_replay_record: bool,
+        /// A fleet across hosts: listen for joining hosts on this Zenoh endpoint only
+        /// (tcp/ADDR:PORT, tls/ADDR:PORT or unixsock-stream/PATH). Needs --remote, and a shoal
+        /// built with `--features shoal-launch/zenoh`.
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        zenoh_listen: Option<String>,
+        /// With --zenoh-listen: the vehicles that run on other hosts (`shoal join`), e.g. 4,5,6
+        /// or 4-6.
+        #[arg(long, value_name = "IDS", requires = "zenoh_listen")]
+        remote: Option<String>,
+        /// With --zenoh-listen: the run's id, which every join must name (default: made up
+        /// and printed).
+        #[arg(long, requires = "zenoh_listen")]
+        run_id: Option<String>,
+        /// With --zenoh-listen: how long to wait for every remote vehicle to join, s.
+        #[arg(long, default_value_t = 120.0)]
+        join_deadline_s: f64,
+        /// A Zenoh configuration file (JSON5) to start from, e.g. TLS certificates (the
+        /// endpoints and scouting are always Shoal's).
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
+    },
+    /// Join a run on another host with some of its vehicles: they run here, bridged over Zenoh
+    /// to the coordinator's host (`shoal run ... --zenoh-listen ENDPOINT --remote IDS`).
+    #[command(
+        after_help = "Example:\n  shoal join scenarios/hexagon.toml --out out/hex-b --zenoh-connect tcp/10.0.0.1:7447 --vehicles 4,5,6 --run-id hex1"
+    )]
+    Join {
+        /// Scenario file: the coordinator's (compared by hash).
+        scenario: PathBuf,
+        /// Results directory of this host's vehicles; refused if not empty unless --force.
+        #[arg(long)]
+        out: PathBuf,
+        /// The coordinator's host's endpoint (its --zenoh-listen).
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh_connect: String,
+        /// The vehicles to run on this host, e.g. 4,5,6 or 4-6.
+        #[arg(long, value_name = "IDS")]
+        vehicles: String,
+        /// The run's id (its --run-id).
+        #[arg(long)]
+        run_id: String,
+        /// How long to wait for the run to answer, and then to start, s.
+        #[arg(long, default_value_t = 120.0)]
+        deadline_s: f64,
+        /// Overwrite a non-empty results directory.
+        #[arg(long)]
+        force: bool,
+        /// Directory of the shoal-vehicle binary (default: next to shoal).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+        /// A Zenoh configuration file (JSON5) to start from, e.g. TLS certificates.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
     /// Validate a scenario and print the formation it asks for (slots, pairwise distances).
     #[command(after_help = "Example:\n  shoal check scenarios/hexagon.toml")]

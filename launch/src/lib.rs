@@ -3,6 +3,7 @@
 //! the results directory: CSVs, `summary.json`, `run.mcap`, plots, `report.html`.
 
 pub mod bench;
+pub mod bridge;
 pub mod check;
 pub mod children;
 pub mod cli;
@@ -44,6 +45,17 @@ pub fn exit_code_for(e: &anyhow::Error) -> u8 {
     }
 }
 
+/// A duration in seconds from the command line: finite and > 0, else refused naming `flag`.
+fn seconds(s: f64, flag: &str) -> Result<std::time::Duration, BadInput> {
+    if s.is_finite() && s > 0.0 && s < 1e9 {
+        Ok(std::time::Duration::from_secs_f64(s))
+    } else {
+        Err(BadInput(format!(
+            "{flag} {s}: must be a number of seconds > 0"
+        )))
+    }
+}
+
 /// Runs a parsed command line.
 pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
     let json_logs = cli.log_format == cli::LogFormat::Json;
@@ -68,7 +80,23 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             quiet,
             no_plots,
             no_replay_record,
+            zenoh_listen,
+            remote,
+            run_id,
+            join_deadline_s,
+            zenoh_config,
         } => {
+            let remote = match (zenoh_listen, remote) {
+                (Some(listen), Some(remote_spec)) => Some(bridge::RemoteOptions {
+                    listen,
+                    remote_spec,
+                    remote: Vec::new(),
+                    run_id,
+                    join_deadline: seconds(join_deadline_s, "--join-deadline-s")?,
+                    zenoh_config,
+                }),
+                _ => None,
+            };
             let restart = |policy| supervise::Restart {
                 policy,
                 max: max_restarts,
@@ -95,8 +123,31 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
                 plots: !no_plots,
                 replay_record: !no_replay_record,
                 placement: None,
+                remote,
             })
         }
+        cli::Command::Join {
+            scenario,
+            out,
+            zenoh_connect,
+            vehicles,
+            run_id,
+            deadline_s,
+            force,
+            bin_dir,
+            zenoh_config,
+        } => bridge::join(&bridge::JoinOptions {
+            scenario,
+            out,
+            connect: zenoh_connect,
+            vehicles,
+            run_id,
+            deadline: seconds(deadline_s, "--deadline-s")?,
+            force,
+            bin_dir,
+            zenoh_config,
+            log_json: json_logs,
+        }),
         cli::Command::Replay { dir, out, force } => crate::replay::replay_main(&dir, &out, force),
         cli::Command::Check { scenario, mode } => check::check(&scenario, mode),
         cli::Command::Bench(args) => bench::bench_main(&args),

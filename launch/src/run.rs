@@ -58,6 +58,8 @@ pub struct RunOptions {
     pub replay_record: bool,
     /// Where the processes go and why (set by `run` from `pin`).
     pub placement: Option<crate::supervise::Placement>,
+    /// A fleet across hosts: the vehicles elsewhere and where they join (`--zenoh-listen`).
+    pub remote: Option<crate::bridge::RemoteOptions>,
 }
 
 /// Runs a scenario end to end.
@@ -81,6 +83,15 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     opts.faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     crate::check::refuse_for_mode(&sc, opts.mode, !opts.faults.is_empty())?;
     parse_misbehave(&opts.misbehave, sc.n())?;
+    if let Some(remote) = &mut opts.remote {
+        if opts.mode == Mode::InProcess {
+            return Err(BadInput(
+                "--zenoh-listen: a fleet across hosts runs in --mode lockstep or realtime".into(),
+            )
+            .into());
+        }
+        crate::bridge::prepare_remote(remote, sc.n(), &opts.faults, &opts.misbehave)?;
+    }
     if opts.mode != Mode::InProcess {
         // Before anything is written: a refused run root leaves no results directory.
         crate::namespace::check_private_dir(&crate::namespace::roots_dir())?;
@@ -475,12 +486,36 @@ fn run_multi(
     };
     let spawn_started = Instant::now();
     let connect_deadline = Duration::from_secs(10) + Duration::from_millis(50 * sc.n() as u64);
+    let remote_ids = opts.remote.as_ref().map_or(&[][..], |r| &r.remote[..]);
+    // A fleet across hosts: the bridge stands in for the remote vehicles from the start.
+    let mut bridge = match &opts.remote {
+        Some(r) => Some(crate::bridge::CoordinatorHost::start(
+            r,
+            sc,
+            &fleet.ns,
+            &crate::bridge::RunInfo {
+                mode: opts.mode,
+                time_scale: opts.time_scale,
+                coordinator_deadline_ms: opts.coordinator_deadline_ms,
+                replay_record: opts.replay_record,
+            },
+        )?),
+        None => None,
+    };
     let connected = (|| -> Result<()> {
         fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
-        for v in &sc.vehicles {
+        for v in sc
+            .vehicles
+            .iter()
+            .filter(|v| !remote_ids.contains(&v.vehicle_id))
+        {
             fleet.spawn(make_spec(Target::Vehicle(v.vehicle_id), 0, &[], None))?;
         }
-        fleet.wait_ready(connect_deadline)
+        fleet.wait_ready(connect_deadline)?;
+        if let Some(b) = &bridge {
+            b.wait_joined(&opts.scenario)?;
+        }
+        Ok(())
     })();
     if let Err(e) = connected {
         // Nothing ran: no part holds a row (a full disk, a full /dev/shm, a missing binary),
@@ -503,6 +538,9 @@ fn run_multi(
     };
     let memory = crate::summary::FleetMemory::measure(&pids_of(false), &pids_of(true));
     let t0_ns = shoal_ipc::clock::monotonic_ns() + shoal_ipc::sched::start_lead_ns(sc.n());
+    if let Some(b) = &bridge {
+        b.start_fleet(t0_ns)?;
+    }
     fleet.broadcast(ToChild::Start { t0_ns });
     let mut log = EventLog::new(t0_ns);
     let mut plan = Plan::new(
@@ -546,8 +584,26 @@ fn run_multi(
             )
         });
     drop(plan);
+    if let Some(b) = bridge.as_mut() {
+        b.stop_relay();
+    }
     drop(fleet);
     let children_cpu_s = Some(supervise::children_cpu_s() - cpu_before);
+    // The remote vehicles' rows and events, from their hosts.
+    let fetched = match bridge.as_mut() {
+        Some(b) => b.collect(&parts, t0_ns),
+        None => Ok(Vec::new()),
+    };
+    if let Some(b) = bridge.take() {
+        b.close();
+    }
+    let fetched = match fetched {
+        Ok(events) => {
+            log.entries.extend(events);
+            Ok(())
+        }
+        Err(e) => Err(e),
+    };
     crate::merge::merge_parts(out, &parts, sc).with_context(|| {
         format!(
             "making the results (every row is kept in {}: once there is room, `shoal recover {}` makes them)",
@@ -567,7 +623,7 @@ fn run_multi(
     let outcome = match (outcome, coordinator_failed) {
         (Outcome::Interrupted, _) => Err(crate::Interrupted.into()),
         (Outcome::Completed, Some(msg)) => Err(anyhow::anyhow!(msg)),
-        (Outcome::Completed, None) => Ok(()),
+        (Outcome::Completed, None) => fetched,
     };
     Ok(MultiEnd {
         outcome,

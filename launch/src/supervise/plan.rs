@@ -60,6 +60,9 @@ pub struct Plan {
     realtime: Option<(Instant, f64)>,
     /// The end of a frozen coordinator's stop window, due at this wall instant.
     thaw: Option<(Instant, Fault)>,
+    /// The coordinator runs on another host (`shoal join`): this fleet's run is over when its
+    /// vehicles are, never because no coordinator runs here.
+    elsewhere: bool,
 }
 
 impl Plan {
@@ -76,7 +79,14 @@ impl Plan {
             lockstep: None,
             realtime: None,
             thaw: None,
+            elsewhere: false,
         }
+    }
+
+    /// The fleet of a joining host, whose coordinator runs on another host.
+    pub fn coordinator_elsewhere(mut self) -> Self {
+        self.elsewhere = true;
+        self
     }
 
     /// A realtime run started at wall instant `t0` at `time_scale` simulated seconds per
@@ -142,7 +152,8 @@ impl Plan {
     /// True if the coordinator will be back: a restart or a thaw is scheduled, or a restart
     /// fault is still to come.
     pub fn coordinator_returns(&self) -> bool {
-        self.is_pending(Target::Coordinator)
+        self.elsewhere
+            || self.is_pending(Target::Coordinator)
             || self.thaw.is_some()
             || self
                 .faults

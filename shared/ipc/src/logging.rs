@@ -1,12 +1,18 @@
 //! Logging set-up shared by the three binaries: `tracing` to stderr, filtered by `RUST_LOG`
 //! (default `info`), as text or JSON lines. iceoryx2 logs into `tracing` too (its "tracing"
-//! feature); its own pre-filter is `IOX2_LOG_LEVEL` (default here: warn).
+//! feature); its own pre-filter is `IOX2_LOG_LEVEL` (default here: warn). Zenoh (the bridge
+//! of a fleet across hosts) says only its warnings by default, less one it always gives for
+//! the bridge's deliberate set-up (gossip off: there are no region gateways to de-duplicate).
 
 use tracing_subscriber::EnvFilter;
 
+/// What is logged when `RUST_LOG` is not set.
+const DEFAULT_FILTER: &str = "info,zenoh=warn,zenoh::net::routing::hat::peer=error";
+
 /// Installs the global subscriber once; later calls are ignored.
 pub fn init(process: &str, json: bool) {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

@@ -63,7 +63,7 @@ pub struct VehicleStateMsg {
 /// One vehicle's command for one tick (coordinator -> vehicle i): its entry of the fleet's
 /// command board. The coordinator writes every vehicle's entry, then wakes the fleet once.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("ShoalVehicleCommandV2")]
 pub struct VehicleCommandMsg {
     /// [`PROTOCOL_VERSION`] of the sender; 0 in an entry nobody has written yet.
@@ -196,8 +196,25 @@ impl VehicleStateMsg {
     }
 }
 
+/// A wire message read from bytes that crossed a host boundary (the Zenoh bridge): exactly
+/// its size, else refused naming `peer` and what came. The values are still to be checked
+/// ([`check_state`], [`check_command`]) before use.
+pub fn from_wire<M: bytemuck::Pod>(bytes: &[u8], peer: &str) -> Result<M, ProtocolError> {
+    if bytes.len() != std::mem::size_of::<M>() {
+        return Err(ProtocolError::Invalid {
+            peer: peer.to_owned(),
+            detail: format!(
+                "a message of {} bytes where {} were expected",
+                bytes.len(),
+                std::mem::size_of::<M>()
+            ),
+        });
+    }
+    Ok(bytemuck::pod_read_unaligned(bytes))
+}
+
 /// This process's id, asked of the kernel once (it is stamped on every message).
-pub(crate) fn own_pid() -> u32 {
+pub fn own_pid() -> u32 {
     static PID: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
     *PID.get_or_init(std::process::id)
 }
@@ -309,6 +326,21 @@ mod tests {
             u1_mps2: 0.5,
             u2_mps2: -0.5,
         }
+    }
+
+    #[test]
+    fn a_message_from_the_wire_is_its_bytes_or_refused_for_its_length() {
+        let c = command(4);
+        let back: VehicleCommandMsg =
+            from_wire(bytemuck::bytes_of(&c), "the coordinator's host").unwrap();
+        assert!(back.same_as(&c));
+        let e = from_wire::<VehicleStateMsg>(&[0u8; 87], "host b")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("host b") && e.contains("87 bytes where 88"),
+            "{e}"
+        );
     }
 
     #[test]

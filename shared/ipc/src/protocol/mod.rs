@@ -25,7 +25,8 @@
 //! checks), [`names`] (the run's namespace, service names and the limits every process
 //! derives from N), `board` (blackboards written and read, following a restarted peer to its
 //! new board), [`gate`] (the futex page of the lockstep wake-ups and the launcher's bell) and
-//! [`ports`] (what a vehicle and the coordinator open, named by direction).
+//! [`ports`] (what a vehicle and the coordinator open, named by direction) and [`relay`] (what
+//! a host bridge opens to stand in for the peers on other hosts).
 
 mod board;
 pub mod error;
@@ -33,6 +34,7 @@ pub mod gate;
 pub mod messages;
 pub mod names;
 pub mod ports;
+pub mod relay;
 
 pub use error::ProtocolError;
 pub use gate::GateBell;

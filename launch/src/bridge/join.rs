@@ -1,0 +1,349 @@
+//! `shoal join`: a joining host's side of a run across hosts. It asks the coordinator's host to
+//! join (the run id, its scenario's hash, its vehicles), runs its vehicles as that run says
+//! (mode, time scale, deadlines), bridges them, starts them with the fleet, and at the end
+//! keeps their rows in its own results and hands them (and its events) over.
+
+use super::link::{self, Keys};
+use super::relay::{Relay, Setup};
+use super::{list, JoinOptions, JoinRequest, RunInfo, JOIN_EVENTS};
+use crate::cli::Mode;
+use crate::output::OutputDir;
+use crate::supervise::{self, ChildSpec, EventLog, Fleet, Plan, Restart, RestartPolicy};
+use crate::BadInput;
+use anyhow::{anyhow, bail, Context, Result};
+use shoal_core::faults::{Fault, Target};
+use shoal_core::scenario::Scenario;
+use shoal_ipc::control::{ChildArgs, Timing, ToChild, VehicleArgs};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// The files handed over at the end (name, bytes), once they are there.
+type Handover = Arc<Mutex<Option<Vec<(String, Vec<u8>)>>>>;
+
+/// What `shoal join` writes beside its rows: who it was, for which run.
+#[derive(Debug, serde::Serialize)]
+struct JoinRecord<'a> {
+    run_id: &'a str,
+    host: &'a str,
+    coordinator_host: &'a str,
+    vehicles: &'a [u32],
+    mode: Mode,
+    /// The coordinator's host fetched these results.
+    handed_over: bool,
+}
+
+/// Runs `shoal join`.
+pub fn join(opts: &JoinOptions) -> Result<()> {
+    super::check_run_id(&opts.run_id)?;
+    super::check_endpoint(&opts.connect, "--zenoh-connect")?;
+    let sc = Scenario::load(&opts.scenario)?;
+    let ids = super::parse_ids(&opts.vehicles, sc.n(), "--vehicles")?;
+    shoal_ipc::capacity::plan(ids.len())
+        .map_err(|e| BadInput(format!("{}: `vehicles`: {e}", sc.source.display())))?;
+    crate::namespace::check_private_dir(&crate::namespace::roots_dir())?;
+    let session = link::open(
+        None,
+        Some((&opts.connect, opts.deadline)),
+        opts.zenoh_config.as_deref(),
+    )?;
+    let keys = Keys::new(&opts.run_id);
+    let host = link::host_name();
+    let info = ask(&session, &keys, &sc, &ids, &host, opts.deadline)?;
+    tracing::info!(run_id = %opts.run_id, vehicles = %list(&ids), mode = info.mode.name(), "joined");
+    let out = OutputDir::prepare(&opts.out, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
+    let results: Handover = Arc::new(Mutex::new(None));
+    let _results = serve_results(&session, &keys, &host, results.clone())?;
+    let received = session
+        .declare_subscriber(keys.received(&host))
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    // The vehicles' readiness tokens, kept until the results are handed over (their end
+    // before that would read as a lost host at the coordinator's).
+    let mut tokens = Vec::new();
+    let outcome = run_vehicles(&sc, &out, opts, &info, &ids, &session, &keys, &mut tokens);
+    let (events, handed) = match &outcome {
+        Ok(events) => (events.clone(), true),
+        Err(_) => (String::new(), false),
+    };
+    // Hand over whatever the vehicles wrote, also after a failure.
+    let parts = out.join(".parts");
+    let mut files = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(&parts) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if super::is_vehicle_file(&name, &ids) {
+                let bytes = std::fs::read(e.path())
+                    .with_context(|| format!("reading {}", e.path().display()))?;
+                files.push((name, bytes));
+            }
+        }
+    }
+    files.push((JOIN_EVENTS.to_owned(), events.into_bytes()));
+    if let Ok(mut r) = results.lock() {
+        *r = Some(files);
+    }
+    let handed_over =
+        handed && link::next(&received, super::host::RESULTS_DEADLINE).is_some() && outcome.is_ok();
+    let record = JoinRecord {
+        run_id: &opts.run_id,
+        host: &host,
+        coordinator_host: &opts.connect,
+        vehicles: &ids,
+        mode: info.mode,
+        handed_over,
+    };
+    let mut json = serde_json::to_string_pretty(&record).context("serialising join.json")?;
+    json.push('\n');
+    out.write("join.json", json.as_bytes())?;
+    drop(tokens);
+    outcome?;
+    if !handed_over {
+        bail!(
+            "the coordinator's host did not take this host's results within {:?}: they stay in {}",
+            super::host::RESULTS_DEADLINE,
+            out.path().display()
+        );
+    }
+    std::fs::remove_dir_all(&parts).context("removing the parts directory")?;
+    Ok(())
+}
+
+/// Asks to join until the run answers (it may not be up yet) or the deadline.
+fn ask(
+    session: &zenoh::Session,
+    keys: &Keys,
+    sc: &Scenario,
+    ids: &[u32],
+    host: &str,
+    deadline: Duration,
+) -> Result<RunInfo> {
+    let req = serde_json::to_vec(&JoinRequest {
+        scenario_hash: super::scenario_hash(sc),
+        vehicles: ids.to_vec(),
+        host: host.to_owned(),
+    })
+    .context("serialising the join request")?;
+    let start = Instant::now();
+    while start.elapsed() < deadline {
+        if supervise::signals_received() > 0 {
+            bail!(crate::Interrupted);
+        }
+        let replies = session
+            .get(keys.join())
+            .payload(req.clone())
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .map_err(|e| anyhow!("asking to join: {e}"))?;
+        // The first answer decides (the run answers once).
+        if let Ok(reply) = replies.recv() {
+            match reply.result() {
+                Ok(sample) => {
+                    return serde_json::from_slice(&sample.payload().to_bytes())
+                        .map_err(|e| anyhow!("the run's answer is malformed: {e}"))
+                }
+                Err(e) => {
+                    return Err(BadInput(format!(
+                        "the run refused this join: {}",
+                        String::from_utf8_lossy(&e.payload().to_bytes())
+                    ))
+                    .into())
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Err(BadInput(format!(
+        "no run answered within {deadline:?} (is `shoal run ... --zenoh-listen` up, reachable, and run id `{}` its --run-id?)",
+        keys_run_id(keys)
+    ))
+    .into())
+}
+
+fn keys_run_id(keys: &Keys) -> String {
+    keys.join()
+        .strip_prefix("shoal/v2/")
+        .and_then(|k| k.strip_suffix("/join"))
+        .unwrap_or_default()
+        .to_owned()
+}
+
+/// Answers the coordinator's host's request for this host's results once they are there.
+fn serve_results(
+    session: &zenoh::Session,
+    keys: &Keys,
+    host: &str,
+    results: Handover,
+) -> Result<zenoh::query::Queryable<()>> {
+    let base = keys.results(host);
+    session
+        .declare_queryable(keys.results_and_below(host))
+        .callback(move |q: zenoh::query::Query| {
+            let files = results.lock().ok().and_then(|r| r.clone());
+            let sent = match files {
+                None => q.reply_err("its vehicles have not finished yet").wait(),
+                Some(files) => {
+                    let mut sent = Ok(());
+                    for (name, bytes) in &files {
+                        sent = sent.and(q.reply(format!("{base}/{name}"), bytes.clone()).wait());
+                    }
+                    let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+                    let manifest = serde_json::to_vec(&names).unwrap_or_default();
+                    sent.and(q.reply(format!("{base}/manifest"), manifest).wait())
+                }
+            };
+            if let Err(e) = sent {
+                tracing::warn!("handing over the results: {e}");
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("offering the results: {e}"))
+}
+
+/// This host's part of the run: spawn, bridge, start with the fleet, supervise. Returns its
+/// events (JSON lines); the readiness tokens go to `tokens`.
+#[allow(clippy::too_many_arguments)]
+fn run_vehicles(
+    sc: &Scenario,
+    out: &OutputDir,
+    opts: &JoinOptions,
+    info: &RunInfo,
+    ids: &[u32],
+    session: &zenoh::Session,
+    keys: &Keys,
+    tokens: &mut Vec<zenoh::liveliness::LivelinessToken>,
+) -> Result<String> {
+    supervise::install_signal_handlers()?;
+    let parts = out.join(".parts");
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&parts).context("creating the parts directory")?;
+    std::fs::create_dir_all(&logs).context("creating the logs directory")?;
+    let scenario_json = parts.join("scenario.json");
+    std::fs::write(&scenario_json, sc.config_json())
+        .with_context(|| format!("writing {}", scenario_json.display()))?;
+    let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;
+    let mut fleet = Fleet::new()?;
+    let timing = match info.mode {
+        Mode::Realtime => Timing::Realtime,
+        _ => Timing::Lockstep,
+    };
+    let (prefix, root) = (fleet.ns.prefix.clone(), fleet.ns.root.clone());
+    let spec_of = |id: u32, incarnation: u32| -> ChildSpec {
+        let run = ChildArgs {
+            scenario: scenario_json.clone(),
+            prefix: prefix.clone(),
+            root: root.clone(),
+            rows: crate::merge::vehicle_part(&parts, id),
+            timing,
+            time_scale: info.time_scale,
+            incarnation,
+            log_json: opts.log_json,
+            no_replay_record: !info.replay_record,
+        };
+        let log = if incarnation == 0 {
+            logs.join(format!("vehicle-{id}.log"))
+        } else {
+            logs.join(format!("vehicle-{id}-{incarnation}.log"))
+        };
+        let env = match (info.mode, std::env::var("SHOAL_RT_PRIORITY")) {
+            (Mode::Realtime, Err(_)) => vec![(
+                "SHOAL_RT_PRIORITY".to_owned(),
+                crate::cli::DEFAULT_RT_PRIORITY.to_string(),
+            )],
+            _ => Vec::new(),
+        };
+        ChildSpec {
+            role: Target::Vehicle(id),
+            program: vehicle_bin.clone(),
+            args: VehicleArgs {
+                run,
+                id,
+                coordinator_deadline_ms: info.coordinator_deadline_ms,
+                misbehave: None,
+            }
+            .to_args(),
+            log,
+            cpu: None,
+            env,
+        }
+    };
+    // A joining host's plan restarts no coordinator and injects nothing: the factory is asked
+    // for vehicles only (a coordinator role would get the first vehicle's spec).
+    let make_spec = |role: Target, incarnation: u32, _: &[Fault], _: Option<f64>| match role {
+        Target::Vehicle(id) => spec_of(id, incarnation),
+        Target::Coordinator => spec_of(ids[0], incarnation),
+    };
+    for &id in ids {
+        fleet.spawn(spec_of(id, 0))?;
+    }
+    fleet.wait_ready(Duration::from_secs(10) + Duration::from_millis(50 * ids.len() as u64))?;
+    let relay = Relay::for_coordinator(&Setup {
+        session: session.clone(),
+        keys: keys.clone(),
+        ns: fleet.ns.clone(),
+        n: sc.n(),
+        ids: ids.to_vec(),
+        bounds: shoal_core::bounds::StateBounds::of(sc),
+        lockstep: timing == Timing::Lockstep,
+        poll: super::poll_period(sc, info),
+        peer: "the coordinator's host".into(),
+    })?;
+    let start = session
+        .declare_subscriber(keys.start())
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    for &id in ids {
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(keys.ready(id))
+                .wait()
+                .map_err(|e| anyhow!("announcing vehicle {id}: {e}"))?,
+        );
+    }
+    let waited = Instant::now();
+    let lead_ns: u64 = loop {
+        if let Some(s) = link::next(&start, Duration::from_millis(100)) {
+            break String::from_utf8_lossy(&s.payload().to_bytes())
+                .parse()
+                .map_err(|e| anyhow!("the run's start is malformed: {e}"))?;
+        }
+        if supervise::signals_received() > 0 {
+            bail!(crate::Interrupted);
+        }
+        if waited.elapsed() > opts.deadline {
+            bail!("the run did not start within {:?}", opts.deadline);
+        }
+    };
+    let t0_ns = shoal_ipc::clock::monotonic_ns() + lead_ns;
+    fleet.broadcast(ToChild::Start { t0_ns });
+    let mut log = EventLog::new(t0_ns);
+    let never = Restart {
+        policy: RestartPolicy::Never,
+        max: 0,
+        backoff: Duration::ZERO,
+    };
+    let mut plan = Plan::new(Vec::new(), never, never).coordinator_elsewhere();
+    if timing == Timing::Lockstep {
+        plan = plan.lockstep(Duration::from_secs(2));
+    } else {
+        let ahead = Duration::from_nanos(t0_ns.saturating_sub(shoal_ipc::clock::monotonic_ns()));
+        plan = plan.realtime(Instant::now() + ahead, info.time_scale);
+    }
+    let outcome = fleet.supervise(&mut plan, &mut log, &make_spec, || {});
+    // The relay's boards are in the fleet's namespace, which goes with it.
+    drop(relay);
+    drop(fleet);
+    let part_paths: Vec<_> = ids
+        .iter()
+        .map(|&id| crate::merge::vehicle_part(&parts, id))
+        .collect();
+    crate::merge::merge_trajectory(out, "trajectory.csv", sc.trajectory_columns(), &part_paths)?;
+    log.finish();
+    let jsonl = log.jsonl().context("serialising events.jsonl")?;
+    out.write("events.jsonl", jsonl.as_bytes())?;
+    match outcome {
+        supervise::Outcome::Interrupted => Err(crate::Interrupted.into()),
+        supervise::Outcome::Completed => Ok(jsonl),
+    }
+}
