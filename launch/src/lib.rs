@@ -8,6 +8,7 @@ pub mod check;
 pub mod children;
 pub mod cli;
 pub mod export;
+pub mod hosts;
 pub mod merge;
 pub mod namespace;
 pub mod output;

@@ -12,6 +12,10 @@ use std::collections::HashMap;
 /// little later at times.
 const EXIT_AFTER_DETECTION_NS: u64 = 5_000_000;
 
+/// How long before a deadline detection an exit of the same process may be and still be the
+/// death it detected (a remote vehicle's: its coordinator saw silence, its host the exit).
+const SILENT_AFTER_EXIT_NS: u64 = 5_000_000_000;
+
 /// The run's events. Every entry has its simulation time (`t_s`, `t_sim_s`) and its wall time
 /// since the start of the run (`wall_s`), and where it applies `process` / `vehicle_id`;
 /// detections carry `detection_latency_ms` from the matching injection (or the exit the
@@ -76,7 +80,8 @@ impl EventLog {
     /// Orders the log by time and adds detection latencies. Each `fault_detected` and each
     /// `safe_mode` switch-on gets `detection_latency_ms`: for a death, from the process's exit
     /// as the launcher's `wait` saw it (up to 5 ms after the detection is accepted: both wake
-    /// on the same kernel event); for a hang, from the SIGSTOP. `since_fault_ms` is measured
+    /// on the same kernel event); for a hang, from the SIGSTOP; for a silence with no SIGSTOP,
+    /// from an exit up to 5 s before it (a remote vehicle's, seen by its own host). `since_fault_ms` is measured
     /// from the injection itself (the kill or stop) when the launcher injected it.
     pub fn finish(&mut self) {
         self.entries.sort_by_key(|e| e.wall_ns);
@@ -108,7 +113,14 @@ impl EventLog {
                 .map(|x| x.wall_ns)
                 .filter(|&x| x <= t + EXIT_AFTER_DETECTION_NS && inj.is_none_or(|inj| x >= inj))
                 .max();
-            let reference = if death { exit.or(inj) } else { inj };
+            // A silent vehicle whose process had exited (on another host, where the
+            // coordinator cannot watch it) is timed from that exit.
+            let silent_exit = exit.filter(|&x| x <= t && t - x <= SILENT_AFTER_EXIT_NS);
+            let reference = if death {
+                exit.or(inj)
+            } else {
+                inj.or(silent_exit)
+            };
             latencies.push((i, reference, inj));
             if detection {
                 injected.remove(&who);
@@ -243,6 +255,24 @@ mod tests {
         log.finish();
         let later = find(&log, "fault_detected");
         assert_eq!(later[1].since_fault_ms, None);
+    }
+
+    #[test]
+    fn a_silence_after_an_exit_seen_elsewhere_is_timed_from_the_exit_and_an_old_exit_is_not() {
+        let mut log = EventLog::new(0);
+        exited(&mut log, Target::Vehicle(5), 100 * MS);
+        detected(&mut log, 5, LossCause::Deadline, 160 * MS);
+        log.finish();
+        let d = &find(&log, "fault_detected")[0];
+        assert_eq!(
+            (d.detection_latency_ms, d.since_fault_ms),
+            (Some(60.0), None)
+        );
+        let mut log = EventLog::new(0);
+        exited(&mut log, Target::Vehicle(5), 100 * MS);
+        detected(&mut log, 5, LossCause::Deadline, 6_000 * MS);
+        log.finish();
+        assert_eq!(find(&log, "fault_detected")[0].detection_latency_ms, None);
     }
 
     #[test]

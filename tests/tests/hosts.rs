@@ -1,0 +1,494 @@
+//! Issue "Across machines": a fleet spread over two hosts, simulated on one machine by two
+//! network namespaces joined by a veth pair, each process with a private `/dev/shm`
+//! (`shoal_launch::hosts::TwoHosts`; where namespaces cannot be made, loopback TCP, which each
+//! test prints). The hexagon runs with vehicles 4-6 on host B: lockstep byte-identical to
+//! in-process, realtime converging, and each fault across hosts (a killed remote vehicle, a
+//! killed `shoal join`, a cut link restored) detected, survived and rejoined; a join with the
+//! wrong run id or scenario is refused in one line. Needs a shoal built with Zenoh (the README's
+//! test command builds it).
+
+use serde_json::Value;
+use shoal_launch::hosts::TwoHosts;
+use shoal_tests::*;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const DEADLINE: Duration = Duration::from_secs(240);
+/// Realtime runs' `--time-scale`.
+const TIME_SCALE: &str = "10";
+
+fn of_kind<'a>(ev: &'a [Value], kind: &str) -> Vec<&'a Value> {
+    ev.iter().filter(|e| e["kind"] == kind).collect()
+}
+
+fn monotonic_ns() -> u64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+/// The two hosts of one test, said on its output.
+fn two_hosts(tag: &str) -> TwoHosts {
+    let hosts = TwoHosts::new(tag);
+    eprintln!("{tag}: {}", hosts.describe());
+    hosts
+}
+
+/// `shoal run` on host A with vehicles 4-6 remote, and `shoal join` of them on host B.
+struct Pair {
+    a: ChildGuard,
+    b: ChildGuard,
+    out_a: PathBuf,
+    out_b: PathBuf,
+}
+
+fn start_pair(
+    hosts: &TwoHosts,
+    dir: &TempDir,
+    run_id: &str,
+    mode: &str,
+    scenario_file: &Path,
+    extra_run: &[&str],
+) -> Pair {
+    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
+    let ep = hosts.endpoint();
+    let mut run = hosts.on_a(&bin("shoal"));
+    run.args([
+        "run",
+        scenario_file.to_str().unwrap(),
+        "--out",
+        out_a.to_str().unwrap(),
+    ])
+    .args(["--quiet", "--no-plots", "--mode", mode])
+    .args([
+        "--zenoh-listen",
+        &ep,
+        "--remote",
+        "4,5,6",
+        "--run-id",
+        run_id,
+    ])
+    .args(if mode == "realtime" {
+        vec!["--time-scale", TIME_SCALE]
+    } else {
+        vec![]
+    })
+    .args(extra_run)
+    .current_dir(repo_root())
+    .env("RUST_LOG", "warn");
+    let a = ChildGuard::spawn(&mut run);
+    let mut join = hosts.on_b(&bin("shoal"));
+    join.args([
+        "join",
+        scenario_file.to_str().unwrap(),
+        "--out",
+        out_b.to_str().unwrap(),
+    ])
+    .args([
+        "--zenoh-connect",
+        &ep,
+        "--vehicles",
+        "4,5,6",
+        "--run-id",
+        run_id,
+    ])
+    .args(["--deadline-s", "60"])
+    .current_dir(repo_root())
+    .env("RUST_LOG", "warn");
+    let b = ChildGuard::spawn(&mut join);
+    Pair { a, b, out_a, out_b }
+}
+
+/// The rows of `ids` in a trajectory file, as text.
+fn rows_of(path: &Path, ids: &[u32]) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            l.split(',')
+                .nth(1)
+                .and_then(|id| id.parse::<u32>().ok())
+                .is_some_and(|id| ids.contains(&id))
+        })
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn hexagon_lockstep_with_vehicles_4_to_6_on_a_second_host_is_byte_identical_to_in_process() {
+    let _heavy = heavy();
+    let hosts = two_hosts("lockstep");
+    let dir = TempDir::new("hosts-lockstep");
+    let reference = dir.join("in-process");
+    run_quiet(&scenario("hexagon.toml"), &reference, "in-process");
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-lockstep",
+        "lockstep",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    let b = pair.b.wait_with_deadline(DEADLINE);
+    pair.a.wait_with_deadline(DEADLINE).assert_success();
+    b.assert_success();
+    for f in ["trajectory.csv", "formation.csv"] {
+        let (got, want) = (
+            std::fs::read(pair.out_a.join(f)).unwrap(),
+            std::fs::read(reference.join(f)).unwrap(),
+        );
+        assert!(got == want, "{f} differs from the in-process run's");
+    }
+    // The joining host keeps its own vehicles' rows: the same rows.
+    assert_eq!(
+        rows_of(&pair.out_b.join("trajectory.csv"), &[4, 5, 6]),
+        rows_of(&reference.join("trajectory.csv"), &[4, 5, 6])
+    );
+    let join: Value =
+        serde_json::from_str(&std::fs::read_to_string(pair.out_b.join("join.json")).unwrap())
+            .unwrap();
+    assert_eq!(join["handed_over"], true, "{join}");
+    assert!(!pair.out_a.join(".parts").exists() && !pair.out_b.join(".parts").exists());
+}
+
+#[test]
+fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
+    let _heavy = heavy();
+    let hosts = two_hosts("realtime");
+    let dir = TempDir::new("hosts-realtime");
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-rt",
+        "realtime",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    let b = pair.b.wait_with_deadline(DEADLINE);
+    pair.a.wait_with_deadline(DEADLINE).assert_success();
+    b.assert_success();
+    let s = summary(&pair.out_a);
+    assert_eq!(s["status"], "ok");
+    let shape = s["final_shape_error_m"].as_f64().unwrap();
+    assert!(shape < 0.1, "final shape error {shape} m");
+    let rows = trajectory_rows(&pair.out_a.join("trajectory.csv"));
+    for id in 1..=6 {
+        assert!(
+            rows.iter().filter(|r| r.vehicle_id == id).count() > 19_000,
+            "vehicle {id}"
+        );
+    }
+    // No vehicle was ever lost.
+    assert!(of_kind(&events(&pair.out_a), "fault_detected").is_empty());
+    // The remote vehicles' replay records came with their rows.
+    assert_replays_exactly(&pair.out_a);
+}
+
+/// The pid of the process of `shoal-vehicle --id ID` whose command line names `out`.
+fn vehicle_pid(out: &Path, id: u32) -> i32 {
+    processes_mentioning(out.to_str().unwrap())
+        .into_iter()
+        .find(|&p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&format!("\0--id\0{id}\0")))
+        })
+        .unwrap_or_else(|| panic!("vehicle {id}'s process"))
+}
+
+fn kill(pid: i32, sig: rustix::process::Signal) {
+    rustix::process::kill_process(rustix::process::Pid::from_raw(pid).unwrap(), sig).unwrap();
+}
+
+/// Waits until the coordinator's host has logged `records` formation records.
+fn wait_under_way(out_a: &Path, records: usize) {
+    let part = out_a.join(".parts/formation-0.rows");
+    wait_until("the run to be under way", Duration::from_secs(60), || {
+        formation_records(&part, 6) > records
+    });
+}
+
+/// Detections of the remote vehicles `ids` in the coordinator's host's events, by vehicle.
+fn detections(ev: &[Value], ids: &[u64]) -> Vec<Value> {
+    of_kind(ev, "fault_detected")
+        .into_iter()
+        .filter(|e| ids.iter().any(|&id| e["vehicle_id"] == id))
+        .cloned()
+        .collect()
+}
+
+#[test]
+fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_reconfigure() {
+    let _heavy = heavy();
+    let hosts = two_hosts("kill-remote");
+    let dir = TempDir::new("hosts-kill");
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-kill",
+        "realtime",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    wait_under_way(&pair.out_a, 3000);
+    kill(vehicle_pid(&pair.out_b, 5), rustix::process::Signal::KILL);
+    let b = pair.b.wait_with_deadline(DEADLINE);
+    pair.a.wait_with_deadline(DEADLINE).assert_success();
+    b.assert_success();
+    let ev = events(&pair.out_a);
+    let det = detections(&ev, &[5]);
+    assert_eq!(det.len(), 1, "{ev:?}");
+    // Across hosts the coordinator sees silence, not an exit: its deadline (realtime: 3
+    // control periods, at least 50 ms) from the vehicle's last state.
+    assert_eq!(det[0]["cause"], "deadline", "{}", det[0]);
+    // The joining host's launcher saw the exit; its event, in the coordinator's host's log,
+    // gives the latency from the death to the detection across the link.
+    let exited = of_kind(&ev, "process_exited");
+    assert!(
+        exited
+            .iter()
+            .any(|e| e["vehicle_id"] == 5 && e["status"] == "killed by signal 9"),
+        "{ev:?}"
+    );
+    let latency = det[0]["detection_latency_ms"].as_f64().expect("latency");
+    assert!(
+        (40.0..250.0).contains(&latency),
+        "detected {latency} ms after the death"
+    );
+    eprintln!("kill -9 of remote vehicle 5: detected {latency:.1} ms after its death");
+    let reconf = of_kind(&ev, "reconfigured");
+    assert_eq!(reconf.last().unwrap()["n_active"], 5, "{reconf:?}");
+    // The other remote vehicles stayed in the formation.
+    assert!(detections(&ev, &[4, 6]).is_empty(), "{ev:?}");
+}
+
+#[test]
+fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_are_missing() {
+    let _heavy = heavy();
+    let hosts = two_hosts("kill-join");
+    let dir = TempDir::new("hosts-kill-join");
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-kill-join",
+        "realtime",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    wait_under_way(&pair.out_a, 3000);
+    pair.b.signal(rustix::process::Signal::KILL);
+    let t_kill = Instant::now();
+    let a = pair.a.wait_with_deadline(DEADLINE);
+    // Its vehicles died with it (they take their launcher's death as their own).
+    wait_until(
+        "the joining host's vehicles to die with it",
+        Duration::from_secs(5),
+        || processes_mentioning(pair.out_b.to_str().unwrap()).is_empty(),
+    );
+    assert_eq!(a.code(), Some(1), "{}", a.stderr);
+    assert!(
+        a.stderr
+            .contains("the results of a joining host did not come")
+            && a.stderr.contains("vehicles 4,5,6"),
+        "{}",
+        a.stderr
+    );
+    assert!(t_kill.elapsed() < Duration::from_secs(120));
+    let ev = events(&pair.out_a);
+    let det = detections(&ev, &[4, 5, 6]);
+    assert_eq!(det.len(), 3, "{ev:?}");
+    assert!(det.iter().all(|d| d["cause"] == "deadline"), "{det:?}");
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 3);
+    // The local vehicles' rows are all there; the summary says the run failed.
+    let s = summary(&pair.out_a);
+    assert_eq!(s["status"], "failed");
+    let rows = trajectory_rows(&pair.out_a.join("trajectory.csv"));
+    assert!(rows.iter().filter(|r| r.vehicle_id == 1).count() > 19_000);
+}
+
+#[test]
+fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_link_rejoins() {
+    let _heavy = heavy();
+    let hosts = two_hosts("cut");
+    let dir = TempDir::new("hosts-cut");
+    // Long enough for a 3 s cut and a rejoin at 10x.
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-cut",
+        "realtime",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    wait_under_way(&pair.out_a, 3000);
+    let cut_at = Instant::now();
+    // Both hosts' events carry this machine's CLOCK_MONOTONIC (one clock in these tests).
+    let cut_ns = monotonic_ns();
+    if hosts.is_namespaces() {
+        hosts.cut().unwrap();
+    } else {
+        // No link to cut over loopback: freeze the joining host's launcher (its bridge and
+        // Zenoh session) instead; its vehicles go on, unheard.
+        pair.b.signal(rustix::process::Signal::STOP);
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    if hosts.is_namespaces() {
+        hosts.restore().unwrap();
+    } else {
+        pair.b.signal(rustix::process::Signal::CONT);
+    }
+    let restored_after = cut_at.elapsed();
+    let b = pair.b.wait_with_deadline(DEADLINE);
+    pair.a.wait_with_deadline(DEADLINE).assert_success();
+    b.assert_success();
+    let ev = events(&pair.out_a);
+    let det = detections(&ev, &[4, 5, 6]);
+    assert_eq!(det.len(), 3, "{ev:?}");
+    assert!(det.iter().all(|d| d["cause"] == "deadline"), "{det:?}");
+    // Each remote vehicle came back into the formation after the link did.
+    let latency_ms = |e: &Value| (e["wall_ns"].as_u64().unwrap() as f64 - cut_ns as f64) / 1e6;
+    let lost_after: Vec<f64> = det.iter().map(latency_ms).collect();
+    // Silence past the coordinator's deadline (realtime: 3 periods, at least 50 ms).
+    assert!(
+        lost_after.iter().all(|&ms| (0.0..500.0).contains(&ms)),
+        "{lost_after:?}"
+    );
+    let rejoined = of_kind(&ev, "rejoined");
+    for id in [4, 5, 6] {
+        assert!(
+            rejoined.iter().any(|e| e["vehicle_id"] == id),
+            "vehicle {id}: {ev:?}"
+        );
+    }
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    // On their host, the vehicles went to safe mode and left it.
+    let ev_b: Vec<Value> = events(&pair.out_b);
+    for id in [4u64, 5, 6] {
+        let safe: Vec<_> = ev_b
+            .iter()
+            .filter(|e| e["vehicle_id"] == id && e["kind"] == "safe_mode")
+            .collect();
+        assert!(
+            safe.len() >= 2,
+            "vehicle {id}'s safe mode on and off: {ev_b:?}"
+        );
+        let on = safe.iter().find(|e| e["on"] == true).unwrap();
+        let ms = latency_ms(on);
+        assert!(
+            (0.0..500.0).contains(&ms),
+            "vehicle {id} to safe mode {ms} ms after the cut"
+        );
+        eprintln!("cut link: vehicle {id} in safe mode {ms:.1} ms after the cut");
+    }
+    let s = summary(&pair.out_a);
+    let shape = s["final_shape_error_m"].as_f64().unwrap();
+    assert!(shape < 0.5, "final shape error {shape} m after the rejoin");
+    eprintln!("cut link: remote vehicles lost {lost_after:?} ms after the cut, restored after {restored_after:?}");
+}
+
+#[test]
+fn a_join_with_the_wrong_run_id_or_another_scenario_is_refused_in_one_line() {
+    let _heavy = heavy();
+    let hosts = two_hosts("refuse");
+    let dir = TempDir::new("hosts-refuse");
+    let ep = hosts.endpoint();
+    let out_a = dir.join("a");
+    let mut run = hosts.on_a(&bin("shoal"));
+    run.args([
+        "run",
+        scenario("hexagon.toml").to_str().unwrap(),
+        "--out",
+        out_a.to_str().unwrap(),
+    ])
+    .args([
+        "--quiet",
+        "--no-plots",
+        "--zenoh-listen",
+        &ep,
+        "--remote",
+        "4,5,6",
+    ])
+    .args(["--run-id", "right", "--join-deadline-s", "20"])
+    .current_dir(repo_root())
+    .env("RUST_LOG", "warn");
+    let a = ChildGuard::spawn(&mut run);
+    let join = |run_id: &str, scenario_file: &Path, out: &str| {
+        let mut c = hosts.on_b(&bin("shoal"));
+        c.args([
+            "join",
+            scenario_file.to_str().unwrap(),
+            "--out",
+            dir.join(out).to_str().unwrap(),
+        ])
+        .args([
+            "--zenoh-connect",
+            &ep,
+            "--vehicles",
+            "4,5,6",
+            "--run-id",
+            run_id,
+        ])
+        .args(["--deadline-s", "15"])
+        .current_dir(repo_root())
+        .env("RUST_LOG", "warn");
+        ChildGuard::spawn(&mut c).wait_with_deadline(DEADLINE)
+    };
+    let wrong_id = join("wrong", &scenario("hexagon.toml"), "b1");
+    assert_eq!(wrong_id.code(), Some(2), "{}", wrong_id.stderr);
+    assert!(
+        wrong_id
+            .stderr
+            .trim()
+            .lines()
+            .last()
+            .unwrap()
+            .starts_with("error: the run refused this join: no run with this run id listens here"),
+        "{}",
+        wrong_id.stderr
+    );
+    let other = dir.join("other.toml");
+    let text = std::fs::read_to_string(scenario("hexagon.toml")).unwrap();
+    std::fs::write(
+        &other,
+        text.replace("duration_s = 200.0", "duration_s = 150.0"),
+    )
+    .unwrap();
+    let wrong_scenario = join("right", &other, "b2");
+    assert_eq!(wrong_scenario.code(), Some(2), "{}", wrong_scenario.stderr);
+    assert!(
+        wrong_scenario
+            .stderr
+            .contains("the run refused this join: the scenario differs"),
+        "{}",
+        wrong_scenario.stderr
+    );
+    // Nobody joined: the run gives up at its deadline, saying how to join.
+    let a = a.wait_with_deadline(DEADLINE);
+    assert_eq!(a.code(), Some(2), "{}", a.stderr);
+    assert!(
+        a.stderr
+            .contains("remote vehicles 4,5,6 did not join within 20s")
+            && a.stderr.contains("--run-id right"),
+        "{}",
+        a.stderr
+    );
+    // Every interface is not an endpoint.
+    let wild = shoal(
+        &[
+            "run",
+            scenario("hexagon.toml").to_str().unwrap(),
+            "--out",
+            dir.join("w").to_str().unwrap(),
+        ]
+        .into_iter()
+        .chain(["--zenoh-listen", "tcp/0.0.0.0:7447", "--remote", "4"])
+        .collect::<Vec<_>>(),
+        DEADLINE,
+    );
+    assert_eq!(wild.code(), Some(2));
+    assert!(
+        wild.stderr
+            .contains("--zenoh-listen tcp/0.0.0.0:7447: name one interface"),
+        "{}",
+        wild.stderr
+    );
+}
