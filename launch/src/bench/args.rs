@@ -76,6 +76,9 @@ pub struct ChildArgs {
     /// Control rate, Hz (timer floor).
     #[arg(long)]
     pub rate_hz: Option<f64>,
+    /// Zenoh endpoint (zenoh-ping connects to it, zenoh-pong listens on it).
+    #[arg(long)]
+    pub endpoint: Option<String>,
 }
 
 /// Test helpers: the arguments as `shoal` parses them.

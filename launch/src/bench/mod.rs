@@ -26,6 +26,7 @@ mod args;
 mod cdf;
 mod export;
 mod floor;
+mod hosts;
 mod iox;
 mod plan;
 mod procs;
@@ -102,17 +103,22 @@ pub fn bench_main(args: &BenchArgs) -> Result<()> {
     eprintln!("shoal bench: the MCAP export case");
     let export =
         export::measure(&dirs.case_root.join("export"), args.quick).map_err(|e| format!("{e:#}"));
+    eprintln!("shoal bench: the cross-host cases");
+    let hosts = hosts::measure(&dirs.case_root.join("hosts"), args.quick, args.rounds())
+        .map_err(|e| format!("{e:#}"));
     let wall_s = started.elapsed().as_secs_f64();
     machine.loadavg_end = records::loadavg_1min();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let extra = report::Extra {
         sweep: &sweep,
         export: &export,
+        hosts: &hosts,
     };
     report::write_all(&out, &machine, &records, args, &command, wall_s, &extra)?;
     let failed = records.iter().filter(|r| r.error.is_some()).count()
         + usize::from(sweep.is_err())
-        + usize::from(export.is_err());
+        + usize::from(export.is_err())
+        + usize::from(hosts.is_err());
     eprintln!(
         "shoal bench: done in {wall_s:.0} s; {} written{}",
         out.join("bench.md").display(),
@@ -149,6 +155,16 @@ pub fn child_main(args: &ChildArgs) -> Result<()> {
             None
         }
         "timer-floor" => Some(to_json(timer::run(args)?)?),
+        #[cfg(feature = "zenoh")]
+        "zenoh-pong" => {
+            hosts::pong(args.endpoint.as_deref().unwrap_or_default())?;
+            None
+        }
+        #[cfg(feature = "zenoh")]
+        "zenoh-ping" => Some(to_json(hosts::ping(
+            args.endpoint.as_deref().unwrap_or_default(),
+            args.steps,
+        )?)?),
         other => bail!(crate::BadInput(format!(
             "bench-child: unknown role `{other}` (uds-coordinator, uds-vehicle, floor-coordinator, floor-vehicle, timer-floor)"
         ))),

@@ -22,6 +22,8 @@ struct BenchJson<'a> {
     sweep: Result<&'a super::sweep::SweepBench, String>,
     /// The MCAP export case (or why it failed).
     export: Result<&'a super::export::ExportBench, String>,
+    /// The cross-host cases (or why they failed).
+    hosts: Result<&'a super::hosts::HostsBench, String>,
 }
 
 /// The cases beside the plan's: the sweep and the MCAP export (each, or why it failed).
@@ -30,6 +32,8 @@ pub struct Extra<'a> {
     pub sweep: &'a Result<super::sweep::SweepBench, String>,
     /// The MCAP export case.
     pub export: &'a Result<super::export::ExportBench, String>,
+    /// The cross-host cases.
+    pub hosts: &'a Result<super::hosts::HostsBench, String>,
 }
 
 /// Writes bench.json, bench.md and the plots.
@@ -45,6 +49,7 @@ pub fn write_all(
     let doc = BenchJson {
         sweep: extra.sweep.as_ref().map_err(Clone::clone),
         export: extra.export.as_ref().map_err(Clone::clone),
+        hosts: extra.hosts.as_ref().map_err(Clone::clone),
         machine,
         command,
         full: args.full,
@@ -66,6 +71,10 @@ pub fn write_all(
     match extra.export {
         Ok(x) => md.push_str(&x.markdown()),
         Err(e) => md.push_str(&format!("\n## MCAP export\n\nFAILED: {e}\n")),
+    }
+    match extra.hosts {
+        Ok(h) => md.push_str(&h.markdown()),
+        Err(e) => md.push_str(&format!("\n## Across hosts (Zenoh)\n\nFAILED: {e}\n")),
     }
     out.write("bench.md", md.as_bytes())?;
     if let Err(e) = plots(out, records) {

@@ -33,6 +33,8 @@ mod relay;
 pub use host::CoordinatorHost;
 #[cfg(feature = "zenoh")]
 pub use join::join;
+#[cfg(feature = "zenoh")]
+pub use link::open as open_session;
 
 /// Without Zenoh: a run across hosts is refused in one line, saying how to build it in.
 #[cfg(not(feature = "zenoh"))]

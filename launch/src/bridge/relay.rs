@@ -13,7 +13,9 @@ use super::link::Keys;
 use anyhow::{anyhow, Context, Result};
 use shoal_core::bounds::StateBounds;
 use shoal_ipc::protocol::relay::{CommandRelay, CommandTap, StateRelay, StateTap};
-use shoal_ipc::protocol::{from_wire, IpcNamespace, VehicleCommandMsg, VehicleStateMsg};
+use shoal_ipc::protocol::{
+    from_wire, IpcNamespace, VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC,
+};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -24,6 +26,13 @@ use zenoh::Wait;
 
 /// How long a thread waits for news before it looks at its stop flag.
 const IDLE: Duration = Duration::from_millis(100);
+
+/// Lockstep: how long a joining host waits for the rest of a tick's commands after the first.
+const BATCH_WAIT: Duration = Duration::from_millis(2);
+
+/// Lockstep: the longest a tap waits at the gate before it looks again (a state that never
+/// wakes it, e.g. one armed for that did not come, costs at most this).
+const LOCKSTEP_WAIT: Duration = Duration::from_millis(10);
 
 /// Warnings of refused messages per thread before they are only counted.
 const WARNINGS: u64 = 5;
@@ -279,24 +288,49 @@ fn commands_in(s: Setup) -> Body {
                 return;
             }
         };
-        let write = |bytes: Vec<u8>| match from_wire::<VehicleCommandMsg>(&bytes, &s.peer)
-            .and_then(|m| relay.relay(&m, &s.peer))
-        {
-            Ok(()) => {
-                counters.relayed_in.fetch_add(1, Ordering::Relaxed);
+        // A command written: its vehicle, and whether its state is to come (lockstep: an
+        // active, non-SYNC command is answered by one state).
+        let write = |bytes: Vec<u8>| -> Option<(u32, bool)> {
+            match from_wire::<VehicleCommandMsg>(&bytes, &s.peer)
+                .and_then(|m| relay.relay(&m, &s.peer).map(|()| m))
+            {
+                Ok(m) => {
+                    counters.relayed_in.fetch_add(1, Ordering::Relaxed);
+                    Some((
+                        m.vehicle_id,
+                        m.active != 0 && m.flags & COMMAND_FLAG_SYNC == 0,
+                    ))
+                }
+                Err(e) => {
+                    refused(counters, "a command", &e);
+                    None
+                }
             }
-            Err(e) => refused(counters, "a command", &e),
         };
         while !stop.load(Ordering::Relaxed) {
             let Ok(first) = rx.recv_timeout(IDLE) else {
                 continue;
             };
-            // The tick's other commands came in the same burst: one wake-up for them all.
-            write(first);
-            while let Ok(more) = rx.try_recv() {
-                write(more);
+            // The coordinator writes every vehicle's command of a tick at once: in lockstep
+            // the batch is this host's vehicles' commands (or what came within BATCH_WAIT),
+            // one wake-up for them all and one for the states they answer with; realtime
+            // passes on what has come.
+            let mut got: Vec<(u32, bool)> = write(first).into_iter().collect();
+            let waited = std::time::Instant::now();
+            loop {
+                let more = if s.lockstep && got.len() < s.ids.len() {
+                    match BATCH_WAIT.checked_sub(waited.elapsed()) {
+                        Some(left) => rx.recv_timeout(left).ok(),
+                        None => None,
+                    }
+                } else {
+                    rx.try_recv().ok()
+                };
+                let Some(bytes) = more else { break };
+                got.extend(write(bytes));
             }
-            relay.publish();
+            let answered = got.iter().filter(|(_, answers)| *answers).count() as u32;
+            relay.publish(s.lockstep.then_some(answered));
         }
     })
 }
@@ -316,7 +350,7 @@ fn states_out(s: Setup) -> Body {
                 return;
             }
         };
-        let wait = if s.lockstep { IDLE } else { s.poll };
+        let wait = if s.lockstep { LOCKSTEP_WAIT } else { s.poll };
         while !stop.load(Ordering::Relaxed) {
             tap.drain(|m, verdict| match verdict {
                 Ok(()) => put(&pubs, m.vehicle_id, bytemuck::bytes_of(m), counters),

@@ -197,8 +197,8 @@ pub struct CommandRelay {
 
 impl CommandRelay {
     /// Creates and announces the command board of a fleet of `n` whose vehicles `ids` run on
-    /// this host. The gate is never armed: every state wakes the [`StateTap`], which passes
-    /// each on at once (the coordinator counts them on its own host).
+    /// this host. Unless [`Self::publish`] arms the gate, every state wakes the [`StateTap`],
+    /// which passes each on at once (the coordinator counts them on its own host).
     pub fn open(
         ns: &IpcNamespace,
         n: usize,
@@ -244,7 +244,12 @@ impl CommandRelay {
     }
 
     /// Wakes every vehicle waiting for a command (one FUTEX_WAKE for the batch just written).
-    pub fn publish(&self) {
+    /// With `expect` (lockstep), first arms the gate for that many states, so that the
+    /// [`StateTap`] is woken once, when the last of them is in (else at every state).
+    pub fn publish(&self, expect: Option<u32>) {
+        if let Some(expected) = expect {
+            self.gate.arm(expected);
+        }
         self.gate.command_published();
     }
 }
@@ -426,7 +431,7 @@ mod tests {
         );
         assert_eq!((carried[0].vehicle_id, carried[0].seq), (2, 7));
         commands_in.relay(&carried[0], "host a").unwrap();
-        commands_in.publish();
+        commands_in.publish(Some(1));
         assert!(vehicle.wait_command(Duration::from_secs(5)).unwrap());
         let mut got = Vec::new();
         vehicle
