@@ -183,6 +183,10 @@ pub enum Command {
         /// A Zenoh configuration file (JSON5) to start from, e.g. TLS certificates.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// Go on in --out after a `shoal join` of these vehicles that died (killed, host
+        /// rebooted): they start again after their last row and rejoin the running run.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
     },
     /// Validate a scenario and print the formation it asks for (slots, pairwise distances).
     #[command(after_help = "Example:\n  shoal check scenarios/hexagon.toml")]

@@ -137,6 +137,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             force,
             bin_dir,
             zenoh_config,
+            resume,
         } => bridge::join(&bridge::JoinOptions {
             scenario,
             out,
@@ -148,6 +149,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             bin_dir,
             zenoh_config,
             log_json: json_logs,
+            resume,
         }),
         cli::Command::Replay { dir, out, force } => crate::replay::replay_main(&dir, &out, force),
         cli::Command::Check { scenario, mode } => check::check(&scenario, mode),

@@ -250,8 +250,10 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
         "{ev:?}"
     );
     let latency = det[0]["detection_latency_ms"].as_f64().expect("latency");
+    // At most the deadline and the link's delay after the death (less when its last state
+    // came a while before it died).
     assert!(
-        (40.0..250.0).contains(&latency),
+        (0.0..250.0).contains(&latency),
         "detected {latency} ms after the death"
     );
     eprintln!("kill -9 of remote vehicle 5: detected {latency:.1} ms after its death");
@@ -303,6 +305,87 @@ fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_
     assert_eq!(s["status"], "failed");
     let rows = trajectory_rows(&pair.out_a.join("trajectory.csv"));
     assert!(rows.iter().filter(|r| r.vehicle_id == 1).count() > 19_000);
+}
+
+#[test]
+fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
+    let _heavy = heavy();
+    let hosts = two_hosts("resume");
+    let dir = TempDir::new("hosts-resume");
+    let pair = start_pair(
+        &hosts,
+        &dir,
+        "hex-resume",
+        "realtime",
+        &scenario("hexagon.toml"),
+        &[],
+    );
+    wait_under_way(&pair.out_a, 3000);
+    pair.b.signal(rustix::process::Signal::KILL);
+    let killed = pair.b.wait_with_deadline(DEADLINE);
+    assert!(killed.code().is_none(), "killed by a signal");
+    wait_until(
+        "the joining host's vehicles to die with it",
+        Duration::from_secs(5),
+        || processes_mentioning(pair.out_b.to_str().unwrap()).is_empty(),
+    );
+    // The coordinator's host loses them before they come back (a join restarted within the
+    // deadline would be seamless: nothing lost, nothing to see).
+    let log = pair.out_a.join("logs/coordinator.log");
+    wait_until("the loss of 4-6", Duration::from_secs(30), || {
+        std::fs::read_to_string(&log).is_ok_and(|l| l.matches("vehicle lost").count() >= 3)
+    });
+    let mut join = hosts.on_b(&bin("shoal"));
+    join.args(["join", scenario("hexagon.toml").to_str().unwrap()])
+        .args(["--out", pair.out_b.to_str().unwrap(), "--resume"])
+        .args(["--zenoh-connect", &hosts.endpoint(), "--vehicles", "4,5,6"])
+        .args(["--run-id", "hex-resume", "--deadline-s", "60"])
+        .current_dir(repo_root())
+        .env("RUST_LOG", "warn");
+    let again = ChildGuard::spawn(&mut join);
+    let again = again.wait_with_deadline(DEADLINE);
+    let a = pair.a.wait_with_deadline(DEADLINE);
+    a.assert_success();
+    again.assert_success();
+    let ev = events(&pair.out_a);
+    let det = detections(&ev, &[4, 5, 6]);
+    assert_eq!(
+        det.len(),
+        3,
+        "{ev:?}\nrun: {}\njoin again: {}\ncoordinator: {}",
+        a.stderr,
+        again.stderr,
+        std::fs::read_to_string(pair.out_a.join("logs/coordinator.log")).unwrap_or_default()
+    );
+    let rejoined = of_kind(&ev, "rejoined");
+    for id in [4, 5, 6] {
+        assert!(
+            rejoined.iter().any(|e| e["vehicle_id"] == id),
+            "vehicle {id}: {ev:?}"
+        );
+    }
+    assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    // Their rows from before the kill and after the restart are all in the results.
+    let rows = trajectory_rows(&pair.out_a.join("trajectory.csv"));
+    for id in [4, 5, 6] {
+        let t: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.vehicle_id == id)
+            .map(|r| r.t_s)
+            .collect();
+        assert!(
+            t.first().is_some_and(|&t| t == 0.0),
+            "vehicle {id} from the start"
+        );
+        assert!(
+            t.last().is_some_and(|&t| t > 199.0),
+            "vehicle {id} to the end"
+        );
+    }
+    let shape = summary(&pair.out_a)["final_shape_error_m"]
+        .as_f64()
+        .unwrap();
+    assert!(shape < 0.5, "final shape error {shape} m after the rejoin");
 }
 
 #[test]

@@ -34,6 +34,8 @@ struct Book {
     lost: Vec<(u32, u64)>,
     /// The run is over here: tokens ending now are hosts finishing, not losses.
     ending: bool,
+    /// The run's t0 here (CLOCK_MONOTONIC ns), once started.
+    t0_ns: Option<u64>,
 }
 
 /// The coordinator's host's bridge; dropping it stops the relay and closes the session.
@@ -65,7 +67,7 @@ impl CoordinatorHost {
         let hash = super::scenario_hash(sc);
         let answer = {
             let (book, run_id, remote) = (book.clone(), run_id.clone(), opts.remote.clone());
-            let info = serde_json::to_vec(info).context("serialising the run's join answer")?;
+            let info = info.clone();
             move |q: zenoh::query::Query| {
                 let key = q.key_expr().as_str().to_owned();
                 let verdict = match Keys::run_id_of_join(&key) {
@@ -85,15 +87,27 @@ impl CoordinatorHost {
                                 Some(why) => Err(why),
                                 None => {
                                     tracing::info!(host = %req.host, vehicles = %list(&req.vehicles), "a host joined");
+                                    // A join of vehicles whose host went away (a restarted
+                                    // `shoal join`): their results are the new host's.
+                                    for v in b.joins.values_mut() {
+                                        v.retain(|id| !req.vehicles.contains(id));
+                                    }
+                                    b.joins.retain(|_, v| !v.is_empty());
                                     b.joins.insert(req.host, req.vehicles);
-                                    Ok(())
+                                    let now = shoal_ipc::clock::monotonic_ns();
+                                    let answer = RunInfo {
+                                        t0_from_now_ns: b.t0_ns.map(|t0| t0 as i64 - now as i64),
+                                        ..info.clone()
+                                    };
+                                    serde_json::to_vec(&answer)
+                                        .map_err(|e| format!("the run's answer: {e}"))
                                 }
                             }
                         }),
                     _ => Err("no run with this run id listens here".into()),
                 };
                 let sent = match verdict {
-                    Ok(()) => q.reply(&key, info.clone()).wait(),
+                    Ok(answer) => q.reply(&key, answer).wait(),
                     Err(why) => {
                         tracing::warn!(key, "refused a join: {why}");
                         q.reply_err(why).wait()
@@ -222,6 +236,9 @@ impl CoordinatorHost {
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("starting the joining hosts: {e}"))?;
+        if let Ok(mut b) = self.book.lock() {
+            b.t0_ns = Some(t0_ns);
+        }
         Ok(())
     }
 

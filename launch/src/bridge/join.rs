@@ -49,9 +49,25 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     )?;
     let keys = Keys::new(&opts.run_id);
     let host = link::host_name();
-    let info = ask(&session, &keys, &sc, &ids, &host, opts.deadline)?;
+    let (info, t0_here) = ask(&session, &keys, &sc, &ids, &host, opts.deadline)?;
     tracing::info!(run_id = %opts.run_id, vehicles = %list(&ids), mode = info.mode.name(), "joined");
-    let out = OutputDir::prepare(&opts.out, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
+    let out = if opts.resume {
+        if !opts.out.join(".parts").is_dir() {
+            return Err(BadInput(format!(
+                "--resume: {} holds no parts of a join to go on from",
+                opts.out.display()
+            ))
+            .into());
+        }
+        OutputDir::existing(&opts.out)
+    } else {
+        OutputDir::prepare(&opts.out, opts.force).map_err(|e| BadInput(format!("{e:#}")))?
+    };
+    if opts.resume && t0_here.is_none() {
+        return Err(
+            BadInput("--resume: the run has not started (join without --resume)".into()).into(),
+        );
+    }
     let results: Handover = Arc::new(Mutex::new(None));
     let _results = serve_results(&session, &keys, &host, results.clone())?;
     let received = session
@@ -61,7 +77,15 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     // The vehicles' readiness tokens, kept until the results are handed over (their end
     // before that would read as a lost host at the coordinator's).
     let mut tokens = Vec::new();
-    let outcome = run_vehicles(&sc, &out, opts, &info, &ids, &session, &keys, &mut tokens);
+    let outcome = run_vehicles(
+        &sc,
+        &out,
+        opts,
+        (&info, t0_here),
+        &ids,
+        (&session, &keys),
+        &mut tokens,
+    );
     let (events, handed) = match &outcome {
         Ok(events) => (events.clone(), true),
         Err(_) => (String::new(), false),
@@ -117,7 +141,7 @@ fn ask(
     ids: &[u32],
     host: &str,
     deadline: Duration,
-) -> Result<RunInfo> {
+) -> Result<(RunInfo, Option<u64>)> {
     let req = serde_json::to_vec(&JoinRequest {
         scenario_hash: super::scenario_hash(sc),
         vehicles: ids.to_vec(),
@@ -139,8 +163,13 @@ fn ask(
         if let Ok(reply) = replies.recv() {
             match reply.result() {
                 Ok(sample) => {
-                    return serde_json::from_slice(&sample.payload().to_bytes())
-                        .map_err(|e| anyhow!("the run's answer is malformed: {e}"))
+                    let info: RunInfo = serde_json::from_slice(&sample.payload().to_bytes())
+                        .map_err(|e| anyhow!("the run's answer is malformed: {e}"))?;
+                    // A run under way: its t0 from now becomes a t0 on this host's clock, now
+                    // (what follows takes a while).
+                    let now = shoal_ipc::clock::monotonic_ns();
+                    let t0_here = info.t0_from_now_ns.map(|d| now.saturating_add_signed(d));
+                    return Ok((info, t0_here));
                 }
                 Err(e) => {
                     return Err(BadInput(format!(
@@ -200,17 +229,38 @@ fn serve_results(
         .map_err(|e| anyhow!("offering the results: {e}"))
 }
 
+/// Waits for the run's start (its payload: the lead to t0, ns), at most `deadline` since
+/// `waited`.
+fn wait_start(
+    start: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    deadline: Duration,
+    waited: Instant,
+) -> Result<u64> {
+    loop {
+        if let Some(s) = link::next(start, Duration::from_millis(100)) {
+            return String::from_utf8_lossy(&s.payload().to_bytes())
+                .parse()
+                .map_err(|e| anyhow!("the run's start is malformed: {e}"));
+        }
+        if supervise::signals_received() > 0 {
+            bail!(crate::Interrupted);
+        }
+        if waited.elapsed() > deadline {
+            bail!("the run did not start within {deadline:?}");
+        }
+    }
+}
+
 /// This host's part of the run: spawn, bridge, start with the fleet, supervise. Returns its
-/// events (JSON lines); the readiness tokens go to `tokens`.
-#[allow(clippy::too_many_arguments)]
+/// events (JSON lines); the readiness tokens go to `tokens`. `t0_here`: the run's t0 on this
+/// host's clock when it is under way (a resumed join), else it is awaited.
 fn run_vehicles(
     sc: &Scenario,
     out: &OutputDir,
     opts: &JoinOptions,
-    info: &RunInfo,
+    (info, t0_here): (&RunInfo, Option<u64>),
     ids: &[u32],
-    session: &zenoh::Session,
-    keys: &Keys,
+    (session, keys): (&zenoh::Session, &Keys),
     tokens: &mut Vec<zenoh::liveliness::LivelinessToken>,
 ) -> Result<String> {
     supervise::install_signal_handlers()?;
@@ -222,6 +272,15 @@ fn run_vehicles(
     std::fs::write(&scenario_json, sc.config_json())
         .with_context(|| format!("writing {}", scenario_json.display()))?;
     let vehicle_bin = supervise::binary(opts.bin_dir.as_deref(), "shoal-vehicle")?;
+    // Each start of a join on this directory is the next incarnation of its vehicles: a
+    // restarted one goes on after its last row, as a restarted process does on one host.
+    let counter = parts.join("join-incarnation");
+    let incarnation: u32 = match std::fs::read_to_string(&counter) {
+        Ok(text) if opts.resume => text.trim().parse::<u32>().map_or(1, |i| i + 1),
+        _ => 0,
+    };
+    std::fs::write(&counter, incarnation.to_string())
+        .with_context(|| format!("writing {}", counter.display()))?;
     let mut fleet = Fleet::new()?;
     let timing = match info.mode {
         Mode::Realtime => Timing::Realtime,
@@ -274,7 +333,7 @@ fn run_vehicles(
         Target::Coordinator => spec_of(ids[0], incarnation),
     };
     for &id in ids {
-        fleet.spawn(spec_of(id, 0))?;
+        fleet.spawn(spec_of(id, incarnation))?;
     }
     fleet.wait_ready(Duration::from_secs(10) + Duration::from_millis(50 * ids.len() as u64))?;
     let relay = Relay::for_coordinator(&Setup {
@@ -302,20 +361,15 @@ fn run_vehicles(
         );
     }
     let waited = Instant::now();
-    let lead_ns: u64 = loop {
-        if let Some(s) = link::next(&start, Duration::from_millis(100)) {
-            break String::from_utf8_lossy(&s.payload().to_bytes())
-                .parse()
-                .map_err(|e| anyhow!("the run's start is malformed: {e}"))?;
-        }
-        if supervise::signals_received() > 0 {
-            bail!(crate::Interrupted);
-        }
-        if waited.elapsed() > opts.deadline {
-            bail!("the run did not start within {:?}", opts.deadline);
+    let t0_ns = match t0_here {
+        // The run is under way: go on at its time.
+        Some(t0) => t0,
+        None => {
+            // The lead counts from its arrival: the clock is read after the wait.
+            let lead_ns = wait_start(&start, opts.deadline, waited)?;
+            shoal_ipc::clock::monotonic_ns() + lead_ns
         }
     };
-    let t0_ns = shoal_ipc::clock::monotonic_ns() + lead_ns;
     fleet.broadcast(ToChild::Start { t0_ns });
     let mut log = EventLog::new(t0_ns);
     let never = Restart {

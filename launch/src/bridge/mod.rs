@@ -164,6 +164,9 @@ pub struct JoinOptions {
     pub zenoh_config: Option<std::path::PathBuf>,
     /// Children log JSON.
     pub log_json: bool,
+    /// Go on in `out` after a `shoal join` of the same vehicles that died: they start again
+    /// (as restarted processes, after their last row) and rejoin the running run.
+    pub resume: bool,
 }
 
 /// Why a run across hosts cannot be asked of this build.
@@ -288,6 +291,10 @@ pub struct RunInfo {
     pub coordinator_deadline_ms: Option<f64>,
     /// Realtime: the vehicles keep their replay record.
     pub replay_record: bool,
+    /// A join of a run already started (a restarted `shoal join --resume`): the run's t0 is
+    /// this many ns from the answer (negative: past); None: wait for the start.
+    #[serde(default)]
+    pub t0_from_now_ns: Option<i64>,
 }
 
 /// The run's reason to refuse a join, if any: the scenario differs, or a vehicle is not one of
