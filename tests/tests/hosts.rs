@@ -263,6 +263,28 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
     assert!(detections(&ev, &[4, 6]).is_empty(), "{ev:?}");
 }
 
+/// Kills host B's `shoal join` and waits until its vehicles have died with it (they take
+/// their launcher's death as their own).
+fn kill_join(b: ChildGuard, out_b: &Path) {
+    b.signal(rustix::process::Signal::KILL);
+    let killed = b.wait_with_deadline(DEADLINE);
+    assert!(killed.code().is_none(), "killed by a signal");
+    wait_until(
+        "the joining host's vehicles to die with it",
+        Duration::from_secs(5),
+        || processes_mentioning(out_b.to_str().unwrap()).is_empty(),
+    );
+}
+
+/// Vehicles 4-6 were each lost once, by their silence (the coordinator cannot watch a remote
+/// process).
+fn assert_remote_vehicles_lost(ev: &[Value]) -> Vec<Value> {
+    let det = detections(ev, &[4, 5, 6]);
+    assert_eq!(det.len(), 3, "{ev:?}");
+    assert!(det.iter().all(|d| d["cause"] == "deadline"), "{det:?}");
+    det
+}
+
 #[test]
 fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_are_missing() {
     let _heavy = heavy();
@@ -277,15 +299,9 @@ fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_
         &[],
     );
     wait_under_way(&pair.out_a, 3000);
-    pair.b.signal(rustix::process::Signal::KILL);
     let t_kill = Instant::now();
+    kill_join(pair.b, &pair.out_b);
     let a = pair.a.wait_with_deadline(DEADLINE);
-    // Its vehicles died with it (they take their launcher's death as their own).
-    wait_until(
-        "the joining host's vehicles to die with it",
-        Duration::from_secs(5),
-        || processes_mentioning(pair.out_b.to_str().unwrap()).is_empty(),
-    );
     assert_eq!(a.code(), Some(1), "{}", a.stderr);
     assert!(
         a.stderr
@@ -296,9 +312,7 @@ fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_
     );
     assert!(t_kill.elapsed() < Duration::from_secs(120));
     let ev = events(&pair.out_a);
-    let det = detections(&ev, &[4, 5, 6]);
-    assert_eq!(det.len(), 3, "{ev:?}");
-    assert!(det.iter().all(|d| d["cause"] == "deadline"), "{det:?}");
+    assert_remote_vehicles_lost(&ev);
     assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 3);
     // The local vehicles' rows are all there; the summary says the run failed.
     let s = summary(&pair.out_a);
@@ -321,14 +335,7 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
         &[],
     );
     wait_under_way(&pair.out_a, 3000);
-    pair.b.signal(rustix::process::Signal::KILL);
-    let killed = pair.b.wait_with_deadline(DEADLINE);
-    assert!(killed.code().is_none(), "killed by a signal");
-    wait_until(
-        "the joining host's vehicles to die with it",
-        Duration::from_secs(5),
-        || processes_mentioning(pair.out_b.to_str().unwrap()).is_empty(),
-    );
+    kill_join(pair.b, &pair.out_b);
     // The coordinator's host loses them before they come back (a join restarted within the
     // deadline would be seamless: nothing lost, nothing to see).
     let log = pair.out_a.join("logs/coordinator.log");
@@ -342,21 +349,11 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
         .args(["--run-id", "hex-resume", "--deadline-s", "60"])
         .current_dir(repo_root())
         .env("RUST_LOG", "warn");
-    let again = ChildGuard::spawn(&mut join);
-    let again = again.wait_with_deadline(DEADLINE);
-    let a = pair.a.wait_with_deadline(DEADLINE);
-    a.assert_success();
+    let again = ChildGuard::spawn(&mut join).wait_with_deadline(DEADLINE);
+    pair.a.wait_with_deadline(DEADLINE).assert_success();
     again.assert_success();
     let ev = events(&pair.out_a);
-    let det = detections(&ev, &[4, 5, 6]);
-    assert_eq!(
-        det.len(),
-        3,
-        "{ev:?}\nrun: {}\njoin again: {}\ncoordinator: {}",
-        a.stderr,
-        again.stderr,
-        std::fs::read_to_string(pair.out_a.join("logs/coordinator.log")).unwrap_or_default()
-    );
+    assert_remote_vehicles_lost(&ev);
     let rejoined = of_kind(&ev, "rejoined");
     for id in [4, 5, 6] {
         assert!(
@@ -424,9 +421,7 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
     pair.a.wait_with_deadline(DEADLINE).assert_success();
     b.assert_success();
     let ev = events(&pair.out_a);
-    let det = detections(&ev, &[4, 5, 6]);
-    assert_eq!(det.len(), 3, "{ev:?}");
-    assert!(det.iter().all(|d| d["cause"] == "deadline"), "{det:?}");
+    let det = assert_remote_vehicles_lost(&ev);
     // Each remote vehicle came back into the formation after the link did.
     let latency_ms = |e: &Value| (e["wall_ns"].as_u64().unwrap() as f64 - cut_ns as f64) / 1e6;
     let lost_after: Vec<f64> = det.iter().map(latency_ms).collect();

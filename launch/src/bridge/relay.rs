@@ -133,6 +133,19 @@ impl Relay {
     }
 }
 
+/// Tells the bridge whether a thread's ports opened; the ports if they did.
+fn report_opened<T>(
+    ready: &mpsc::Sender<Result<(), String>>,
+    opened: Result<T, String>,
+) -> Option<T> {
+    let (said, ports) = match opened {
+        Ok(ports) => (Ok(()), Some(ports)),
+        Err(e) => (Err(e), None),
+    };
+    let _ = ready.send(said);
+    ports
+}
+
 /// Counts a refusal, and says it while few have been.
 fn refused(counters: &Counters, what: &str, e: &dyn std::fmt::Display) {
     let seen = counters.refused.fetch_add(1, Ordering::Relaxed);
@@ -218,15 +231,8 @@ fn states_in(s: Setup) -> Body {
                 subscribe(&s.session, s.ids.iter().map(|&id| s.keys.state(id)))
                     .map(|(subs, rx)| (relay, subs, rx))
             });
-        let (relay, _subs, rx) = match opened {
-            Ok(o) => {
-                let _ = ready.send(Ok(()));
-                o
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
+        let Some((relay, _subs, rx)) = report_opened(ready, opened) else {
+            return;
         };
         while !stop.load(Ordering::Relaxed) {
             let Ok(bytes) = rx.recv_timeout(IDLE) else {
@@ -249,15 +255,8 @@ fn commands_out(s: Setup) -> Body {
         let opened = CommandTap::open(&s.ns, s.n, &s.ids, s.bounds)
             .map_err(|e| e.to_string())
             .and_then(|tap| publishers(&s, |id| s.keys.command(id)).map(|p| (tap, p)));
-        let (mut tap, pubs) = match opened {
-            Ok(o) => {
-                let _ = ready.send(Ok(()));
-                o
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
+        let Some((mut tap, pubs)) = report_opened(ready, opened) else {
+            return;
         };
         let wait = if s.lockstep { IDLE } else { s.poll };
         while !stop.load(Ordering::Relaxed) {
@@ -278,15 +277,8 @@ fn commands_in(s: Setup) -> Body {
                 subscribe(&s.session, s.ids.iter().map(|&id| s.keys.command(id)))
                     .map(|(subs, rx)| (relay, subs, rx))
             });
-        let (relay, _subs, rx) = match opened {
-            Ok(o) => {
-                let _ = ready.send(Ok(()));
-                o
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
+        let Some((relay, _subs, rx)) = report_opened(ready, opened) else {
+            return;
         };
         // A command written: its vehicle, and whether its state is to come (lockstep: an
         // active, non-SYNC command is answered by one state).
@@ -340,15 +332,8 @@ fn states_out(s: Setup) -> Body {
         let opened = StateTap::open(&s.ns, s.n, &s.ids, s.bounds)
             .map_err(|e| e.to_string())
             .and_then(|tap| publishers(&s, |id| s.keys.state(id)).map(|p| (tap, p)));
-        let (mut tap, pubs) = match opened {
-            Ok(o) => {
-                let _ = ready.send(Ok(()));
-                o
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
+        let Some((mut tap, pubs)) = report_opened(ready, opened) else {
+            return;
         };
         let wait = if s.lockstep { LOCKSTEP_WAIT } else { s.poll };
         while !stop.load(Ordering::Relaxed) {

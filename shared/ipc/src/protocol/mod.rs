@@ -35,6 +35,8 @@ pub mod messages;
 pub mod names;
 pub mod ports;
 pub mod relay;
+#[cfg(test)]
+mod testing;
 
 pub use error::ProtocolError;
 pub use gate::GateBell;

@@ -344,42 +344,7 @@ mod tests {
     use crate::protocol::{CoordinatorPorts, VehiclePorts};
     use nalgebra::Vector2;
 
-    const WIDE: StateBounds = StateBounds {
-        position_m: 1e6,
-        heading_rad: 1e6,
-        speed_mps: 1e3,
-        yaw_rate_radps: 1e3,
-        time_s: 1e6,
-        command_mps2: 1e6,
-    };
-
-    /// A namespace of its own, removed on drop.
-    struct TestNs(IpcNamespace);
-
-    impl TestNs {
-        fn new() -> Self {
-            static COUNTER: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-            let prefix = format!(
-                "shoalrelay{}x{}_",
-                std::process::id(),
-                COUNTER.fetch_add(1, Ordering::Relaxed)
-            );
-            let root = format!("/dev/shm/{prefix}root/");
-            std::fs::create_dir_all(&root).unwrap();
-            Self(IpcNamespace { prefix, root })
-        }
-    }
-
-    impl Drop for TestNs {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0.root);
-            for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-                if e.file_name().to_string_lossy().starts_with(&self.0.prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
+    use crate::protocol::testing::{TestNs, WIDE};
 
     fn state(id: u32, seq: u64) -> VehicleStateMsg {
         let s = shoal_core::model::VehicleState {
