@@ -131,7 +131,7 @@ pub enum Command {
         #[arg(long)]
         no_replay_record: bool,
         /// A fleet across hosts: listen for joining hosts on this Zenoh endpoint only
-        /// (tcp/ADDR:PORT, tls/ADDR:PORT or unixsock-stream/PATH). Needs --remote, and a shoal
+        /// (tcp/ADDR:PORT, quic/ADDR:PORT or unixsock-stream/PATH). Needs --remote, and a shoal
         /// built with `--features shoal-launch/zenoh`.
         #[arg(long, value_name = "ENDPOINT", requires = "remote")]
         zenoh_listen: Option<String>,
@@ -146,7 +146,7 @@ pub enum Command {
         /// With --zenoh-listen: how long to wait for every remote vehicle to join, s.
         #[arg(long, default_value_t = 120.0)]
         join_deadline_s: f64,
-        /// A Zenoh configuration file (JSON5) to start from, e.g. TLS certificates (the
+        /// A Zenoh configuration file (JSON5) to start from, e.g. QUIC's TLS certificates (the
         /// endpoints and scouting are always Shoal's).
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
@@ -180,7 +180,7 @@ pub enum Command {
         /// Directory of the shoal-vehicle binary (default: next to shoal).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
-        /// A Zenoh configuration file (JSON5) to start from, e.g. TLS certificates.
+        /// A Zenoh configuration file (JSON5) to start from, e.g. QUIC's TLS certificates.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
         /// Go on in --out after a `shoal join` of these vehicles that died (killed, host

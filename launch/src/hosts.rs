@@ -127,11 +127,25 @@ impl TwoHosts {
         matches!(self, TwoHosts::Namespaces { .. })
     }
 
-    /// Host A's endpoint (the coordinator's host listens there).
+    /// Host A's TCP endpoint (the coordinator's host listens there).
     pub fn endpoint(&self) -> String {
+        self.endpoint_on("tcp")
+    }
+
+    /// Host A's endpoint over the Zenoh link `proto` (`tcp`, `quic`).
+    pub fn endpoint_on(&self, proto: &str) -> String {
+        let port = match self {
+            TwoHosts::Namespaces { .. } => 7447,
+            TwoHosts::Loopback { port, .. } => *port,
+        };
+        format!("{proto}/{}:{port}", self.address_a())
+    }
+
+    /// Host A's IP address as host B reaches it (what a certificate for A names).
+    pub fn address_a(&self) -> &'static str {
         match self {
-            TwoHosts::Namespaces { .. } => format!("tcp/{ADDR_A}:7447"),
-            TwoHosts::Loopback { port, .. } => format!("tcp/127.0.0.1:{port}"),
+            TwoHosts::Namespaces { .. } => ADDR_A,
+            TwoHosts::Loopback { .. } => "127.0.0.1",
         }
     }
 

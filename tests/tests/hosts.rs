@@ -3,7 +3,8 @@
 //! (`shoal_launch::hosts::TwoHosts`; where namespaces cannot be made, loopback TCP, which each
 //! test prints). The hexagon runs with vehicles 4-6 on host B: lockstep byte-identical to
 //! in-process, realtime converging, and each fault across hosts (a killed remote vehicle, a
-//! killed `shoal join`, a cut link restored) detected, survived and rejoined; a join with the
+//! killed `shoal join`, a cut link restored) detected, survived and rejoined; over QUIC with
+//! mutual TLS, lockstep byte-identical and a stranger's certificate kept out; a join with the
 //! wrong run id or scenario is refused in one line. Needs a shoal built with Zenoh (the README's
 //! test command builds it).
 
@@ -33,6 +34,31 @@ fn two_hosts(tag: &str) -> TwoHosts {
     hosts
 }
 
+/// The Zenoh link of a pair: host A's endpoint and each side's `--zenoh-config`.
+struct Link {
+    endpoint: String,
+    config_a: Option<PathBuf>,
+    config_b: Option<PathBuf>,
+}
+
+impl Link {
+    /// Plain TCP, Zenoh's defaults otherwise.
+    fn tcp(hosts: &TwoHosts) -> Link {
+        Link {
+            endpoint: hosts.endpoint(),
+            config_a: None,
+            config_b: None,
+        }
+    }
+}
+
+/// `--zenoh-config FILE` when there is one.
+fn config_args(file: &Option<PathBuf>) -> Vec<String> {
+    file.iter()
+        .flat_map(|f| ["--zenoh-config".to_owned(), f.display().to_string()])
+        .collect()
+}
+
 /// `shoal run` on host A with vehicles 4-6 remote, and `shoal join` of them on host B.
 struct Pair {
     a: ChildGuard,
@@ -41,16 +67,15 @@ struct Pair {
     out_b: PathBuf,
 }
 
-fn start_pair(
+/// `shoal run` on host A with vehicles 4-6 remote, listening on `link`.
+fn start_run(
     hosts: &TwoHosts,
-    dir: &TempDir,
+    out_a: &Path,
     run_id: &str,
     mode: &str,
     scenario_file: &Path,
-    extra_run: &[&str],
-) -> Pair {
-    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
-    let ep = hosts.endpoint();
+    link: &Link,
+) -> ChildGuard {
     let mut run = hosts.on_a(&bin("shoal"));
     run.args([
         "run",
@@ -61,7 +86,7 @@ fn start_pair(
     .args(["--quiet", "--no-plots", "--mode", mode])
     .args([
         "--zenoh-listen",
-        &ep,
+        &link.endpoint,
         "--remote",
         "4,5,6",
         "--run-id",
@@ -72,10 +97,21 @@ fn start_pair(
     } else {
         vec![]
     })
-    .args(extra_run)
+    .args(config_args(&link.config_a))
     .current_dir(repo_root())
     .env("RUST_LOG", "warn");
-    let a = ChildGuard::spawn(&mut run);
+    ChildGuard::spawn(&mut run)
+}
+
+/// `shoal join` of vehicles 4-6 on host B, with `config` as its `--zenoh-config`.
+fn join_command(
+    hosts: &TwoHosts,
+    out_b: &Path,
+    run_id: &str,
+    scenario_file: &Path,
+    endpoint: &str,
+    config: &Option<PathBuf>,
+) -> std::process::Command {
     let mut join = hosts.on_b(&bin("shoal"));
     join.args([
         "join",
@@ -85,15 +121,37 @@ fn start_pair(
     ])
     .args([
         "--zenoh-connect",
-        &ep,
+        endpoint,
         "--vehicles",
         "4,5,6",
         "--run-id",
         run_id,
     ])
-    .args(["--deadline-s", "60"])
+    .args(config_args(config))
     .current_dir(repo_root())
     .env("RUST_LOG", "warn");
+    join
+}
+
+fn start_pair(
+    hosts: &TwoHosts,
+    dir: &TempDir,
+    run_id: &str,
+    mode: &str,
+    scenario_file: &Path,
+    link: &Link,
+) -> Pair {
+    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
+    let a = start_run(hosts, &out_a, run_id, mode, scenario_file, link);
+    let mut join = join_command(
+        hosts,
+        &out_b,
+        run_id,
+        scenario_file,
+        &link.endpoint,
+        &link.config_b,
+    );
+    join.args(["--deadline-s", "60"]);
     let b = ChildGuard::spawn(&mut join);
     Pair { a, b, out_a, out_b }
 }
@@ -127,7 +185,7 @@ fn hexagon_lockstep_with_vehicles_4_to_6_on_a_second_host_is_byte_identical_to_i
         "hex-lockstep",
         "lockstep",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     let b = pair.b.wait_with_deadline(DEADLINE);
     pair.a.wait_with_deadline(DEADLINE).assert_success();
@@ -151,6 +209,127 @@ fn hexagon_lockstep_with_vehicles_4_to_6_on_a_second_host_is_byte_identical_to_i
     assert!(!pair.out_a.join(".parts").exists() && !pair.out_b.join(".parts").exists());
 }
 
+/// The files of a QUIC link with mutual TLS, made by the test (rcgen): a CA; host A's
+/// certificate for its address and host B's, both signed by it; each side's Zenoh
+/// configuration; and a stranger's, whose certificate is its own (self-signed).
+struct MutualTls {
+    a: PathBuf,
+    b: PathBuf,
+    stranger: PathBuf,
+}
+
+fn mutual_tls(dir: &Path, address_a: &str) -> MutualTls {
+    std::fs::create_dir_all(dir).unwrap();
+    let write = |name: &str, text: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "shoal test CA");
+    let ca = rcgen::CertifiedIssuer::self_signed(ca_params, rcgen::KeyPair::generate().unwrap())
+        .unwrap();
+    let ca_pem = write("ca.pem", ca.pem());
+    let certificate = |name: &str, san: &str, signed: bool| {
+        let key = rcgen::KeyPair::generate().unwrap();
+        let params = rcgen::CertificateParams::new(vec![san.to_owned()]).unwrap();
+        let cert = if signed {
+            params.signed_by(&key, &ca).unwrap()
+        } else {
+            params.self_signed(&key).unwrap()
+        };
+        (
+            write(&format!("{name}.pem"), cert.pem()),
+            write(&format!("{name}.key"), key.serialize_pem()),
+        )
+    };
+    let config = |name: &str, tls: Value| {
+        let text = serde_json::json!({ "transport": { "link": { "tls": tls } } }).to_string();
+        write(name, text)
+    };
+    let (a_cert, a_key) = certificate("host-a", address_a, true);
+    let (b_cert, b_key) = certificate("host-b", "host-b", true);
+    let (s_cert, s_key) = certificate("stranger", "stranger", false);
+    let client = |cert: &Path, key: &Path| {
+        serde_json::json!({
+            "root_ca_certificate": ca_pem, "enable_mtls": true,
+            "connect_certificate": cert, "connect_private_key": key,
+        })
+    };
+    MutualTls {
+        a: config(
+            "a.json5",
+            serde_json::json!({
+                "root_ca_certificate": ca_pem, "enable_mtls": true,
+                "listen_certificate": a_cert, "listen_private_key": a_key,
+            }),
+        ),
+        b: config("b.json5", client(&b_cert, &b_key)),
+        stranger: config("stranger.json5", client(&s_cert, &s_key)),
+    }
+}
+
+#[test]
+fn hexagon_lockstep_over_quic_with_mutual_tls_is_byte_identical_and_a_stranger_is_kept_out() {
+    let _heavy = heavy();
+    let hosts = two_hosts("quic");
+    let dir = TempDir::new("hosts-quic");
+    let reference = dir.join("in-process");
+    run_quiet(&scenario("hexagon.toml"), &reference, "in-process");
+    let tls = mutual_tls(&dir.join("tls"), hosts.address_a());
+    let link = Link {
+        endpoint: hosts.endpoint_on("quic"),
+        config_a: Some(tls.a),
+        config_b: Some(tls.b),
+    };
+    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
+    let hexagon = scenario("hexagon.toml");
+    let a = start_run(&hosts, &out_a, "hex-quic", "lockstep", &hexagon, &link);
+    // A host whose certificate the CA did not sign is not let in: its join ends at its deadline.
+    let mut stranger = join_command(
+        &hosts,
+        &dir.join("stranger"),
+        "hex-quic",
+        &hexagon,
+        &link.endpoint,
+        &Some(tls.stranger),
+    );
+    stranger.args(["--deadline-s", "4"]);
+    let stranger = ChildGuard::spawn(&mut stranger).wait_with_deadline(DEADLINE);
+    assert_ne!(stranger.code(), Some(0), "{}", stranger.stderr);
+    let last = stranger.stderr.trim().lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("error: ") && last.contains(&link.endpoint),
+        "{}",
+        stranger.stderr
+    );
+    let mut join = join_command(
+        &hosts,
+        &out_b,
+        "hex-quic",
+        &hexagon,
+        &link.endpoint,
+        &link.config_b,
+    );
+    join.args(["--deadline-s", "60"]);
+    let b = ChildGuard::spawn(&mut join).wait_with_deadline(DEADLINE);
+    a.wait_with_deadline(DEADLINE).assert_success();
+    b.assert_success();
+    for f in ["trajectory.csv", "formation.csv"] {
+        let (got, want) = (
+            std::fs::read(out_a.join(f)).unwrap(),
+            std::fs::read(reference.join(f)).unwrap(),
+        );
+        assert!(got == want, "{f} differs from the in-process run's");
+    }
+    // Not one loss of the link on the way.
+    let ev = events(&out_a);
+    assert!(of_kind(&ev, "fault_detected").is_empty(), "{ev:?}");
+}
+
 #[test]
 fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
     let _heavy = heavy();
@@ -162,7 +341,7 @@ fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
         "hex-rt",
         "realtime",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     let b = pair.b.wait_with_deadline(DEADLINE);
     pair.a.wait_with_deadline(DEADLINE).assert_success();
@@ -227,7 +406,7 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
         "hex-kill",
         "realtime",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     wait_under_way(&pair.out_a, 3000);
     kill(vehicle_pid(&pair.out_b, 5), rustix::process::Signal::KILL);
@@ -296,7 +475,7 @@ fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_
         "hex-kill-join",
         "realtime",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     wait_under_way(&pair.out_a, 3000);
     let t_kill = Instant::now();
@@ -332,7 +511,7 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
         "hex-resume",
         "realtime",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     wait_under_way(&pair.out_a, 3000);
     kill_join(pair.b, &pair.out_b);
@@ -342,13 +521,15 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
     wait_until("the loss of 4-6", Duration::from_secs(30), || {
         std::fs::read_to_string(&log).is_ok_and(|l| l.matches("vehicle lost").count() >= 3)
     });
-    let mut join = hosts.on_b(&bin("shoal"));
-    join.args(["join", scenario("hexagon.toml").to_str().unwrap()])
-        .args(["--out", pair.out_b.to_str().unwrap(), "--resume"])
-        .args(["--zenoh-connect", &hosts.endpoint(), "--vehicles", "4,5,6"])
-        .args(["--run-id", "hex-resume", "--deadline-s", "60"])
-        .current_dir(repo_root())
-        .env("RUST_LOG", "warn");
+    let mut join = join_command(
+        &hosts,
+        &pair.out_b,
+        "hex-resume",
+        &scenario("hexagon.toml"),
+        &hosts.endpoint(),
+        &None,
+    );
+    join.args(["--resume", "--deadline-s", "60"]);
     let again = ChildGuard::spawn(&mut join).wait_with_deadline(DEADLINE);
     pair.a.wait_with_deadline(DEADLINE).assert_success();
     again.assert_success();
@@ -397,7 +578,7 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
         "hex-cut",
         "realtime",
         &scenario("hexagon.toml"),
-        &[],
+        &Link::tcp(&hosts),
     );
     wait_under_way(&pair.out_a, 3000);
     let cut_at = Instant::now();
@@ -490,24 +671,8 @@ fn a_join_with_the_wrong_run_id_or_another_scenario_is_refused_in_one_line() {
     .env("RUST_LOG", "warn");
     let a = ChildGuard::spawn(&mut run);
     let join = |run_id: &str, scenario_file: &Path, out: &str| {
-        let mut c = hosts.on_b(&bin("shoal"));
-        c.args([
-            "join",
-            scenario_file.to_str().unwrap(),
-            "--out",
-            dir.join(out).to_str().unwrap(),
-        ])
-        .args([
-            "--zenoh-connect",
-            &ep,
-            "--vehicles",
-            "4,5,6",
-            "--run-id",
-            run_id,
-        ])
-        .args(["--deadline-s", "15"])
-        .current_dir(repo_root())
-        .env("RUST_LOG", "warn");
+        let mut c = join_command(&hosts, &dir.join(out), run_id, scenario_file, &ep, &None);
+        c.args(["--deadline-s", "15"]);
         ChildGuard::spawn(&mut c).wait_with_deadline(DEADLINE)
     };
     let wrong_id = join("wrong", &scenario("hexagon.toml"), "b1");

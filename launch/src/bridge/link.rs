@@ -18,7 +18,7 @@ const RETRY_MS: u64 = 100;
 /// Opens a peer session that listens on `listen` only (none: nowhere) and connects to
 /// `connect` (retrying every 100 ms for at most its duration; later, when the link is lost,
 /// again until it is back), with multicast and gossip scouting off: no traffic goes anywhere
-/// it was not told to. `base` (a JSON5 file) is read first: TLS certificates, ...
+/// it was not told to. `base` (a JSON5 file) is read first: QUIC's TLS certificates, ...
 pub fn open(
     listen: Option<&str>,
     connect: Option<(&str, Duration)>,

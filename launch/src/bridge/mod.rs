@@ -137,7 +137,7 @@ pub struct RemoteOptions {
     pub run_id: Option<String>,
     /// How long to wait for every remote vehicle to join.
     pub join_deadline: Duration,
-    /// A Zenoh configuration file (JSON5) to start from (TLS certificates, ...).
+    /// A Zenoh configuration file (JSON5) to start from (QUIC's TLS certificates, ...).
     pub zenoh_config: Option<std::path::PathBuf>,
 }
 
@@ -176,17 +176,24 @@ pub fn without_zenoh(what: &str) -> BadInput {
     ))
 }
 
-/// Checks an endpoint: a TCP or TLS `HOST:PORT`, or a Unix socket path. A wildcard address
+/// Checks an endpoint: a TCP or QUIC `HOST:PORT`, or a Unix socket path. A wildcard address
 /// is refused: the bridge listens where it is told, on one interface.
+///
+/// `tls/` is refused on purpose: Zenoh 1.10's TLS link reads and writes one rustls stream
+/// from two tasks at once through an `UnsafeCell` (eclipse-zenoh/zenoh#2557, open), and under
+/// a fleet's traffic the session breaks (measured here: a lockstep hexagon over
+/// `tls/localhost` lost its session 4 times and 2 times in two runs of about 30 s, each a loss
+/// of vehicles 4-6).
+/// QUIC carries TLS 1.3 too, on quinn's separate send and receive streams, with the same
+/// certificate settings (`transport.link.tls`).
 pub fn check_endpoint(ep: &str, flag: &str) -> Result<(), BadInput> {
+    const FORMS: &str = "expected tcp/HOST:PORT, quic/HOST:PORT or unixsock-stream/PATH";
     let bad = |why: &str| BadInput(format!("{flag} {ep}: {why}"));
     let Some((proto, addr)) = ep.split_once('/') else {
-        return Err(bad(
-            "expected tcp/HOST:PORT, tls/HOST:PORT or unixsock-stream/PATH",
-        ));
+        return Err(bad(FORMS));
     };
     match proto {
-        "tcp" | "tls" => {
+        "tcp" | "quic" => {
             let Some((host, port)) = addr.rsplit_once(':') else {
                 return Err(bad("expected HOST:PORT"));
             };
@@ -201,10 +208,11 @@ pub fn check_endpoint(ep: &str, flag: &str) -> Result<(), BadInput> {
             }
             Ok(())
         }
-        "unixsock-stream" if !addr.is_empty() => Ok(()),
-        _ => Err(bad(
-            "expected tcp/HOST:PORT, tls/HOST:PORT or unixsock-stream/PATH",
+        "tls" => Err(bad(
+            "Zenoh 1.10's TLS link breaks under load (eclipse-zenoh/zenoh#2557); use quic/HOST:PORT, TLS 1.3 with the same certificates",
         )),
+        "unixsock-stream" if !addr.is_empty() => Ok(()),
+        _ => Err(bad(FORMS)),
     }
 }
 
@@ -403,12 +411,13 @@ mod tests {
     #[test]
     fn an_endpoint_names_one_interface() {
         check_endpoint("tcp/10.0.0.1:7447", "--zenoh-listen").unwrap();
-        check_endpoint("tls/host-a:7447", "--zenoh-listen").unwrap();
+        check_endpoint("quic/host-a:7447", "--zenoh-listen").unwrap();
         check_endpoint("unixsock-stream//tmp/shoal.sock", "--zenoh-listen").unwrap();
         for bad in [
             "tcp/0.0.0.0:7447",
             "tcp/[::]:7447",
             "tcp/10.0.0.1",
+            "quic/0.0.0.0:7447",
             "udp/10.0.0.1:7447",
             "10.0.0.1:7447",
         ] {
@@ -417,6 +426,19 @@ mod tests {
                 .to_string();
             assert!(e.starts_with(&format!("--zenoh-listen {bad}: ")), "{e}");
         }
+    }
+
+    #[test]
+    fn a_tls_endpoint_is_refused_naming_the_zenoh_issue_and_quic() {
+        let e = check_endpoint("tls/10.0.0.1:7447", "--zenoh-connect")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--zenoh-connect tls/10.0.0.1:7447: "), "{e}");
+        assert!(
+            e.contains("zenoh#2557") && e.contains("quic/HOST:PORT"),
+            "{e}"
+        );
+        assert!(!e.contains('\n'), "{e}");
     }
 
     #[test]
