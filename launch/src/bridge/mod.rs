@@ -108,7 +108,7 @@ pub fn prepare_remote(
         matches!(f.target, shoal_core::faults::Target::Vehicle(id) if opts.remote.contains(&id))
     }) {
         return Err(BadInput(format!(
-            "a fault at t = {} s aims at {}, which runs on another host (--remote): its own host injects it",
+            "a fault at t = {} s aims at {}, which runs on another host (--remote): `shoal join` injects no faults yet; kill or stop that process on its own host",
             f.t_s, f.target
         )));
     }
@@ -426,6 +426,37 @@ mod tests {
                 .to_string();
             assert!(e.starts_with(&format!("--zenoh-listen {bad}: ")), "{e}");
         }
+    }
+
+    #[cfg(feature = "zenoh")]
+    #[test]
+    fn a_fault_or_misbehaviour_aimed_at_a_remote_vehicle_is_refused_and_a_local_one_is_not() {
+        use shoal_core::faults::{Action, Fault, Target};
+        let opts = || RemoteOptions {
+            listen: "tcp/10.0.0.1:7447".into(),
+            remote_spec: "4-6".into(),
+            remote: Vec::new(),
+            run_id: Some("hex1".into()),
+            join_deadline: Duration::from_secs(1),
+            zenoh_config: None,
+        };
+        let kill = |id| Fault {
+            t_s: 30.0,
+            action: Action::Kill,
+            target: Target::Vehicle(id),
+        };
+        let mut ok = opts();
+        prepare_remote(&mut ok, 6, &[kill(2)], &["3:nan@10".into()]).unwrap();
+        assert_eq!(ok.remote, vec![4, 5, 6]);
+        let e = prepare_remote(&mut opts(), 6, &[kill(5)], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("a fault at t = 30 s aims at "), "{e}");
+        assert!(e.contains("runs on another host"), "{e}");
+        let e = prepare_remote(&mut opts(), 6, &[], &["5:nan@10".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--misbehave 5:nan@10: "), "{e}");
     }
 
     #[test]
