@@ -168,15 +168,6 @@ impl Membership {
         lost
     }
 
-    /// The run starts at `at`: no vehicle's silence counts from before it. The time before the
-    /// start (the coordinator's own start-up, the lead) is not theirs to fill, and a vehicle on
-    /// another host starts by a lead that travelled the link, a little after this host's.
-    pub fn silent_from(&mut self, at: Instant) {
-        for m in &mut self.members {
-            m.last_heard = m.last_heard.max(at);
-        }
-    }
-
     /// Vehicle i is lost: out of the formation, its process no longer watched.
     pub fn lose(&mut self, i: usize) {
         let m = &mut self.members[i];
@@ -298,29 +289,6 @@ mod tests {
             .find_lost(&sc, &[], &none, None, t0 + ms(999))
             .iter()
             .all(|l| l.0 != 0));
-    }
-
-    #[test]
-    fn silence_before_the_runs_start_does_not_count() {
-        let sc = scenario(100, 1, 3);
-        let t0 = Instant::now();
-        let hang = Duration::from_millis(30);
-        // Made 200 ms before the start (its lead); no vehicle has spoken yet.
-        let mut fleet = Membership::new(&sc, hang, true, t0);
-        let start = t0 + Duration::from_millis(200);
-        let none = |_: usize| false;
-        let lost_at = |fleet: &Membership, ms| {
-            fleet.find_lost(&sc, &[], &none, None, start + Duration::from_millis(ms))
-        };
-        assert_eq!(lost_at(&fleet, 5).len(), 3, "counted from the construction");
-        fleet.silent_from(start);
-        assert!(lost_at(&fleet, 5).is_empty());
-        assert!(lost_at(&fleet, 30).is_empty());
-        assert_eq!(lost_at(&fleet, 31).len(), 3);
-        // A start in the past moves nobody's silence back.
-        fleet.observe(&state(2, 10, 0, 102), || start + Duration::from_millis(20));
-        fleet.silent_from(t0);
-        assert_eq!(lost_at(&fleet, 40).len(), 2);
     }
 
     #[test]

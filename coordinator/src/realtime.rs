@@ -12,7 +12,6 @@ use shoal_core::event::LossCause;
 use shoal_ipc::clock::Clock;
 use shoal_ipc::percentiles::{histogram, Percentiles};
 use shoal_ipc::sched::{due_ns, Periodic};
-use std::time::Duration;
 
 impl<Io: CoordinatorIo> Coordinator<'_, Io> {
     /// Runs the realtime loop of a fleet started at CLOCK_MONOTONIC `t0_ns` to the end of the
@@ -25,9 +24,6 @@ impl<Io: CoordinatorIo> Coordinator<'_, Io> {
         // Map the peers' segments now, in the lead before t0, not in the first periods.
         self.io.connect()?;
         let started = clock.now();
-        // Silence is counted from the start, not from this process's own start-up.
-        let to_t0 = Duration::from_nanos(t0_ns.saturating_sub(self.io.monotonic_ns()));
-        self.fleet.silent_from(started + to_t0);
         // A restarted coordinator joins the schedule where the clock is.
         let first =
             ((self.io.monotonic_ns().saturating_sub(t0_ns)) as f64 / period_ns).ceil() as u64;
