@@ -364,6 +364,14 @@ fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
 }
 
 /// The pid of the process of `shoal-vehicle --id ID` whose command line names `out`.
+/// The realtime hexagon with 4-6 on host B over TCP, under way (3000 rows on host A).
+fn realtime_hexagon_under_way(hosts: &TwoHosts, dir: &TempDir, run_id: &str) -> Pair {
+    let hexagon = scenario("hexagon.toml");
+    let pair = start_pair(hosts, dir, run_id, "realtime", &hexagon, &Link::tcp(hosts));
+    wait_under_way(&pair.out_a, 3000);
+    pair
+}
+
 fn vehicle_pid(out: &Path, id: u32) -> i32 {
     processes_mentioning(out.to_str().unwrap())
         .into_iter()
@@ -400,15 +408,7 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
     let _heavy = heavy();
     let hosts = two_hosts("kill-remote");
     let dir = TempDir::new("hosts-kill");
-    let pair = start_pair(
-        &hosts,
-        &dir,
-        "hex-kill",
-        "realtime",
-        &scenario("hexagon.toml"),
-        &Link::tcp(&hosts),
-    );
-    wait_under_way(&pair.out_a, 3000);
+    let pair = realtime_hexagon_under_way(&hosts, &dir, "hex-kill");
     kill(vehicle_pid(&pair.out_b, 5), rustix::process::Signal::KILL);
     let b = pair.b.wait_with_deadline(DEADLINE);
     pair.a.wait_with_deadline(DEADLINE).assert_success();
@@ -469,15 +469,7 @@ fn a_killed_join_launcher_loses_its_vehicles_and_the_run_ends_saying_whose_rows_
     let _heavy = heavy();
     let hosts = two_hosts("kill-join");
     let dir = TempDir::new("hosts-kill-join");
-    let pair = start_pair(
-        &hosts,
-        &dir,
-        "hex-kill-join",
-        "realtime",
-        &scenario("hexagon.toml"),
-        &Link::tcp(&hosts),
-    );
-    wait_under_way(&pair.out_a, 3000);
+    let pair = realtime_hexagon_under_way(&hosts, &dir, "hex-kill-join");
     let t_kill = Instant::now();
     kill_join(pair.b, &pair.out_b);
     let a = pair.a.wait_with_deadline(DEADLINE);
@@ -505,15 +497,7 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
     let _heavy = heavy();
     let hosts = two_hosts("resume");
     let dir = TempDir::new("hosts-resume");
-    let pair = start_pair(
-        &hosts,
-        &dir,
-        "hex-resume",
-        "realtime",
-        &scenario("hexagon.toml"),
-        &Link::tcp(&hosts),
-    );
-    wait_under_way(&pair.out_a, 3000);
+    let pair = realtime_hexagon_under_way(&hosts, &dir, "hex-resume");
     kill_join(pair.b, &pair.out_b);
     // The coordinator's host loses them before they come back (a join restarted within the
     // deadline would be seamless: nothing lost, nothing to see).
@@ -572,15 +556,7 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
     let hosts = two_hosts("cut");
     let dir = TempDir::new("hosts-cut");
     // Long enough for a 3 s cut and a rejoin at 10x.
-    let pair = start_pair(
-        &hosts,
-        &dir,
-        "hex-cut",
-        "realtime",
-        &scenario("hexagon.toml"),
-        &Link::tcp(&hosts),
-    );
-    wait_under_way(&pair.out_a, 3000);
+    let pair = realtime_hexagon_under_way(&hosts, &dir, "hex-cut");
     let cut_at = Instant::now();
     // Both hosts' events carry this machine's CLOCK_MONOTONIC (one clock in these tests).
     let cut_ns = monotonic_ns();
