@@ -498,7 +498,7 @@ fn run_multi(
                 time_scale: opts.time_scale,
                 coordinator_deadline_ms: opts.coordinator_deadline_ms,
                 replay_record: opts.replay_record,
-                t0_from_now_ns: None,
+                t0_coordinator_ns: None,
             },
         )?),
         None => None,

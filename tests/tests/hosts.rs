@@ -6,7 +6,8 @@
 //! killed `shoal join`, a cut link restored) detected, survived and rejoined; over QUIC with
 //! mutual TLS, lockstep byte-identical and a stranger's certificate kept out; a join with the
 //! wrong run id or scenario is refused in one line. Needs a shoal built with Zenoh (the README's
-//! test command builds it).
+//! test command builds it). `SHOAL_TEST_LOG` sets the launchers' `RUST_LOG` (default `warn`;
+//! at most `info`: their stderr is read at their end, and a full pipe would stall them).
 
 use serde_json::Value;
 use shoal_launch::hosts::TwoHosts;
@@ -17,6 +18,11 @@ use std::time::{Duration, Instant};
 const DEADLINE: Duration = Duration::from_secs(240);
 /// Realtime runs' `--time-scale`.
 const TIME_SCALE: &str = "10";
+
+/// The launchers' `RUST_LOG`.
+fn log_filter() -> String {
+    std::env::var("SHOAL_TEST_LOG").unwrap_or_else(|_| "warn".into())
+}
 
 fn of_kind<'a>(ev: &'a [Value], kind: &str) -> Vec<&'a Value> {
     ev.iter().filter(|e| e["kind"] == kind).collect()
@@ -99,7 +105,7 @@ fn start_run(
     })
     .args(config_args(&link.config_a))
     .current_dir(repo_root())
-    .env("RUST_LOG", "warn");
+    .env("RUST_LOG", log_filter());
     ChildGuard::spawn(&mut run)
 }
 
@@ -129,7 +135,7 @@ fn join_command(
     ])
     .args(config_args(config))
     .current_dir(repo_root())
-    .env("RUST_LOG", "warn");
+    .env("RUST_LOG", log_filter());
     join
 }
 
@@ -359,11 +365,44 @@ fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
     }
     // No vehicle was ever lost.
     assert!(of_kind(&events(&pair.out_a), "fault_detected").is_empty());
+    assert_clock_read_and_states_current(&pair.out_a, &pair.out_b);
     // The remote vehicles' replay records came with their rows.
     assert_replays_exactly(&pair.out_a);
 }
 
-/// The pid of the process of `shoal-vehicle --id ID` whose command line names `out`.
+/// Host B read host A's clock (one clock on this machine: the offset it found is within its
+/// bound), and the coordinator found few states stale (older than 3 steps): the remote
+/// vehicles ran on the fleet's time. Before B read A's clock (a start sent as a lead from "now"),
+/// its t0 could lag by the start's delivery, past 3 ms at 10x: every remote state was stale.
+fn assert_clock_read_and_states_current(out_a: &Path, out_b: &Path) {
+    let join: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_b.join("join.json")).unwrap()).unwrap();
+    let offset_ns = join["clock_offset_ns"].as_i64().unwrap();
+    let round_trip_ns = join["clock_round_trip_ns"].as_u64().unwrap();
+    assert!(
+        offset_ns.unsigned_abs() <= round_trip_ns.div_ceil(2),
+        "clock offset {offset_ns} ns, round trip {round_trip_ns} ns"
+    );
+    let s = summary(out_a);
+    let stats = &s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["process"] == "coordinator")
+        .unwrap()["stats"];
+    let (stale, ticks) = (
+        stats["stale_states"].as_u64().unwrap(),
+        stats["ticks"].as_u64().unwrap(),
+    );
+    eprintln!("clock offset {offset_ns} ns (round trip {round_trip_ns} ns); {stale} stale states in {ticks} ticks");
+    // Under load a few are (0-200 of 120,000 all local at 10x here, 300-10,000 with 4-6
+    // across the veth pair); with B's t0 late by the start's delivery, all of 4-6's were.
+    assert!(
+        stale * 4 < ticks * 3,
+        "{stale} stale states in {ticks} ticks: more than a quarter of 4-6's"
+    );
+}
+
 /// The realtime hexagon with 4-6 on host B over TCP, under way (3000 rows on host A).
 fn realtime_hexagon_under_way(hosts: &TwoHosts, dir: &TempDir, run_id: &str) -> Pair {
     let hexagon = scenario("hexagon.toml");
@@ -372,6 +411,7 @@ fn realtime_hexagon_under_way(hosts: &TwoHosts, dir: &TempDir, run_id: &str) -> 
     pair
 }
 
+/// The pid of the process of `shoal-vehicle --id ID` whose command line names `out`.
 fn vehicle_pid(out: &Path, id: u32) -> i32 {
     processes_mentioning(out.to_str().unwrap())
         .into_iter()
@@ -550,6 +590,17 @@ fn a_restarted_join_goes_on_after_its_vehicles_last_rows_and_they_rejoin() {
     assert!(shape < 0.5, "final shape error {shape} m after the rejoin");
 }
 
+/// Prints its text if the test panics while it is alive.
+struct SayOnPanic(String);
+
+impl Drop for SayOnPanic {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("{}", self.0);
+        }
+    }
+}
+
 #[test]
 fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_link_rejoins() {
     let _heavy = heavy();
@@ -575,8 +626,18 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
     }
     let restored_after = cut_at.elapsed();
     let b = pair.b.wait_with_deadline(DEADLINE);
-    pair.a.wait_with_deadline(DEADLINE).assert_success();
+    let a = pair.a.wait_with_deadline(DEADLINE);
+    a.assert_success();
     b.assert_success();
+    // Both hosts' logs (the bridges' counts, refusals, Zenoh's warnings) if this test fails.
+    let read = |p: PathBuf| std::fs::read_to_string(&p).unwrap_or_else(|e| format!("{p:?}: {e}"));
+    let _say = SayOnPanic(format!(
+        "host A's stderr:\n{}\nhost B's stderr:\n{}\nhost A's coordinator.log:\n{}\nhost A's summary.json:\n{}",
+        a.stderr,
+        b.stderr,
+        read(pair.out_a.join("logs/coordinator.log")),
+        read(pair.out_a.join("summary.json")),
+    ));
     let ev = events(&pair.out_a);
     let det = assert_remote_vehicles_lost(&ev);
     // Each remote vehicle came back into the formation after the link did.
@@ -617,6 +678,7 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
     let s = summary(&pair.out_a);
     let shape = s["final_shape_error_m"].as_f64().unwrap();
     assert!(shape < 0.5, "final shape error {shape} m after the rejoin");
+    assert_clock_read_and_states_current(&pair.out_a, &pair.out_b);
     eprintln!("cut link: remote vehicles lost {lost_after:?} ms after the cut, restored after {restored_after:?}");
 }
 
@@ -644,7 +706,7 @@ fn a_join_with_the_wrong_run_id_or_another_scenario_is_refused_in_one_line() {
     ])
     .args(["--run-id", "right", "--join-deadline-s", "20"])
     .current_dir(repo_root())
-    .env("RUST_LOG", "warn");
+    .env("RUST_LOG", log_filter());
     let a = ChildGuard::spawn(&mut run);
     let join = |run_id: &str, scenario_file: &Path, out: &str| {
         let mut c = join_command(&hosts, &dir.join(out), run_id, scenario_file, &ep, &None);

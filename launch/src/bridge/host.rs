@@ -43,6 +43,7 @@ pub struct CoordinatorHost {
     // Field order is drop order: the relay threads before the session they use.
     relay: Option<Relay>,
     _queryable: zenoh::query::Queryable<()>,
+    _clock: zenoh::query::Queryable<()>,
     _watch: zenoh::pubsub::Subscriber<()>,
     _token: zenoh::liveliness::LivelinessToken,
     book: Arc<Mutex<Book>>,
@@ -94,9 +95,8 @@ impl CoordinatorHost {
                                     }
                                     b.joins.retain(|_, v| !v.is_empty());
                                     b.joins.insert(req.host, req.vehicles);
-                                    let now = shoal_ipc::clock::monotonic_ns();
                                     let answer = RunInfo {
-                                        t0_from_now_ns: b.t0_ns.map(|t0| t0 as i64 - now as i64),
+                                        t0_coordinator_ns: b.t0_ns,
                                         ..info.clone()
                                     };
                                     serde_json::to_vec(&answer)
@@ -123,6 +123,18 @@ impl CoordinatorHost {
             .callback(answer)
             .wait()
             .map_err(|e| anyhow!("answering joins: {e}"))?;
+        // This host's clock, for the joining hosts to read (`super::clock`): read as late as
+        // possible, in the callback.
+        let clock = session
+            .declare_queryable(keys.clock())
+            .callback(|q: zenoh::query::Query| {
+                let now = shoal_ipc::clock::monotonic_ns().to_string();
+                if let Err(e) = q.reply(q.key_expr().clone(), now).wait() {
+                    tracing::warn!("answering a clock reading: {e}");
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("offering this host's clock: {e}"))?;
         let watch = {
             let (book, keys) = (book.clone(), keys.clone());
             session
@@ -181,6 +193,7 @@ impl CoordinatorHost {
         Ok(Self {
             relay: Some(relay),
             _queryable: queryable,
+            _clock: clock,
             _watch: watch,
             _token: token,
             book,
@@ -227,12 +240,11 @@ impl CoordinatorHost {
         }
     }
 
-    /// Starts the joining hosts' vehicles with this host's at CLOCK_MONOTONIC `t0_ns` (sent
-    /// as the lead from now: the hosts' clocks are not one clock).
+    /// Starts the joining hosts' vehicles with this host's at CLOCK_MONOTONIC `t0_ns` (on this
+    /// host's clock: each joining host has read it, `super::clock`).
     pub fn start_fleet(&self, t0_ns: u64) -> Result<()> {
-        let lead_ns = t0_ns.saturating_sub(shoal_ipc::clock::monotonic_ns());
         self.session
-            .put(self.keys.start(), lead_ns.to_string())
+            .put(self.keys.start(), t0_ns.to_string())
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("starting the joining hosts: {e}"))?;

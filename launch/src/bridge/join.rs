@@ -3,6 +3,7 @@
 //! (mode, time scale, deadlines), bridges them, starts them with the fleet, and at the end
 //! keeps their rows in its own results and hands them (and its events) over.
 
+use super::clock::{ClockOffset, ClockSample};
 use super::link::{self, Keys};
 use super::relay::{Relay, Setup};
 use super::{list, JoinOptions, JoinRequest, RunInfo, JOIN_EVENTS};
@@ -29,6 +30,10 @@ struct JoinRecord<'a> {
     coordinator_host: &'a str,
     vehicles: &'a [u32],
     mode: Mode,
+    /// The coordinator's host's clock minus this host's (CLOCK_MONOTONIC), ns, as read.
+    clock_offset_ns: i64,
+    /// The round trip of that reading, ns: the offset is within half of it.
+    clock_round_trip_ns: u64,
     /// The coordinator's host fetched these results.
     handed_over: bool,
 }
@@ -49,8 +54,11 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     )?;
     let keys = Keys::new(&opts.run_id);
     let host = link::host_name();
-    let (info, t0_here) = ask(&session, &keys, &sc, &ids, &host, opts.deadline)?;
+    let info = ask(&session, &keys, &sc, &ids, &host, opts.deadline)?;
     tracing::info!(run_id = %opts.run_id, vehicles = %list(&ids), mode = info.mode.name(), "joined");
+    let clock = read_clock(&session, &keys, &sc, &info, opts.deadline)?;
+    // A run under way: its t0 on this host's clock.
+    let t0_here = info.t0_coordinator_ns.map(|t0| clock.to_local_ns(t0));
     let out = if opts.resume {
         if !opts.out.join(".parts").is_dir() {
             return Err(BadInput(format!(
@@ -81,7 +89,7 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
         &sc,
         &out,
         opts,
-        (&info, t0_here),
+        (&info, t0_here, &clock),
         &ids,
         (&session, &keys),
         &mut tokens,
@@ -115,6 +123,8 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
         coordinator_host: &opts.connect,
         vehicles: &ids,
         mode: info.mode,
+        clock_offset_ns: clock.remote_minus_local_ns,
+        clock_round_trip_ns: clock.round_trip_ns,
         handed_over,
     };
     let mut json = serde_json::to_string_pretty(&record).context("serialising join.json")?;
@@ -141,7 +151,7 @@ fn ask(
     ids: &[u32],
     host: &str,
     deadline: Duration,
-) -> Result<(RunInfo, Option<u64>)> {
+) -> Result<RunInfo> {
     let req = serde_json::to_vec(&JoinRequest {
         scenario_hash: super::scenario_hash(sc),
         vehicles: ids.to_vec(),
@@ -163,13 +173,8 @@ fn ask(
         if let Ok(reply) = replies.recv() {
             match reply.result() {
                 Ok(sample) => {
-                    let info: RunInfo = serde_json::from_slice(&sample.payload().to_bytes())
-                        .map_err(|e| anyhow!("the run's answer is malformed: {e}"))?;
-                    // A run under way: its t0 from now becomes a t0 on this host's clock, now
-                    // (what follows takes a while).
-                    let now = shoal_ipc::clock::monotonic_ns();
-                    let t0_here = info.t0_from_now_ns.map(|d| now.saturating_add_signed(d));
-                    return Ok((info, t0_here));
+                    return serde_json::from_slice(&sample.payload().to_bytes())
+                        .map_err(|e| anyhow!("the run's answer is malformed: {e}"));
                 }
                 Err(e) => {
                     return Err(BadInput(format!(
@@ -187,6 +192,71 @@ fn ask(
         keys_run_id(keys)
     ))
     .into())
+}
+
+/// Readings of the coordinator's host's clock taken for one estimate (the shortest round trip
+/// decides; 16 cost ~16 round trips).
+const CLOCK_READINGS: usize = 16;
+
+/// Reads the coordinator's host's clock ([`ClockOffset`]), within `deadline`; says the
+/// estimate, and warns when its uncertainty exceeds a realtime step on the wall clock (the
+/// remote vehicles' states would then read as stale at the coordinator's).
+fn read_clock(
+    session: &zenoh::Session,
+    keys: &Keys,
+    sc: &Scenario,
+    info: &RunInfo,
+    deadline: Duration,
+) -> Result<ClockOffset> {
+    let started = Instant::now();
+    let mut samples = Vec::with_capacity(CLOCK_READINGS);
+    while samples.len() < CLOCK_READINGS && started.elapsed() < deadline {
+        let sent_ns = shoal_ipc::clock::monotonic_ns();
+        // No consolidation: the answer is handed over as it arrives, not at the query's end.
+        let replies = session
+            .get(keys.clock())
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(Duration::from_secs(1))
+            .wait()
+            .map_err(|e| anyhow!("reading the coordinator's host's clock: {e}"))?;
+        let Ok(reply) = replies.recv() else {
+            continue;
+        };
+        let received_ns = shoal_ipc::clock::monotonic_ns();
+        let sample = reply.result().map_err(|e| {
+            anyhow!(
+                "the coordinator's host refused a clock reading: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            )
+        })?;
+        let remote_ns = String::from_utf8_lossy(&sample.payload().to_bytes())
+            .parse()
+            .map_err(|e| anyhow!("the coordinator's host's clock reading is malformed: {e}"))?;
+        samples.push(ClockSample {
+            sent_ns,
+            remote_ns,
+            received_ns,
+        });
+    }
+    let clock = ClockOffset::estimate(&samples).ok_or_else(|| {
+        anyhow!("the coordinator's host did not answer a clock reading within {deadline:?}")
+    })?;
+    let step_wall_ns = sc.dt_s / info.time_scale * 1e9;
+    if info.mode == Mode::Realtime && clock.uncertainty_ns() as f64 > step_wall_ns {
+        tracing::warn!(
+            "the coordinator's host's clock is known to {:.3} ms only (half the shortest of {} round trips), more than a step ({:.3} ms at time scale {}): this host's vehicles' states may read as stale there",
+            clock.uncertainty_ns() as f64 / 1e6,
+            samples.len(),
+            step_wall_ns / 1e6,
+            info.time_scale
+        );
+    }
+    tracing::info!(
+        offset_us = clock.remote_minus_local_ns as f64 / 1e3,
+        round_trip_us = clock.round_trip_ns as f64 / 1e3,
+        "read the coordinator's host's clock"
+    );
+    Ok(clock)
 }
 
 fn keys_run_id(keys: &Keys) -> String {
@@ -229,8 +299,8 @@ fn serve_results(
         .map_err(|e| anyhow!("offering the results: {e}"))
 }
 
-/// Waits for the run's start (its payload: the lead to t0, ns), at most `deadline` since
-/// `waited`.
+/// Waits for the run's start (its payload: t0 on the coordinator's host's clock, ns), at most
+/// `deadline` since `waited`.
 fn wait_start(
     start: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     deadline: Duration,
@@ -258,7 +328,7 @@ fn run_vehicles(
     sc: &Scenario,
     out: &OutputDir,
     opts: &JoinOptions,
-    (info, t0_here): (&RunInfo, Option<u64>),
+    (info, t0_here, clock): (&RunInfo, Option<u64>, &ClockOffset),
     ids: &[u32],
     (session, keys): (&zenoh::Session, &Keys),
     tokens: &mut Vec<zenoh::liveliness::LivelinessToken>,
@@ -365,9 +435,8 @@ fn run_vehicles(
         // The run is under way: go on at its time.
         Some(t0) => t0,
         None => {
-            // The lead counts from its arrival: the clock is read after the wait.
-            let lead_ns = wait_start(&start, opts.deadline, waited)?;
-            shoal_ipc::clock::monotonic_ns() + lead_ns
+            let t0_there = wait_start(&start, opts.deadline, waited)?;
+            clock.to_local_ns(t0_there)
         }
     };
     fleet.broadcast(ToChild::Start { t0_ns });

@@ -138,7 +138,12 @@ impl Keys {
         format!("{}/alive/coordinator", self.root)
     }
 
-    /// The start: its payload is the lead to t0, ns.
+    /// The coordinator's host's clock: answered with its CLOCK_MONOTONIC, ns (decimal).
+    pub fn clock(&self) -> String {
+        format!("{}/clock", self.root)
+    }
+
+    /// The start: its payload is t0 on the coordinator's host's clock, ns (decimal).
     pub fn start(&self) -> String {
         format!("{}/start", self.root)
     }

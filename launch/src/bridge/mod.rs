@@ -12,14 +12,15 @@
 //!   the scenario or the vehicles differ), runs its vehicles, and keeps their rows in its own
 //!   results directory too.
 //!
-//! What is here without the `zenoh` feature: the options and the join handshake's types (pure,
-//! tested); with it, `link` (sessions, key expressions), `relay` (the bridge threads), `host`
+//! What is here without the `zenoh` feature: the options, the join handshake's types and the
+//! reading of the other host's clock (`clock`; pure, tested); with it, `link` (sessions, key expressions), `relay` (the bridge threads), `host`
 //! (the coordinator's side) and `join` (the joining side).
 
 use crate::BadInput;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
+pub mod clock;
 #[cfg(feature = "zenoh")]
 mod host;
 #[cfg(feature = "zenoh")]
@@ -299,10 +300,11 @@ pub struct RunInfo {
     pub coordinator_deadline_ms: Option<f64>,
     /// Realtime: the vehicles keep their replay record.
     pub replay_record: bool,
-    /// A join of a run already started (a restarted `shoal join --resume`): the run's t0 is
-    /// this many ns from the answer (negative: past); None: wait for the start.
+    /// A join of a run already started (a restarted `shoal join --resume`): the run's t0 on
+    /// the coordinator's host's CLOCK_MONOTONIC, ns (the joining host maps it onto its own
+    /// clock, [`clock`]); None: wait for the start.
     #[serde(default)]
-    pub t0_from_now_ns: Option<i64>,
+    pub t0_coordinator_ns: Option<u64>,
 }
 
 /// The run's reason to refuse a join, if any: the scenario differs, or a vehicle is not one of

@@ -86,6 +86,14 @@ impl Drop for Relay {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
+        // What a user (or a failed test) reads first when a host stopped hearing the other.
+        let c = &self.counters;
+        tracing::info!(
+            "bridge: relayed {} messages in, {} out, refused {}",
+            c.relayed_in.load(Ordering::Relaxed),
+            c.relayed_out.load(Ordering::Relaxed),
+            c.refused.load(Ordering::Relaxed)
+        );
     }
 }
 
@@ -195,14 +203,28 @@ fn publishers(
         .iter()
         .map(|&id| {
             let k = key(id);
-            setup
+            let p = setup
                 .session
                 .declare_publisher(k.clone())
                 .congestion_control(congestion)
                 .express(true)
                 .wait()
-                .map(|p| (id, p))
-                .map_err(|e| format!("publishing on {k}: {e}"))
+                .map_err(|e| format!("publishing on {k}: {e}"))?;
+            // Whether the other host subscribes: what a user reads when one host stops
+            // hearing the other.
+            let key = k.clone();
+            p.matching_listener()
+                .callback(move |m| {
+                    if m.matching() {
+                        tracing::debug!(key, "bridge: the other host subscribes");
+                    } else {
+                        tracing::debug!(key, "bridge: no subscriber on the other host");
+                    }
+                })
+                .background()
+                .wait()
+                .map_err(|e| format!("watching {k}'s subscribers: {e}"))?;
+            Ok((id, p))
         })
         .collect()
 }
