@@ -462,11 +462,19 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
     // The joining host's launcher saw the exit; its event, in the coordinator's host's log,
     // gives the latency from the death to the detection across the link.
     let exited = of_kind(&ev, "process_exited");
+    let exit = exited
+        .iter()
+        .find(|e| e["vehicle_id"] == 5 && e["status"] == "killed by signal 9")
+        .unwrap_or_else(|| panic!("{ev:?}"));
+    // Its simulated time is the run's (from the commands that host was relayed), just before
+    // the detection: 250 ms of wall time at most is 2.5 s at 10x.
+    let (t_exit, t_det) = (
+        exit["t_s"].as_f64().unwrap(),
+        det[0]["t_s"].as_f64().unwrap(),
+    );
     assert!(
-        exited
-            .iter()
-            .any(|e| e["vehicle_id"] == 5 && e["status"] == "killed by signal 9"),
-        "{ev:?}"
+        t_exit > 0.0 && (t_det - 2.5..=t_det).contains(&t_exit),
+        "exit at {t_exit} s, detection at {t_det} s"
     );
     let latency = det[0]["detection_latency_ms"].as_f64().expect("latency");
     // At most the deadline and the link's delay after the death (less when its last state

@@ -441,6 +441,8 @@ fn run_vehicles(
     };
     fleet.broadcast(ToChild::Start { t0_ns });
     let mut log = EventLog::new(t0_ns);
+    // No coordinator here to report the run's time: the commands it sends carry it.
+    log.relayed_t_s = Some(relay.counters.command_t_s.clone());
     let never = Restart {
         policy: RestartPolicy::Never,
         max: 0,

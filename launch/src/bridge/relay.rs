@@ -70,6 +70,10 @@ pub struct Counters {
     pub relayed_out: AtomicU64,
     /// Messages refused (malformed, out of bounds, not ours).
     pub refused: AtomicU64,
+    /// A joining host: the latest simulated time of a command relayed in, as an `f64`'s bits
+    /// (for the times of its launcher's events; a command's time is never negative, and the
+    /// bits of non-negative `f64`s order as their values).
+    pub command_t_s: Arc<AtomicU64>,
 }
 
 /// The running bridge threads; dropping it stops and joins them.
@@ -310,6 +314,8 @@ fn commands_in(s: Setup) -> Body {
             {
                 Ok(m) => {
                     counters.relayed_in.fetch_add(1, Ordering::Relaxed);
+                    let t_bits = m.t_s.max(0.0).to_bits();
+                    counters.command_t_s.fetch_max(t_bits, Ordering::Relaxed);
                     Some((
                         m.vehicle_id,
                         m.active != 0 && m.flags & COMMAND_FLAG_SYNC == 0,

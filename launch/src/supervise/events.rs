@@ -6,6 +6,8 @@
 use shoal_core::event::{Event, EventKind, LossCause, Source};
 use shoal_core::faults::{Action, Target};
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// How far after a detection the launcher's own view of the death may be timestamped and still
 /// be the death it detected: both wake on the same kernel event, the launcher's `wait` thread a
@@ -28,6 +30,9 @@ pub struct EventLog {
     pub t0_ns: u64,
     /// Latest simulated time known to the launcher, s.
     pub t_sim_s: f64,
+    /// A host whose coordinator runs elsewhere (no coordinator reports its time here): the
+    /// latest simulated time its relayed commands carried, as an `f64`'s bits.
+    pub relayed_t_s: Option<Arc<AtomicU64>>,
 }
 
 impl EventLog {
@@ -37,7 +42,17 @@ impl EventLog {
             entries: Vec::new(),
             t0_ns,
             t_sim_s: 0.0,
+            relayed_t_s: None,
         }
+    }
+
+    /// The latest simulated time the launcher knows of, s.
+    fn known_t_s(&self) -> f64 {
+        let relayed = self
+            .relayed_t_s
+            .as_ref()
+            .map_or(0.0, |t| f64::from_bits(t.load(Ordering::Relaxed)));
+        self.t_sim_s.max(relayed)
     }
 
     fn push(&mut self, mut e: Event) {
@@ -59,7 +74,7 @@ impl EventLog {
             Some(Target::Vehicle(id)) => Some(id),
             _ => None,
         };
-        let t_s = t_s.unwrap_or(self.t_sim_s);
+        let t_s = t_s.unwrap_or_else(|| self.known_t_s());
         let mut e = Event::new(kind, Source::Launcher, t_s, wall_ns, vehicle_id);
         e.process = about;
         self.push(e);
@@ -298,6 +313,20 @@ mod tests {
         assert_eq!(safe[0].detection_latency_ms, Some(1.0));
         assert_eq!(safe[0].since_fault_ms, Some(2.0));
         assert_eq!(safe[1].detection_latency_ms, None);
+    }
+
+    #[test]
+    fn on_a_host_without_its_coordinator_an_exit_takes_the_time_of_the_latest_relayed_command() {
+        let mut log = EventLog::new(0);
+        let relayed = Arc::new(AtomicU64::new(0));
+        log.relayed_t_s = Some(relayed.clone());
+        relayed.store(14.43_f64.to_bits(), Ordering::Relaxed);
+        exited(&mut log, Target::Vehicle(5), MS);
+        assert_eq!(log.entries[0].t_s, 14.43);
+        // A time reported here that is later still wins.
+        log.t_sim_s = 20.0;
+        exited(&mut log, Target::Vehicle(4), 2 * MS);
+        assert_eq!(log.entries[1].t_s, 20.0);
     }
 
     #[test]
