@@ -6,6 +6,7 @@
 pub use rustix::process::{Pid, Signal};
 pub use shoal_core::record::{FormationRow, TrajectoryRow};
 pub mod browser;
+pub mod wan;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

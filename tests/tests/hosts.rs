@@ -4,13 +4,15 @@
 //! test prints). The hexagon runs with vehicles 4-6 on host B: lockstep byte-identical to
 //! in-process, realtime converging, and each fault across hosts (a killed remote vehicle, a
 //! killed `shoal join`, a cut link restored) detected, survived and rejoined; over QUIC with
-//! mutual TLS, lockstep byte-identical and a stranger's certificate kept out; a join with the
-//! wrong run id or scenario is refused in one line. Needs a shoal built with Zenoh (the README's
+//! mutual TLS, lockstep byte-identical and a stranger's certificate kept out, also through a
+//! WAN-like relay that delays and drops datagrams (`shoal_tests::wan`); a join with the wrong
+//! run id or scenario is refused in one line. Needs a shoal built with Zenoh (the README's
 //! test command builds it). `SHOAL_TEST_LOG` sets the launchers' `RUST_LOG` (default `warn`;
 //! at most `info`: their stderr is read at their end, and a full pipe would stall them).
 
 use serde_json::Value;
 use shoal_launch::hosts::TwoHosts;
+use shoal_tests::wan::{WanRelay, WanSpec};
 use shoal_tests::*;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -401,6 +403,103 @@ fn assert_clock_read_and_states_current(out_a: &Path, out_b: &Path) {
         stale * 4 < ticks * 3,
         "{stale} stale states in {ticks} ticks: more than a quarter of 4-6's"
     );
+}
+
+/// Over a WAN-like link (QUIC with mutual TLS through [`WanRelay`] on host A: 5 ms each way,
+/// 2 % of the datagrams dropped each way, seeded), lockstep is still byte-identical to
+/// in-process: QUIC re-sends what is lost, and the tick barrier waits for it. 2 s of the
+/// hexagon (200 ticks), each tick crossing the link there and back.
+#[test]
+fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() {
+    let _heavy = heavy();
+    let hosts = two_hosts("wan");
+    let dir = TempDir::new("hosts-wan");
+    let short = dir.join("hexagon-2s.toml");
+    let text = std::fs::read_to_string(scenario("hexagon.toml")).unwrap();
+    assert!(text.contains("duration_s = 200.0"));
+    std::fs::write(
+        &short,
+        text.replace("duration_s = 200.0", "duration_s = 2.0"),
+    )
+    .unwrap();
+    let reference = dir.join("in-process");
+    run_quiet(&short, &reference, "in-process");
+    let tls = mutual_tls(&dir.join("tls"), hosts.address_a());
+    let listen = hosts.endpoint_on("quic");
+    let port: u16 = listen.rsplit(':').next().unwrap().parse().unwrap();
+    // The relay listens beside A's listener, on A, and B connects to it.
+    let relay_port = port + 1000;
+    let at =
+        |p: u16| -> std::net::SocketAddr { format!("{}:{p}", hosts.address_a()).parse().unwrap() };
+    let netns_a = match &hosts {
+        TwoHosts::Namespaces { a, .. } => Some(a.as_str()),
+        TwoHosts::Loopback { .. } => None,
+    };
+    let spec = WanSpec {
+        one_way: Duration::from_millis(5),
+        loss: 0.02,
+        seed: 17,
+    };
+    let relay = WanRelay::start(netns_a, at(relay_port), at(port), spec).unwrap();
+    let link = Link {
+        endpoint: listen,
+        config_a: Some(tls.a),
+        config_b: Some(tls.b),
+    };
+    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
+    let started = Instant::now();
+    let a = start_run(&hosts, &out_a, "hex-wan", "lockstep", &short, &link);
+    let mut join = join_command(
+        &hosts,
+        &out_b,
+        "hex-wan",
+        &short,
+        &format!("quic/{}", at(relay_port)),
+        &link.config_b,
+    );
+    join.args(["--deadline-s", "60"]);
+    let b = ChildGuard::spawn(&mut join).wait_with_deadline(DEADLINE);
+    let a = a.wait_with_deadline(DEADLINE);
+    let took = started.elapsed();
+    a.assert_success();
+    b.assert_success();
+    for f in ["trajectory.csv", "formation.csv"] {
+        let (got, want) = (
+            std::fs::read(out_a.join(f)).unwrap(),
+            std::fs::read(reference.join(f)).unwrap(),
+        );
+        assert!(got == want, "{f} differs from the in-process run's");
+    }
+    let (forwarded, dropped) = (
+        relay
+            .counters
+            .forwarded
+            .load(std::sync::atomic::Ordering::Relaxed),
+        relay
+            .counters
+            .dropped
+            .load(std::sync::atomic::Ordering::Relaxed),
+    );
+    let s = summary(&out_a);
+    let loop_s = s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["process"] == "coordinator")
+        .unwrap()["stats"]["loop_wall_s"]
+        .as_f64()
+        .unwrap();
+    eprintln!(
+        "WAN-like link ({spec:?}): {forwarded} datagrams forwarded, {dropped} dropped; the coordinator's loop took {loop_s:.2} s for 200 ticks ({:.1} ms a tick), the run {took:?}",
+        loop_s * 1e3 / 200.0
+    );
+    // The link was in the path and did drop (2 % of some thousands of datagrams).
+    assert!(
+        dropped > 0 && forwarded > 10 * dropped,
+        "{forwarded} forwarded, {dropped} dropped"
+    );
+    // Each of the 200 ticks waited for the delay there and back, at least.
+    assert!(took >= 200 * 2 * spec.one_way, "{took:?}");
 }
 
 /// The realtime hexagon with 4-6 on host B over TCP, under way (3000 rows on host A).
