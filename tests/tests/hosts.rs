@@ -84,6 +84,19 @@ fn start_run(
     scenario_file: &Path,
     link: &Link,
 ) -> ChildGuard {
+    let mut run = run_command(hosts, out_a, run_id, mode, scenario_file, link);
+    ChildGuard::spawn(&mut run)
+}
+
+/// The command of [`start_run`], to add to.
+fn run_command(
+    hosts: &TwoHosts,
+    out_a: &Path,
+    run_id: &str,
+    mode: &str,
+    scenario_file: &Path,
+    link: &Link,
+) -> std::process::Command {
     let mut run = hosts.on_a(&bin("shoal"));
     run.args([
         "run",
@@ -108,7 +121,7 @@ fn start_run(
     .args(config_args(&link.config_a))
     .current_dir(repo_root())
     .env("RUST_LOG", log_filter());
-    ChildGuard::spawn(&mut run)
+    run
 }
 
 /// `shoal join` of vehicles 4-6 on host B, with `config` as its `--zenoh-config`.
@@ -448,7 +461,17 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
     };
     let (out_a, out_b) = (dir.join("a"), dir.join("b"));
     let started = Instant::now();
-    let a = start_run(&hosts, &out_a, "hex-wan", "lockstep", &short, &link);
+    // A lost datagram costs QUIC a probe timeout or more (doubling when a probe is lost too):
+    // the deadlines are set past what this link can take, as a user of a lossy link would
+    // (lockstep's defaults, 250 ms and 750 ms, are for one host).
+    let mut run = run_command(&hosts, &out_a, "hex-wan", "lockstep", &short, &link);
+    run.args([
+        "--hang-deadline-ms",
+        "20000",
+        "--coordinator-deadline-ms",
+        "20000",
+    ]);
+    let a = ChildGuard::spawn(&mut run);
     let mut join = join_command(
         &hosts,
         &out_b,
@@ -463,12 +486,14 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
     let took = started.elapsed();
     a.assert_success();
     b.assert_success();
+    let ev = events(&out_a);
+    assert!(of_kind(&ev, "fault_detected").is_empty(), "{ev:?}");
     for f in ["trajectory.csv", "formation.csv"] {
         let (got, want) = (
             std::fs::read(out_a.join(f)).unwrap(),
             std::fs::read(reference.join(f)).unwrap(),
         );
-        assert!(got == want, "{f} differs from the in-process run's");
+        assert!(got == want, "{f} differs from the in-process run's: {ev:?}");
     }
     let (forwarded, dropped) = (
         relay
