@@ -21,6 +21,16 @@ const DEADLINE: Duration = Duration::from_secs(240);
 /// Realtime runs' `--time-scale`.
 const TIME_SCALE: &str = "10";
 
+/// The coordinator's `stats` in a `summary.json`.
+fn coordinator_stats(summary: &Value) -> &Value {
+    &summary["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["process"] == "coordinator")
+        .unwrap()["stats"]
+}
+
 /// The launchers' `RUST_LOG`.
 fn log_filter() -> String {
     std::env::var("SHOAL_TEST_LOG").unwrap_or_else(|_| "warn".into())
@@ -75,20 +85,7 @@ struct Pair {
     out_b: PathBuf,
 }
 
-/// `shoal run` on host A with vehicles 4-6 remote, listening on `link`.
-fn start_run(
-    hosts: &TwoHosts,
-    out_a: &Path,
-    run_id: &str,
-    mode: &str,
-    scenario_file: &Path,
-    link: &Link,
-) -> ChildGuard {
-    let mut run = run_command(hosts, out_a, run_id, mode, scenario_file, link);
-    ChildGuard::spawn(&mut run)
-}
-
-/// The command of [`start_run`], to add to.
+/// `shoal run` on host A with vehicles 4-6 remote, listening on `link` (to spawn, or add to).
 fn run_command(
     hosts: &TwoHosts,
     out_a: &Path,
@@ -163,7 +160,14 @@ fn start_pair(
     link: &Link,
 ) -> Pair {
     let (out_a, out_b) = (dir.join("a"), dir.join("b"));
-    let a = start_run(hosts, &out_a, run_id, mode, scenario_file, link);
+    let a = ChildGuard::spawn(&mut run_command(
+        hosts,
+        &out_a,
+        run_id,
+        mode,
+        scenario_file,
+        link,
+    ));
     let mut join = join_command(
         hosts,
         &out_b,
@@ -308,7 +312,9 @@ fn hexagon_lockstep_over_quic_with_mutual_tls_is_byte_identical_and_a_stranger_i
     };
     let (out_a, out_b) = (dir.join("a"), dir.join("b"));
     let hexagon = scenario("hexagon.toml");
-    let a = start_run(&hosts, &out_a, "hex-quic", "lockstep", &hexagon, &link);
+    let a = ChildGuard::spawn(&mut run_command(
+        &hosts, &out_a, "hex-quic", "lockstep", &hexagon, &link,
+    ));
     // A host whose certificate the CA did not sign is not let in: its join ends at its deadline.
     let mut stranger = join_command(
         &hosts,
@@ -399,12 +405,7 @@ fn assert_clock_read_and_states_current(out_a: &Path, out_b: &Path) {
         "clock offset {offset_ns} ns, round trip {round_trip_ns} ns"
     );
     let s = summary(out_a);
-    let stats = &s["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["process"] == "coordinator")
-        .unwrap()["stats"];
+    let stats = coordinator_stats(&s);
     let (stale, ticks) = (
         stats["stale_states"].as_u64().unwrap(),
         stats["ticks"].as_u64().unwrap(),
@@ -506,14 +507,7 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
             .load(std::sync::atomic::Ordering::Relaxed),
     );
     let s = summary(&out_a);
-    let loop_s = s["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["process"] == "coordinator")
-        .unwrap()["stats"]["loop_wall_s"]
-        .as_f64()
-        .unwrap();
+    let loop_s = coordinator_stats(&s)["loop_wall_s"].as_f64().unwrap();
     eprintln!(
         "WAN-like link ({spec:?}): {forwarded} datagrams forwarded, {dropped} dropped; the coordinator's loop took {loop_s:.2} s for 200 ticks ({:.1} ms a tick), the run {took:?}",
         loop_s * 1e3 / 200.0
