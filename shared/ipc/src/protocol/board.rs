@@ -1,6 +1,11 @@
 //! Blackboards as Shoal uses them: a [`WriteBoard`] this process writes (created under the first
 //! free generation of its name), a [`ReadBoard`] of a peer's, and [`follow_board`], which moves
 //! a reader to the board a restarted peer announces in the gate page.
+//!
+//! A board is generic over its iceoryx2 service type: the processes' own ports are
+//! `ipc::Service` (single-threaded, the cheapest); a host bridge writes from Zenoh's callback
+//! threads and so uses `ipc_threadsafe::Service`, the same shared memory behind a mutex-guarded
+//! handle (the two types differ only in that policy, so their ports meet on one board).
 
 use super::error::{ipc, ProtocolError};
 use super::names::{Board, Key, Limits};
@@ -8,27 +13,28 @@ use iceoryx2::port::reader::{EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::blackboard::BlackboardCreateError;
+use iceoryx2::service::Service;
 use std::cell::Cell;
 
 /// Attempts at a fresh board name before giving up (see [`WriteBoard::create`]).
 const BOARD_GENERATIONS: u32 = 64;
 
 /// A board this process writes, and its entries in the order they were created.
-pub(crate) struct WriteBoard<V: Copy + 'static> {
+pub(crate) struct WriteBoard<V: Copy + 'static, S: Service = ipc::Service> {
     // Field order is drop order: the entries before their writer, the writer before its service.
-    pub(crate) entries: Vec<EntryHandleMut<ipc::Service, Key, V>>,
-    _writer: Writer<ipc::Service, Key>,
-    _board: Board,
+    pub(crate) entries: Vec<EntryHandleMut<S, Key, V>>,
+    _writer: Writer<S, Key>,
+    _board: Board<S>,
     /// Generation of the board (its name's last part).
     pub(crate) generation: u32,
 }
 
-impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> WriteBoard<V> {
+impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static, S: Service> WriteBoard<V, S> {
     /// Creates a board holding `entries` (key, initial value), named `name(g)` for the first
     /// generation g >= `first` not taken (a process started again with an incarnation whose
     /// board a dead process left behind writes the next one), and this process's writer.
     pub(crate) fn create(
-        node: &Node<ipc::Service>,
+        node: &Node<S>,
         name: impl Fn(u32) -> String,
         first: u32,
         limits: &Limits,

@@ -52,6 +52,13 @@ pub(crate) struct Gate {
     n: usize,
 }
 
+// SAFETY: the gate is a shared mapping owned by its `Gate` for the Gate's whole life, and only
+// its atomics are ever accessed (from any thread, as from any process). The launcher's bell
+// and a host bridge's relays (written from Zenoh's threads) share it across threads.
+unsafe impl Send for Gate {}
+// SAFETY: as above: shared access goes through atomics only.
+unsafe impl Sync for Gate {}
+
 impl Gate {
     /// Maps (creating or growing it if needed) the gate of the namespace for a fleet of `n`
     /// (0: the header only, as the launcher's bell needs).
@@ -163,12 +170,6 @@ impl Gate {
 pub struct GateBell {
     gate: Gate,
 }
-
-// SAFETY: the gate is a shared mapping owned by `GateBell` for its whole life, and only its
-// atomics are ever accessed (from any thread, as from any process).
-unsafe impl Send for GateBell {}
-// SAFETY: as above: shared access goes through atomics only.
-unsafe impl Sync for GateBell {}
 
 impl GateBell {
     /// Maps (creating if needed) the gate of the namespace.

@@ -43,6 +43,15 @@ impl IpcNamespace {
     /// starting at once paid for them N^2 times. A run's namespace is new
     /// and the launcher removes it at the end, so a first start has nothing to reap.
     pub fn node(&self, name: &str, reap_dead: bool) -> Result<Node<ipc::Service>, ProtocolError> {
+        self.node_of(name, reap_dead)
+    }
+
+    /// [`Self::node`] of any service type (a host bridge's are `ipc_threadsafe::Service`).
+    pub(crate) fn node_of<S: iceoryx2::service::Service>(
+        &self,
+        name: &str,
+        reap_dead: bool,
+    ) -> Result<Node<S>, ProtocolError> {
         let mut cfg = self.config()?;
         cfg.global.node.cleanup_dead_nodes_on_creation = reap_dead;
         cfg.global.node.cleanup_dead_nodes_on_destruction = false;
@@ -51,7 +60,7 @@ impl IpcNamespace {
             .name(&NodeName::new(name).map_err(ipc("node name"))?)
             .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<S>()
             .map_err(ipc(format!("creating node {name}")))
     }
 }
@@ -76,7 +85,7 @@ pub(crate) type Key = u32;
 /// The one key of a state board.
 pub(crate) const STATE_KEY: Key = 0;
 
-pub(crate) type Board = BlackboardFactory<ipc::Service, Key>;
+pub(crate) type Board<S = ipc::Service> = BlackboardFactory<S, Key>;
 
 /// Reader and writer limits of a board. A state board is read by the coordinator (and the
 /// dead predecessors it may leave behind); the command board by every vehicle and theirs.

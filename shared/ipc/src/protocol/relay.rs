@@ -12,6 +12,10 @@
 //! Every message is checked before it is written on (the bridge is a peer like any other), and
 //! carries the bridge's own pid: a peer watches the process that speaks for the remote one, so
 //! the bridge's death is a loss, and a remote pid (meaningless on this host) is never watched.
+//!
+//! The two writers ([`StateRelay`], [`CommandRelay`]) are `Send`: their ports are
+//! `ipc_threadsafe::Service`, so a bridge writes a message from the thread it arrived on
+//! (Zenoh's callback) instead of handing it to a thread of its own, a wake-up less per hop.
 
 use super::board::{follow_board, ReadBoard, WriteBoard};
 use super::error::ProtocolError;
@@ -38,11 +42,11 @@ fn check_ids(n: usize, ids: &[u32]) -> Result<(), ProtocolError> {
 /// The coordinator's host: writes the remote vehicles' states on boards of their own.
 pub struct StateRelay {
     /// (vehicle id, its board), in the order of the ids given.
-    boards: Vec<(u32, WriteBoard<VehicleStateMsg>)>,
+    boards: Vec<(u32, WriteBoard<VehicleStateMsg, ipc_threadsafe::Service>)>,
     gate: Gate,
     n: usize,
     bounds: StateBounds,
-    _node: Node<ipc::Service>,
+    _node: Node<ipc_threadsafe::Service>,
 }
 
 impl StateRelay {
@@ -55,7 +59,7 @@ impl StateRelay {
         bounds: StateBounds,
     ) -> Result<Self, ProtocolError> {
         check_ids(n, ids)?;
-        let node = ns.node("bridge-states", false)?;
+        let node = ns.node_of("bridge-states", false)?;
         let gate = Gate::open(ns, n)?;
         let mut boards = Vec::with_capacity(ids.len());
         for &id in ids {
@@ -187,12 +191,12 @@ impl CommandTap {
 
 /// A joining host: writes the command board its vehicles read, standing in for the coordinator.
 pub struct CommandRelay {
-    commands: WriteBoard<VehicleCommandMsg>,
+    commands: WriteBoard<VehicleCommandMsg, ipc_threadsafe::Service>,
     /// The vehicles of this host.
     ids: Vec<u32>,
     gate: Gate,
     bounds: StateBounds,
-    _node: Node<ipc::Service>,
+    _node: Node<ipc_threadsafe::Service>,
 }
 
 impl CommandRelay {
@@ -206,7 +210,7 @@ impl CommandRelay {
         bounds: StateBounds,
     ) -> Result<Self, ProtocolError> {
         check_ids(n, ids)?;
-        let node = ns.node("bridge-coordinator", false)?;
+        let node = ns.node_of("bridge-coordinator", false)?;
         let entries: Vec<_> = (1..=n as u32)
             .map(|id| (id, VehicleCommandMsg::UNWRITTEN))
             .collect();
@@ -436,6 +440,64 @@ mod tests {
             std::process::id(),
             "the bridge speaks for the vehicle"
         );
+    }
+
+    /// The writers move to the thread a message arrives on (a bridge writes from Zenoh's
+    /// callback): made on one thread, written from another, read by the single-threaded ports.
+    #[test]
+    fn relays_made_on_one_thread_write_from_another_onto_the_processes_boards() {
+        fn send<T: Send>(t: T) -> T {
+            t
+        }
+        let (a, b) = (TestNs::new(), TestNs::new());
+        let coordinator = CoordinatorPorts::open(&a.0, 2, 0, WIDE).unwrap();
+        let states_in = send(StateRelay::open(&a.0, 2, &[1], WIDE).unwrap());
+        let commands_in = send(CommandRelay::open(&b.0, 2, &[1], WIDE).unwrap());
+        let vehicle = VehiclePorts::open(&b.0, 2, 1, 0, WIDE).unwrap();
+        coordinator.connect().unwrap();
+        vehicle.connect().unwrap();
+        let command = VehicleCommandMsg {
+            protocol_version: PROTOCOL_VERSION,
+            vehicle_id: 1,
+            seq: 3,
+            t_s: 0.03,
+            incarnation: 0,
+            pid: 1,
+            flags: 0,
+            active: 1,
+            u1_mps2: 0.5,
+            u2_mps2: -0.125,
+        };
+        std::thread::spawn(move || {
+            states_in.relay(&state(1, 3), "host b", true).unwrap();
+            commands_in.relay(&command, "host a").unwrap();
+            commands_in.publish(Some(1));
+            // Dropped here, on the thread that wrote: the boards stay until their readers go.
+        })
+        .join()
+        .unwrap();
+        assert!(vehicle.wait_command(Duration::from_secs(5)).unwrap());
+        let mut got = Vec::new();
+        vehicle
+            .drain_commands(|m, verdict| {
+                verdict.unwrap();
+                got.push(*m);
+            })
+            .unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(
+            (got[0].seq, got[0].u1_mps2, got[0].u2_mps2),
+            (3, 0.5, -0.125)
+        );
+        let mut seen = Vec::new();
+        coordinator
+            .drain_states(|id, m, verdict| {
+                verdict.unwrap();
+                seen.push((id, *m));
+            })
+            .unwrap();
+        assert_eq!(seen.len(), 1);
+        assert_eq!((seen[0].0, seen[0].1.seq), (1, 3));
     }
 
     #[test]
