@@ -503,6 +503,9 @@ fn run_multi(
         )?),
         None => None,
     };
+    if bridge.is_some() {
+        crate::supervise::pin_bridge_with_fleet(std::process::id() as i32, opts.pin);
+    }
     let connected = (|| -> Result<()> {
         fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
         for v in sc

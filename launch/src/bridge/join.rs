@@ -36,6 +36,9 @@ struct JoinRecord<'a> {
     clock_round_trip_ns: u64,
     /// The coordinator's host fetched these results.
     handed_over: bool,
+    /// Where this host's vehicles (and the bridge) ran, and why (lockstep: measured here as
+    /// `shoal run --pin auto` measures; realtime: left to the scheduler).
+    placement: &'a supervise::Placement,
 }
 
 /// Runs `shoal join`.
@@ -85,11 +88,16 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     // The vehicles' readiness tokens, kept until the results are handed over (their end
     // before that would read as a lost host at the coordinator's).
     let mut tokens = Vec::new();
+    let placement = match info.mode {
+        Mode::Realtime => supervise::Placement::asked(supervise::Pin::None),
+        _ => supervise::probe_lockstep(ids.len()),
+    };
+    tracing::debug!(pin = placement.pin.name(), why = placement.why, "placement");
     let outcome = run_vehicles(
         &sc,
         &out,
         opts,
-        (&info, t0_here, &clock),
+        (&info, t0_here, &clock, placement.pin),
         &ids,
         (&session, &keys),
         &mut tokens,
@@ -126,6 +134,7 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
         clock_offset_ns: clock.remote_minus_local_ns,
         clock_round_trip_ns: clock.round_trip_ns,
         handed_over,
+        placement: &placement,
     };
     let mut json = serde_json::to_string_pretty(&record).context("serialising join.json")?;
     json.push('\n');
@@ -328,7 +337,7 @@ fn run_vehicles(
     sc: &Scenario,
     out: &OutputDir,
     opts: &JoinOptions,
-    (info, t0_here, clock): (&RunInfo, Option<u64>, &ClockOffset),
+    (info, t0_here, clock, pin): (&RunInfo, Option<u64>, &ClockOffset, supervise::Pin),
     ids: &[u32],
     (session, keys): (&zenoh::Session, &Keys),
     tokens: &mut Vec<zenoh::liveliness::LivelinessToken>,
@@ -392,7 +401,8 @@ fn run_vehicles(
             }
             .to_args(),
             log,
-            cpu: None,
+            // Numbered as `shoal run` numbers its children (0: the coordinator).
+            cpu: pin.cpu_for(ids.iter().position(|&i| i == id).unwrap_or(0) + 1),
             env,
         }
     };
@@ -417,6 +427,7 @@ fn run_vehicles(
         poll: super::poll_period(sc, info),
         peer: "the coordinator's host".into(),
     })?;
+    supervise::pin_bridge_with_fleet(std::process::id() as i32, pin);
     let start = session
         .declare_subscriber(keys.start())
         .wait()

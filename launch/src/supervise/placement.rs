@@ -229,9 +229,54 @@ pub fn pin_process(pid: i32, cpu: usize) {
     }
 }
 
+/// A run across hosts: when its fleet shares one CPU, the host's bridge (process `pid`, the
+/// launcher: its threads and Zenoh's, made by now; any made later inherit the placement)
+/// joins it there. The bridge is woken at every tick, and the measurement that put the fleet
+/// on one CPU found a wake-up across CPUs dearer than sharing one (on these VMs a wake-up of
+/// an idle CPU costs 50-100 us, half a Zenoh round trip). Other placements leave it be.
+pub fn pin_bridge_with_fleet(pid: i32, pin: Pin) {
+    if pin == Pin::OneCpu {
+        if let Some(cpu) = pin.cpu_for(0) {
+            pin_process(pid, cpu);
+            tracing::debug!(cpu, "the bridge runs on the fleet's CPU");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The CPUs process `pid` may run on, as the kernel lists them.
+    fn cpus_allowed(pid: u32) -> String {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            .unwrap()
+            .trim()
+            .to_owned()
+    }
+
+    #[test]
+    fn a_bridge_joins_a_fleet_on_one_cpu_and_is_left_be_otherwise() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let before = cpus_allowed(pid);
+        for pin in [Pin::None, Pin::Spread] {
+            pin_bridge_with_fleet(pid as i32, pin);
+            assert_eq!(cpus_allowed(pid), before, "{pin:?}");
+        }
+        pin_bridge_with_fleet(pid as i32, Pin::OneCpu);
+        let want = (cpus() - 1).to_string();
+        let after = cpus_allowed(pid);
+        let _ = child.kill();
+        let _ = child.wait();
+        assert_eq!(after, want);
+    }
 
     fn probe(one_cpu: f64, unpinned: f64) -> PlacementProbe {
         PlacementProbe {
