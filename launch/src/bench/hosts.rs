@@ -24,6 +24,8 @@ const REMOTE: &str = "4,5,6";
 const FLOOR_ROUNDS: u64 = 20_000;
 /// The target: cross-host tick p50 over the link's round trip p50.
 pub const TARGET_RATIO: f64 = 1.3;
+/// The floor over the veth pair with both processes on one CPU.
+const ONE_CPU_FLOOR: &str = "tcp over veth, both on one CPU";
 
 /// One lockstep case's median round.
 #[derive(Debug, Clone, Serialize)]
@@ -178,8 +180,15 @@ fn lockstep_run(
     Ok((rate, c.tick_us.p50, c.tick_us.p99))
 }
 
-/// One floor: pong listening on `endpoint` (on host A), ping connecting (on host B).
-fn floor(dir: &Path, hosts: Option<&TwoHosts>, endpoint: &str, quick: bool) -> Result<PingPong> {
+/// One floor: pong listening on `endpoint` (on host A), ping connecting (on host B); both on
+/// CPU `cpu` if given (else where the scheduler puts them).
+fn floor(
+    dir: &Path,
+    hosts: Option<&TwoHosts>,
+    endpoint: &str,
+    cpu: Option<usize>,
+    quick: bool,
+) -> Result<PingPong> {
     let exe = exe()?;
     let rounds = if quick { 2_000 } else { FLOOR_ROUNDS };
     let mut pong = hosts.map_or_else(|| Command::new(&exe), |h| h.on_a(&exe));
@@ -187,6 +196,10 @@ fn floor(dir: &Path, hosts: Option<&TwoHosts>, endpoint: &str, quick: bool) -> R
     let mut ping = hosts.map_or_else(|| Command::new(&exe), |h| h.on_b(&exe));
     ping.args(["bench-child", "zenoh-ping", "--endpoint", endpoint])
         .args(["--steps", &rounds.to_string()]);
+    if let Some(cpu) = cpu {
+        pong.args(["--cpu", &cpu.to_string()]);
+        ping.args(["--cpu", &cpu.to_string()]);
+    }
     let (log_pong, log_ping) = (dir.join("pong.log"), dir.join("ping.log"));
     let mut set = ChildSet::new();
     for (cmd, log) in [(pong, &log_pong), (ping, &log_ping)] {
@@ -245,24 +258,40 @@ pub fn measure(dir: &Path, quick: bool, rounds: u32) -> Result<HostsBench> {
         .collect();
     let mut floors = Vec::new();
     let sock = dir.join("zenoh-floor.sock");
-    let links: Vec<(&str, Option<&TwoHosts>, String)> = vec![
-        ("tcp over veth", ns.then_some(&hosts), hosts.endpoint()),
+    // The plain ping-pong (the floor: placed by the scheduler), and the same over the
+    // veth pair placed as `--pin auto` places a lockstep fleet here when it chooses one CPU.
+    let one_cpu = crate::supervise::Pin::OneCpu.cpu_for(0);
+    let links: Vec<(&str, Option<&TwoHosts>, String, Option<usize>)> = vec![
+        (
+            "tcp over veth",
+            ns.then_some(&hosts),
+            hosts.endpoint(),
+            None,
+        ),
+        (
+            ONE_CPU_FLOOR,
+            ns.then_some(&hosts),
+            hosts.endpoint(),
+            one_cpu,
+        ),
         (
             "tcp loopback",
             None,
             format!("tcp/127.0.0.1:{}", 22_000 + std::process::id() % 10_000),
+            None,
         ),
         (
             "unix socket",
             None,
             format!("unixsock-stream/{}", sock.display()),
+            None,
         ),
     ];
-    for (link, on, ep) in links {
-        if link == "tcp over veth" && on.is_none() {
+    for (link, on, ep, cpu) in links {
+        if link != "tcp loopback" && link != "unix socket" && on.is_none() {
             continue;
         }
-        let r = floor(dir, on, &ep, quick).with_context(|| format!("the {link} floor"))?;
+        let r = floor(dir, on, &ep, cpu, quick).with_context(|| format!("the {link} floor"))?;
         floors.push(Floor {
             link: link.into(),
             p50_us: r.p50_us,
@@ -321,7 +350,7 @@ impl HostsBench {
                     .join(", ")
             );
         }
-        s.push_str("\nThe link's floor: a plain Zenoh ping-pong, 80 bytes, two processes, peer to peer.\n\n| link | round trip p50 (us) | p99 (us) |\n|---|---:|---:|\n");
+        s.push_str("\nThe cases run as `shoal run` and `shoal join` place them (`--pin auto`). The link's floor: a plain Zenoh ping-pong, 80 bytes, two processes, peer to peer, placed by the scheduler (and once on one CPU).\n\n| link | round trip p50 (us) | p99 (us) |\n|---|---:|---:|\n");
         for f in &self.floors {
             let _ = writeln!(s, "| {} | {:.1} | {:.1} |", f.link, f.p50_us, f.p99_us);
         }
@@ -332,6 +361,14 @@ impl HostsBench {
                 if r <= TARGET_RATIO { "met" } else { "not met" }
             );
         }
+        if let (Some(two), Some(f)) = (self.case("two hosts"), self.floor(ONE_CPU_FLOOR)) {
+            let _ = writeln!(
+                s,
+                "Against the ping-pong on one CPU ({:.1} us: no hop waits for an idle CPU to wake, as none does in the tick when `--pin auto` puts the fleet and its bridge on one CPU): **{:.2}x**.",
+                f.p50_us,
+                two.tick_p50_us / f.p50_us
+            );
+        }
         if let (Some(local), Some(own), Some(two)) = (
             self.case("local"),
             self.case("bridge to itself"),
@@ -339,9 +376,9 @@ impl HostsBench {
         ) {
             let _ = writeln!(
                 s,
-                "Where the time goes (p50): the local exchange {:.1} us; the bridge over loopback adds {:.1} us (of which the loopback round trip is {}); the second host's link adds {:.1} us more.",
+                "Where the time goes (p50): the local exchange {:.1} us; the bridge to itself {:.1} us (Zenoh's round trip over loopback: {}); the second host's link adds {:.1} us.",
                 local.tick_p50_us,
-                own.tick_p50_us - local.tick_p50_us,
+                own.tick_p50_us,
                 self.floor("tcp loopback")
                     .map_or("-".into(), |f| format!("{:.1} us", f.p50_us)),
                 two.tick_p50_us - own.tick_p50_us
@@ -434,4 +471,60 @@ pub fn ping(endpoint: &str, rounds: u64) -> Result<PingPong> {
         p50_us: at(0.5),
         p99_us: at(0.99),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn case(name: &str, p50: f64) -> HostCase {
+        HostCase {
+            name: name.into(),
+            ticks_per_s: 1e6 / p50,
+            tick_p50_us: p50,
+            tick_p99_us: 2.0 * p50,
+            round_p50_us: vec![p50],
+        }
+    }
+
+    fn floor(link: &str, p50: f64) -> Floor {
+        Floor {
+            link: link.into(),
+            p50_us: p50,
+            p99_us: 2.0 * p50,
+        }
+    }
+
+    #[test]
+    fn the_section_states_the_ratio_to_the_plain_floor_and_to_the_one_cpu_floor() {
+        let b = HostsBench {
+            hosts: "two namespaces".into(),
+            steps: 100,
+            rounds: 1,
+            cases: vec![
+                case("local", 30.0),
+                case("bridge to itself", 250.0),
+                case("two hosts", 260.0),
+            ],
+            floors: vec![
+                floor("tcp over veth", 200.0),
+                floor(ONE_CPU_FLOOR, 130.0),
+                floor("tcp loopback", 190.0),
+            ],
+        };
+        assert_eq!(b.ratio_to_floor(), Some(1.3));
+        let md = b.markdown();
+        assert!(md.contains("**1.30x** (target <= 1.3x: met)"), "{md}");
+        assert!(md.contains("one CPU (130.0 us"), "{md}");
+        assert!(md.contains("**2.00x**"), "{md}");
+        assert!(md.contains("the second host's link adds 10.0 us"), "{md}");
+        let over = HostsBench {
+            cases: vec![case("two hosts", 300.0)],
+            floors: vec![floor("tcp loopback", 200.0)],
+            ..b
+        };
+        assert!(over
+            .markdown()
+            .contains("**1.50x** (target <= 1.3x: not met)"));
+    }
 }

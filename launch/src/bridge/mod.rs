@@ -13,8 +13,9 @@
 //!   results directory too.
 //!
 //! What is here without the `zenoh` feature: the options, the join handshake's types and the
-//! reading of the other host's clock (`clock`; pure, tested); with it, `link` (sessions, key expressions), `relay` (the bridge threads), `host`
-//! (the coordinator's side) and `join` (the joining side).
+//! reading of the other host's clock (`clock`; pure, tested); with it, `link` (sessions, key
+//! expressions), `relay` (what the bridge writes from Zenoh's callbacks, and the threads that
+//! read the boards), `host` (the coordinator's side) and `join` (the joining side).
 
 use crate::BadInput;
 use serde::{Deserialize, Serialize};
