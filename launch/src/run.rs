@@ -503,9 +503,9 @@ fn run_multi(
         )?),
         None => None,
     };
-    if bridge.is_some() {
-        crate::supervise::pin_bridge_with_fleet(std::process::id() as i32, opts.pin);
-    }
+    let bridge_pin = bridge
+        .as_ref()
+        .and_then(|_| crate::supervise::pin_bridge_with_fleet(std::process::id() as i32, opts.pin));
     let connected = (|| -> Result<()> {
         fleet.spawn(make_spec(Target::Coordinator, 0, &opts.faults, None))?;
         for v in sc
@@ -601,6 +601,7 @@ fn run_multi(
     if let Some(b) = bridge.take() {
         b.close();
     }
+    drop(bridge_pin);
     let fetched = match fetched {
         Ok(events) => {
             log.entries.extend(events);

@@ -427,7 +427,8 @@ fn run_vehicles(
         poll: super::poll_period(sc, info),
         peer: "the coordinator's host".into(),
     })?;
-    supervise::pin_bridge_with_fleet(std::process::id() as i32, pin);
+    // Held until this function returns: the results' hand-over has the machine.
+    let _bridge_pin = supervise::pin_bridge_with_fleet(std::process::id() as i32, pin);
     let start = session
         .declare_subscriber(keys.start())
         .wait()

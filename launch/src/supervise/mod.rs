@@ -12,7 +12,7 @@ mod plan;
 pub use events::EventLog;
 pub use fleet::{ChildSpec, Fleet, Proc, SpecFactory};
 pub use placement::{
-    pin_bridge_with_fleet, pin_process, probe_lockstep, Pin, Placement, PlacementProbe,
+    pin_bridge_with_fleet, pin_process, probe_lockstep, BridgePin, Pin, Placement, PlacementProbe,
     PROBE_MAX_N, PROBE_ROUNDS, UNPINNED_MARGIN,
 };
 pub use plan::{OnFailure, Plan, Restart, RestartPolicy};

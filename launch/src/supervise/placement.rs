@@ -213,16 +213,20 @@ pub fn probe_lockstep(n: usize) -> Placement {
     }
 }
 
-/// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
-/// skipped, and a refused placement only costs speed).
-pub fn pin_process(pid: i32, cpu: usize) {
-    let tids: Vec<i32> = std::fs::read_dir(format!("/proc/{pid}/task"))
+/// The threads of process `pid` now (itself if they cannot be listed).
+fn tids(pid: i32) -> Vec<i32> {
+    std::fs::read_dir(format!("/proc/{pid}/task"))
         .map(|dir| {
             dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
                 .collect()
         })
-        .unwrap_or_else(|_| vec![pid]);
-    for tid in tids {
+        .unwrap_or_else(|_| vec![pid])
+}
+
+/// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
+/// skipped, and a refused placement only costs speed).
+pub fn pin_process(pid: i32, cpu: usize) {
+    for tid in tids(pid) {
         if let Err(e) = pin_thread(tid, cpu) {
             tracing::debug!(pid, tid, cpu, "sched_setaffinity refused: {e}");
         }
@@ -231,14 +235,37 @@ pub fn pin_process(pid: i32, cpu: usize) {
 
 /// A run across hosts: when its fleet shares one CPU, the host's bridge (process `pid`, the
 /// launcher: its threads and Zenoh's, made by now; any made later inherit the placement)
-/// joins it there. The bridge is woken at every tick, and the measurement that put the fleet
-/// on one CPU found a wake-up across CPUs dearer than sharing one (on these VMs a wake-up of
-/// an idle CPU costs 50-100 us, half a Zenoh round trip). Other placements leave it be.
-pub fn pin_bridge_with_fleet(pid: i32, pin: Pin) {
-    if pin == Pin::OneCpu {
-        if let Some(cpu) = pin.cpu_for(0) {
-            pin_process(pid, cpu);
-            tracing::debug!(cpu, "the bridge runs on the fleet's CPU");
+/// joins it there, until the returned hold is dropped (then every thread may run where it
+/// could before: what the launcher does after the run, such as plots, has the machine). The
+/// bridge is woken at every tick, and the measurement that put the fleet on one CPU found a
+/// wake-up across CPUs dearer than sharing one (on these VMs a wake-up of an idle CPU costs
+/// 50-100 us, half a Zenoh round trip). Other placements leave it be (none).
+pub fn pin_bridge_with_fleet(pid: i32, pin: Pin) -> Option<BridgePin> {
+    if pin != Pin::OneCpu {
+        return None;
+    }
+    let cpu = pin.cpu_for(0)?;
+    let before = shoal_ipc::sched::affinity(pid)
+        .map_err(|e| tracing::debug!(pid, "sched_getaffinity refused: {e}"))
+        .ok()?;
+    pin_process(pid, cpu);
+    tracing::debug!(cpu, "the bridge runs on the fleet's CPU");
+    Some(BridgePin { pid, before })
+}
+
+/// A bridge's hold on its fleet's CPU ([`pin_bridge_with_fleet`]); dropping it lets every
+/// thread of the process run where it could before.
+pub struct BridgePin {
+    pid: i32,
+    before: rustix::thread::CpuSet,
+}
+
+impl Drop for BridgePin {
+    fn drop(&mut self) {
+        for tid in tids(self.pid) {
+            if let Err(e) = shoal_ipc::sched::set_affinity(tid, &self.before) {
+                tracing::debug!(pid = self.pid, tid, "sched_setaffinity refused: {e}");
+            }
         }
     }
 }
@@ -259,7 +286,7 @@ mod tests {
     }
 
     #[test]
-    fn a_bridge_joins_a_fleet_on_one_cpu_and_is_left_be_otherwise() {
+    fn a_bridge_joins_a_fleet_on_one_cpu_until_released_and_is_left_be_otherwise() {
         let mut child = std::process::Command::new("sleep")
             .arg("30")
             .spawn()
@@ -267,15 +294,17 @@ mod tests {
         let pid = child.id();
         let before = cpus_allowed(pid);
         for pin in [Pin::None, Pin::Spread] {
-            pin_bridge_with_fleet(pid as i32, pin);
+            assert!(pin_bridge_with_fleet(pid as i32, pin).is_none());
             assert_eq!(cpus_allowed(pid), before, "{pin:?}");
         }
-        pin_bridge_with_fleet(pid as i32, Pin::OneCpu);
-        let want = (cpus() - 1).to_string();
-        let after = cpus_allowed(pid);
+        let hold = pin_bridge_with_fleet(pid as i32, Pin::OneCpu);
+        let pinned = cpus_allowed(pid);
+        drop(hold);
+        let released = cpus_allowed(pid);
         let _ = child.kill();
         let _ = child.wait();
-        assert_eq!(after, want);
+        assert_eq!(pinned, (cpus() - 1).to_string());
+        assert_eq!(released, before, "the hold gives back what the process had");
     }
 
     fn probe(one_cpu: f64, unpinned: f64) -> PlacementProbe {

@@ -48,9 +48,25 @@ pub fn pin_thread(tid: i32, cpu: usize) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Number of CPUs available to this process.
+/// Number of CPUs available to this process when it first asked: a launcher that later pins
+/// its own threads (a host bridge joining its fleet's CPU) still places the children it
+/// restarts as it placed the first ones.
 pub fn cpus() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    static CPUS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// The CPUs thread `tid` (0: the calling thread) may run on.
+pub fn affinity(tid: i32) -> std::io::Result<rustix::thread::CpuSet> {
+    Ok(rustix::thread::sched_getaffinity(
+        rustix::thread::Pid::from_raw(tid),
+    )?)
+}
+
+/// Lets thread `tid` (0: the calling thread) run on `cpus`.
+pub fn set_affinity(tid: i32, cpus: &rustix::thread::CpuSet) -> std::io::Result<()> {
+    rustix::thread::sched_setaffinity(rustix::thread::Pid::from_raw(tid), cpus)?;
+    Ok(())
 }
 
 /// Which process of a realtime fleet a schedule is for.
