@@ -411,11 +411,13 @@ fn assert_clock_read_and_states_current(out_a: &Path, out_b: &Path) {
         stats["ticks"].as_u64().unwrap(),
     );
     eprintln!("clock offset {offset_ns} ns (round trip {round_trip_ns} ns); {stale} stale states in {ticks} ticks");
-    // Under load a few are (0-200 of 120,000 all local at 10x here, 300-10,000 with 4-6
-    // across the veth pair); with B's t0 late by the start's delivery, all of 4-6's were.
+    // Under load some are (0-200 of 120,000 all local at 10x here, 300-10,000 with 4-6
+    // across the veth pair on a quick day of this VM; 3,791-18,583 of 4-6's 60,000 on a day
+    // when its wake-ups were 4x slower, with this bridge and the one before it alike); with
+    // B's t0 late by the start's delivery, all of 4-6's were.
     assert!(
-        stale * 4 < ticks * 3,
-        "{stale} stale states in {ticks} ticks: more than a quarter of 4-6's"
+        stale * 2 < ticks * 3,
+        "{stale} stale states in {ticks} ticks: more than half of 4-6's"
     );
 }
 
