@@ -361,6 +361,31 @@ mod tests {
         m
     }
 
+    /// The commands a vehicle is woken for (each passing its check).
+    fn commands_woken_for(vehicle: &VehiclePorts) -> Vec<VehicleCommandMsg> {
+        assert!(vehicle.wait_command(Duration::from_secs(5)).unwrap());
+        let mut got = Vec::new();
+        vehicle
+            .drain_commands(|m, verdict| {
+                verdict.unwrap();
+                got.push(*m);
+            })
+            .unwrap();
+        got
+    }
+
+    /// The states the coordinator reads (each passing its check), by vehicle.
+    fn states_seen(coordinator: &CoordinatorPorts) -> Vec<(u32, VehicleStateMsg)> {
+        let mut seen = Vec::new();
+        coordinator
+            .drain_states(|id, m, verdict| {
+                verdict.unwrap();
+                seen.push((id, *m));
+            })
+            .unwrap();
+        seen
+    }
+
     /// Two hosts in two namespaces of this process, joined by hand (what the Zenoh bridge
     /// carries): a tick goes coordinator -> tap -> relay -> vehicle and back, bit for bit, with
     /// the bridge's pid on what each side reads.
@@ -401,14 +426,7 @@ mod tests {
         assert_eq!((carried[0].vehicle_id, carried[0].seq), (2, 7));
         commands_in.relay(&carried[0], "host a").unwrap();
         commands_in.publish(Some(1));
-        assert!(vehicle.wait_command(Duration::from_secs(5)).unwrap());
-        let mut got = Vec::new();
-        vehicle
-            .drain_commands(|m, verdict| {
-                verdict.unwrap();
-                got.push(*m);
-            })
-            .unwrap();
+        let got = commands_woken_for(&vehicle);
         assert_eq!(got.len(), 1);
         assert_eq!(
             (got[0].u1_mps2, got[0].u2_mps2, got[0].pid),
@@ -424,13 +442,7 @@ mod tests {
         });
         assert_eq!(up.len(), 1);
         states_in.relay(&up[0], "host b", true).unwrap();
-        let mut seen = Vec::new();
-        coordinator
-            .drain_states(|id, m, verdict| {
-                verdict.unwrap();
-                seen.push((id, *m));
-            })
-            .unwrap();
+        let seen = states_seen(&coordinator);
         assert_eq!(seen.len(), 1);
         let (id, m) = seen[0];
         assert_eq!(id, 2);
@@ -476,26 +488,13 @@ mod tests {
         })
         .join()
         .unwrap();
-        assert!(vehicle.wait_command(Duration::from_secs(5)).unwrap());
-        let mut got = Vec::new();
-        vehicle
-            .drain_commands(|m, verdict| {
-                verdict.unwrap();
-                got.push(*m);
-            })
-            .unwrap();
+        let got = commands_woken_for(&vehicle);
         assert_eq!(got.len(), 1);
         assert_eq!(
             (got[0].seq, got[0].u1_mps2, got[0].u2_mps2),
             (3, 0.5, -0.125)
         );
-        let mut seen = Vec::new();
-        coordinator
-            .drain_states(|id, m, verdict| {
-                verdict.unwrap();
-                seen.push((id, *m));
-            })
-            .unwrap();
+        let seen = states_seen(&coordinator);
         assert_eq!(seen.len(), 1);
         assert_eq!((seen[0].0, seen[0].1.seq), (1, 3));
     }
