@@ -261,36 +261,25 @@ pub fn measure(dir: &Path, quick: bool, rounds: u32) -> Result<HostsBench> {
     // The plain ping-pong (the floor: placed by the scheduler), and the same over the
     // veth pair placed as `--pin auto` places a lockstep fleet here when it chooses one CPU.
     let one_cpu = crate::supervise::Pin::OneCpu.cpu_for(0);
-    let links: Vec<(&str, Option<&TwoHosts>, String, Option<usize>)> = vec![
-        (
-            "tcp over veth",
-            ns.then_some(&hosts),
-            hosts.endpoint(),
-            None,
-        ),
-        (
-            ONE_CPU_FLOOR,
-            ns.then_some(&hosts),
-            hosts.endpoint(),
-            one_cpu,
-        ),
-        (
-            "tcp loopback",
-            None,
-            format!("tcp/127.0.0.1:{}", 22_000 + std::process::id() % 10_000),
-            None,
-        ),
-        (
-            "unix socket",
-            None,
-            format!("unixsock-stream/{}", sock.display()),
-            None,
-        ),
-    ];
+    // The veth pair's floors need the namespaces; the loopback ones run on this host.
+    let mut links: Vec<(&str, Option<&TwoHosts>, String, Option<usize>)> = Vec::new();
+    if ns {
+        links.push(("tcp over veth", Some(&hosts), hosts.endpoint(), None));
+        links.push((ONE_CPU_FLOOR, Some(&hosts), hosts.endpoint(), one_cpu));
+    }
+    links.push((
+        "tcp loopback",
+        None,
+        format!("tcp/127.0.0.1:{}", 22_000 + std::process::id() % 10_000),
+        None,
+    ));
+    links.push((
+        "unix socket",
+        None,
+        format!("unixsock-stream/{}", sock.display()),
+        None,
+    ));
     for (link, on, ep, cpu) in links {
-        if link != "tcp loopback" && link != "unix socket" && on.is_none() {
-            continue;
-        }
         let r = floor(dir, on, &ep, cpu, quick).with_context(|| format!("the {link} floor"))?;
         floors.push(Floor {
             link: link.into(),
