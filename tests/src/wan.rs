@@ -222,6 +222,13 @@ mod tests {
         let (n, _) = client.recv_from(&mut buf).unwrap();
         assert_eq!(&buf[..n], b"pong");
         assert!(sent.elapsed() >= 2 * spec.one_way);
-        assert_eq!(relay.counters.forwarded.load(Ordering::Relaxed), 2);
+        // The relay counts a datagram after its send returns, which may be after the client
+        // has read it: wait for the count, with a deadline.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let forwarded = || relay.counters.forwarded.load(Ordering::Relaxed);
+        while forwarded() < 2 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert_eq!(forwarded(), 2);
     }
 }
