@@ -180,6 +180,10 @@ pub enum Command {
         /// Directory of the shoal-vehicle binary (default: next to shoal).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
+        /// CPU placement of this host's vehicles, as `shoal run --pin` (auto: lockstep
+        /// measured here, one-cpu also takes the bridge there; realtime, none).
+        #[arg(long, value_enum, default_value_t = crate::supervise::Pin::Auto)]
+        pin: crate::supervise::Pin,
         /// A Zenoh configuration file (JSON5) to start from, e.g. QUIC's TLS certificates.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,

@@ -136,6 +136,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             deadline_s,
             force,
             bin_dir,
+            pin,
             zenoh_config,
             resume,
         } => bridge::join(&bridge::JoinOptions {
@@ -145,6 +146,7 @@ pub fn main_with(cli: cli::Cli) -> anyhow::Result<()> {
             vehicles,
             run_id,
             deadline: seconds(deadline_s, "--deadline-s")?,
+            pin,
             force,
             bin_dir,
             zenoh_config,

@@ -108,13 +108,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
-    use crate::supervise::{Pin, Placement};
-    let placement = match (opts.pin, opts.mode) {
-        (_, Mode::InProcess) => None,
-        (Pin::Auto, Mode::Realtime) => Some(Placement::realtime()),
-        // Measured here and now: which placement runs this fleet's pattern faster.
-        (Pin::Auto, Mode::Lockstep) => Some(crate::supervise::probe_lockstep(sc.n())),
-        (pin, _) => Some(Placement::asked(pin)),
+    use crate::supervise::Placement;
+    let placement = match opts.mode {
+        Mode::InProcess => None,
+        mode => Some(Placement::choose(opts.pin, mode == Mode::Realtime, sc.n())),
     };
     opts.pin = placement
         .as_ref()

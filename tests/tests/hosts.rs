@@ -231,6 +231,8 @@ fn hexagon_lockstep_with_vehicles_4_to_6_on_a_second_host_is_byte_identical_to_i
         serde_json::from_str(&std::fs::read_to_string(pair.out_b.join("join.json")).unwrap())
             .unwrap();
     assert_eq!(join["handed_over"], true, "{join}");
+    // Placed as `shoal run --pin auto` places a lockstep fleet: by measuring here.
+    assert!(join["placement"]["probe"].is_object(), "{join}");
     assert!(!pair.out_a.join(".parts").exists() && !pair.out_b.join(".parts").exists());
 }
 
@@ -483,7 +485,7 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
         &format!("quic/{}", at(relay_port)),
         &link.config_b,
     );
-    join.args(["--deadline-s", "60"]);
+    join.args(["--deadline-s", "60", "--pin", "spread"]);
     let b = ChildGuard::spawn(&mut join).wait_with_deadline(DEADLINE);
     let a = a.wait_with_deadline(DEADLINE);
     let took = started.elapsed();
@@ -498,6 +500,11 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
         );
         assert!(got == want, "{f} differs from the in-process run's: {ev:?}");
     }
+    // The join placed its vehicles where it was told (and the log is still the same).
+    let join: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_b.join("join.json")).unwrap()).unwrap();
+    assert_eq!(join["placement"]["pin"], "spread", "{join}");
+    assert_eq!(join["placement"]["why"], "--pin spread", "{join}");
     let (forwarded, dropped) = (
         relay
             .counters

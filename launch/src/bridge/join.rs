@@ -36,8 +36,8 @@ struct JoinRecord<'a> {
     clock_round_trip_ns: u64,
     /// The coordinator's host fetched these results.
     handed_over: bool,
-    /// Where this host's vehicles (and the bridge) ran, and why (lockstep: measured here as
-    /// `shoal run --pin auto` measures; realtime: left to the scheduler).
+    /// Where this host's vehicles (and the bridge) ran, and why (`--pin`; `auto` places as
+    /// `shoal run --pin auto` does: lockstep measured here, realtime left to the scheduler).
     placement: &'a supervise::Placement,
 }
 
@@ -88,10 +88,7 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     // The vehicles' readiness tokens, kept until the results are handed over (their end
     // before that would read as a lost host at the coordinator's).
     let mut tokens = Vec::new();
-    let placement = match info.mode {
-        Mode::Realtime => supervise::Placement::asked(supervise::Pin::None),
-        _ => supervise::probe_lockstep(ids.len()),
-    };
+    let placement = supervise::Placement::choose(opts.pin, info.mode == Mode::Realtime, ids.len());
     tracing::debug!(pin = placement.pin.name(), why = placement.why, "placement");
     let outcome = run_vehicles(
         &sc,

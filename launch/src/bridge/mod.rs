@@ -158,6 +158,8 @@ pub struct JoinOptions {
     pub run_id: String,
     /// How long to wait for the run to answer and to start.
     pub deadline: Duration,
+    /// `--pin`: where this host's vehicles (and, on one CPU, the bridge) run.
+    pub pin: crate::supervise::Pin,
     /// Overwrite a non-empty results directory.
     pub force: bool,
     /// Directory of the shoal-vehicle binary (default: next to shoal).

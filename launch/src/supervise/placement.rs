@@ -118,6 +118,17 @@ impl Placement {
         }
     }
 
+    /// The placement of a fleet of `n` vehicles for `--pin pin`, in realtime (true) or
+    /// lockstep (false) timing: what was asked for, else the mode's rule (realtime) or what
+    /// the probe measured here and now (lockstep). `shoal run` and `shoal join` both place so.
+    pub fn choose(pin: Pin, realtime: bool, n: usize) -> Self {
+        match (pin, realtime) {
+            (Pin::Auto, true) => Self::realtime(),
+            (Pin::Auto, false) => probe_lockstep(n),
+            (pin, _) => Self::asked(pin),
+        }
+    }
+
     /// `--pin auto` of a realtime run.
     pub fn realtime() -> Self {
         Self {
@@ -305,6 +316,24 @@ mod tests {
         let _ = child.wait();
         assert_eq!(pinned, (cpus() - 1).to_string());
         assert_eq!(released, before, "the hold gives back what the process had");
+    }
+
+    #[test]
+    fn a_placement_asked_for_is_kept_and_auto_follows_the_mode() {
+        for realtime in [false, true] {
+            for pin in [Pin::None, Pin::OneCpu, Pin::Spread] {
+                let p = Placement::choose(pin, realtime, 6);
+                assert_eq!(
+                    (p.pin, p.probe),
+                    (pin, None),
+                    "{pin:?}, realtime {realtime}"
+                );
+                assert_eq!(p.why, format!("--pin {}", pin.name()));
+            }
+        }
+        // (Lockstep's auto runs the probe, which starts the real binaries: tested where they
+        // are built, in tests/placement.rs and by the hosts tests' `join.json`.)
+        assert_eq!(Placement::choose(Pin::Auto, true, 6), Placement::realtime());
     }
 
     fn probe(one_cpu: f64, unpinned: f64) -> PlacementProbe {
