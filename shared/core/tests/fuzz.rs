@@ -2,7 +2,7 @@
 //! bounds never panic, and every refusal is one line. The suite runs a short smoke (256 cases
 //! per property, from a fixed seed so that CI is
 //! reproducible); for 10^6 inputs per property, from a fresh seed each time:
-//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --release -p shoal-core --test fuzz`.
+//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --profile release-test -p shoal-core --test fuzz`.
 
 use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;

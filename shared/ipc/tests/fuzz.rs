@@ -3,7 +3,7 @@
 //! panic, every refusal is one line, and whatever is accepted is what the checks promise. The
 //! suite runs a short smoke (256 cases per property, from a fixed seed so that CI is
 //! reproducible); for 10^6 inputs per property, from a fresh seed each time:
-//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --release -p shoal-ipc --test fuzz`.
+//! `PROPTEST_CASES=1000000 PROPTEST_RNG_SEED=$RANDOM cargo test --profile release-test -p shoal-ipc --test fuzz`.
 
 use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;
