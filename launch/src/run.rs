@@ -108,10 +108,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let out = OutputDir::prepare(&out_path, opts.force).map_err(|e| BadInput(format!("{e:#}")))?;
-    use crate::supervise::Placement;
     let placement = match opts.mode {
         Mode::InProcess => None,
-        mode => Some(Placement::choose(opts.pin, mode == Mode::Realtime, sc.n())),
+        mode => Some(crate::supervise::Placement::choose(
+            opts.pin,
+            mode == Mode::Realtime,
+            sc.n(),
+        )),
     };
     opts.pin = placement
         .as_ref()

@@ -223,12 +223,9 @@ mod tests {
         assert_eq!(&buf[..n], b"pong");
         assert!(sent.elapsed() >= 2 * spec.one_way);
         // The relay counts a datagram after its send returns, which may be after the client
-        // has read it: wait for the count, with a deadline.
-        let deadline = Instant::now() + Duration::from_secs(5);
-        let forwarded = || relay.counters.forwarded.load(Ordering::Relaxed);
-        while forwarded() < 2 && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        assert_eq!(forwarded(), 2);
+        // has read it: its threads are joined (the relay dropped) before the count is read.
+        let counters = relay.counters.clone();
+        drop(relay);
+        assert_eq!(counters.forwarded.load(Ordering::Relaxed), 2);
     }
 }

@@ -2,7 +2,7 @@
 //! running process (every thread of it), and how `--pin auto` chooses a lockstep fleet's
 //! placement on the machine it runs on ([`Placement`]: by measurement, not by a constant).
 
-use shoal_ipc::sched::{cpus, pin_thread};
+use shoal_ipc::sched::cpus;
 
 /// CPU placement of a run's processes.
 #[derive(
@@ -237,9 +237,17 @@ fn tids(pid: i32) -> Vec<i32> {
 /// Pins every thread of process `pid` to `cpu` (best effort: a thread that has just exited is
 /// skipped, and a refused placement only costs speed).
 pub fn pin_process(pid: i32, cpu: usize) {
+    match shoal_ipc::sched::only(cpu) {
+        Ok(set) => set_process_affinity(pid, &set),
+        Err(e) => tracing::debug!(pid, cpu, "no such CPU: {e}"),
+    }
+}
+
+/// Lets every thread of process `pid` run on `cpus` (best effort, as [`pin_process`]).
+fn set_process_affinity(pid: i32, cpus: &rustix::thread::CpuSet) {
     for tid in tids(pid) {
-        if let Err(e) = pin_thread(tid, cpu) {
-            tracing::debug!(pid, tid, cpu, "sched_setaffinity refused: {e}");
+        if let Err(e) = shoal_ipc::sched::set_affinity(tid, cpus) {
+            tracing::debug!(pid, tid, "sched_setaffinity refused: {e}");
         }
     }
 }
@@ -273,11 +281,7 @@ pub struct BridgePin {
 
 impl Drop for BridgePin {
     fn drop(&mut self) {
-        for tid in tids(self.pid) {
-            if let Err(e) = shoal_ipc::sched::set_affinity(tid, &self.before) {
-                tracing::debug!(pid = self.pid, tid, "sched_setaffinity refused: {e}");
-            }
-        }
+        set_process_affinity(self.pid, &self.before);
     }
 }
 

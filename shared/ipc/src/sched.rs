@@ -39,13 +39,17 @@ fn set_fifo(priority: i32) -> bool {
 /// Pins thread `tid` (0: the calling thread) to CPU `cpu`. Only a system call on stack data,
 /// so it may run between `fork` and `exec`.
 pub fn pin_thread(tid: i32, cpu: usize) -> std::io::Result<()> {
+    set_affinity(tid, &only(cpu)?)
+}
+
+/// The set of CPU `cpu` alone (refused past what a set can hold).
+pub fn only(cpu: usize) -> std::io::Result<rustix::thread::CpuSet> {
     if cpu >= rustix::thread::CpuSet::MAX_CPU {
         return Err(rustix::io::Errno::INVAL.into());
     }
     let mut set = rustix::thread::CpuSet::new();
     set.set(cpu);
-    rustix::thread::sched_setaffinity(rustix::thread::Pid::from_raw(tid), &set)?;
-    Ok(())
+    Ok(set)
 }
 
 /// Number of CPUs available to this process when it first asked: a launcher that later pins
