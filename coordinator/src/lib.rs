@@ -20,6 +20,7 @@ pub mod coordinator;
 pub mod io;
 mod lockstep;
 pub mod membership;
+mod process;
 mod realtime;
 pub mod replay;
 #[cfg(test)]
@@ -36,6 +37,7 @@ use shoal_ipc::rowfile::RowFile;
 use shoal_ipc::sched;
 use std::time::Duration;
 
+pub use process::process_main;
 pub use shoal_ipc::control::CoordinatorArgs as Args;
 pub use shoal_ipc::stats::CoordinatorStats as Stats;
 

@@ -1,10 +1,12 @@
-//! Support for Shoal's integration tests, which start the real `shoal`, `shoal-vehicle` and
-//! `shoal-coordinator` binaries: locating them, private temp directories, per-test iceoryx2
+//! Support for Shoal's integration tests, which start the real `shoal` executable (as the
+//! command a user types, or as one of a run's processes, `shoal-vehicle` and
+//! `shoal-coordinator`): locating it, private temp directories, per-test iceoryx2
 //! prefixes, waits with deadlines (never sleeps as synchronisation), and an RAII guard that
 //! kills a child's whole process group if a test panics.
 
-pub use rustix::process::{Pid, Signal};
+pub use shoal_base::programs::{Program, ProgramPath};
 pub use shoal_core::record::{FormationRow, TrajectoryRow};
+pub use shoal_ipc::process::Signal;
 pub mod browser;
 pub mod wan;
 
@@ -38,6 +40,14 @@ pub fn bin(name: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// The `shoal` executable started as `program` (a vehicle, the coordinator, or `shoal`).
+pub fn program(program: Program) -> ProgramPath {
+    ProgramPath {
+        program,
+        path: bin("shoal"),
+    }
 }
 
 /// A name unique to this test process and call, for directories and iceoryx2 prefixes.
@@ -115,9 +125,7 @@ impl ChildGuard {
 
     /// Sends a signal to the child process only.
     pub fn signal(&self, sig: Signal) {
-        if let Some(pid) = Pid::from_raw(self.pgid) {
-            let _ = rustix::process::kill_process(pid, sig);
-        }
+        let _ = shoal_ipc::process::signal(self.pgid, sig);
     }
 
     /// Waits until the child exits or the deadline passes; panics (killing the group) on timeout.
@@ -166,9 +174,7 @@ impl Drop for ChildGuard {
 }
 
 fn kill_group(pgid: i32) {
-    if let Some(pgid) = Pid::from_raw(pgid) {
-        let _ = rustix::process::kill_process_group(pgid, Signal::KILL);
-    }
+    let _ = shoal_ipc::process::signal_group(pgid, Signal::KILL);
 }
 
 /// A finished child.
@@ -230,26 +236,11 @@ pub fn run_scenario(scenario: &Path, out: &Path, extra: &[&str], deadline: Durat
 /// `shoal` lacks it even when the tests run as root): a machine that holds fewer processes
 /// than the fleet asks for.
 pub fn shoal_with_files_limit(args: &[&str], files: u64, deadline: Duration) -> Finished {
-    use std::os::unix::process::CommandExt;
     let mut cmd = Command::new(bin("shoal"));
     cmd.args(args)
         .current_dir(repo_root())
         .env("RUST_LOG", "warn");
-    // SAFETY: two system calls on stack data between fork and exec.
-    unsafe {
-        cmd.pre_exec(move || {
-            // Fails without CAP_SETPCAP: then there is no CAP_SYS_RESOURCE to drop either.
-            let _ = rustix::thread::remove_capability_from_bounding_set(
-                rustix::thread::CapabilitySet::SYS_RESOURCE,
-            );
-            let limit = rustix::process::Rlimit {
-                current: Some(files),
-                maximum: Some(files),
-            };
-            rustix::process::setrlimit(rustix::process::Resource::Nofile, limit)?;
-            Ok(())
-        });
-    }
+    shoal_ipc::process::limit_open_files(&mut cmd, files);
     ChildGuard::spawn(&mut cmd).wait_with_deadline(deadline)
 }
 
@@ -434,6 +425,18 @@ pub fn header(path: &Path) -> String {
     text.lines().next().unwrap_or_default().to_owned()
 }
 
+/// The pid of vehicle `id`'s process of the run whose results directory is `out` (a
+/// `shoal-vehicle` whose arguments name `out`), if one runs.
+pub fn vehicle_process(out: &Path, id: u32) -> Option<i32> {
+    let this_vehicle = format!("}},\"id\":{id},");
+    processes_mentioning(out.to_str()?).into_iter().find(|&p| {
+        std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| {
+            let c = String::from_utf8_lossy(&c);
+            c.starts_with("shoal-vehicle\0") && c.contains(&this_vehicle)
+        })
+    })
+}
+
 /// Pids of live processes whose command line contains `needle` (e.g. a run's results path).
 pub fn processes_mentioning(needle: &str) -> Vec<i32> {
     let mut pids = Vec::new();
@@ -465,7 +468,7 @@ pub fn processes_mentioning(needle: &str) -> Vec<i32> {
 /// `/dev/shm` entries and `/dev/shm/shoal-<uid>` roots belonging to the launcher with this pid
 /// (run by this user).
 pub fn ipc_leftovers_of(launcher_pid: i32) -> Vec<String> {
-    let uid = rustix::process::geteuid().as_raw();
+    let uid = shoal_ipc::process::euid();
     let tag = format!("shl{uid}u{launcher_pid}x");
     let mut found = Vec::new();
     let roots = format!("/dev/shm/shoal-{uid}");

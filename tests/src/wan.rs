@@ -84,10 +84,7 @@ impl WanRelay {
         let (client, upstream) = std::thread::spawn(move || -> std::io::Result<_> {
             if let Some(path) = netns {
                 let fd = std::fs::File::open(&path)?;
-                rustix::thread::move_into_link_name_space(
-                    std::os::fd::AsFd::as_fd(&fd),
-                    Some(rustix::thread::LinkNameSpaceType::Network),
-                )?;
+                shoal_ipc::process::enter_network_namespace(&fd)?;
             }
             let client = UdpSocket::bind(listen)?;
             let upstream = UdpSocket::bind(SocketAddr::new(target.ip(), 0))?;

@@ -349,15 +349,8 @@ fn a_kill_9_from_outside_is_handled_like_an_injected_one() {
     wait_until("the run to be under way", Duration::from_secs(30), || {
         formation_records(&part, 6) > 200
     });
-    let victim = processes_mentioning(out.to_str().unwrap())
-        .into_iter()
-        .find(|&p| {
-            std::fs::read(format!("/proc/{p}/cmdline"))
-                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("\0--id\u{0}4\0"))
-        })
-        .expect("vehicle 4's process");
-    rustix::process::kill_process(Pid::from_raw(victim).expect("a pid"), Signal::KILL)
-        .expect("kill -9 of vehicle 4");
+    let victim = vehicle_process(&out, 4).expect("vehicle 4's process");
+    shoal_ipc::process::signal(victim, Signal::KILL).expect("kill -9 of vehicle 4");
     guard.wait_with_deadline(DEADLINE).assert_success();
     let ev = events(&out);
     let exited = of_kind(&ev, "process_exited");

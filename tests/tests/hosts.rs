@@ -1,6 +1,6 @@
 //! Issue "Across machines": a fleet spread over two hosts, simulated on one machine by two
 //! network namespaces joined by a veth pair, each process with a private `/dev/shm`
-//! (`shoal_launch::hosts::TwoHosts`; where namespaces cannot be made, loopback TCP, which each
+//! (`shoal_base::hosts::TwoHosts`; where namespaces cannot be made, loopback TCP, which each
 //! test prints). The hexagon runs with vehicles 4-6 on host B: lockstep byte-identical to
 //! in-process, realtime converging, and each fault across hosts (a killed remote vehicle, a
 //! killed `shoal join`, a cut link restored) detected, survived and rejoined; over QUIC with
@@ -11,7 +11,7 @@
 //! at most `info`: their stderr is read at their end, and a full pipe would stall them).
 
 use serde_json::Value;
-use shoal_launch::hosts::TwoHosts;
+use shoal_base::hosts::TwoHosts;
 use shoal_tests::wan::{WanRelay, WanSpec};
 use shoal_tests::*;
 use std::path::{Path, PathBuf};
@@ -41,8 +41,7 @@ fn of_kind<'a>(ev: &'a [Value], kind: &str) -> Vec<&'a Value> {
 }
 
 fn monotonic_ns() -> u64 {
-    let t = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
-    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+    shoal_ipc::clock::monotonic_ns()
 }
 
 /// The two hosts of one test, said on its output.
@@ -94,7 +93,7 @@ fn run_command(
     scenario_file: &Path,
     link: &Link,
 ) -> std::process::Command {
-    let mut run = hosts.on_a(&bin("shoal"));
+    let mut run = hosts.on_a(&program(Program::Shoal));
     run.args([
         "run",
         scenario_file.to_str().unwrap(),
@@ -130,7 +129,7 @@ fn join_command(
     endpoint: &str,
     config: &Option<PathBuf>,
 ) -> std::process::Command {
-    let mut join = hosts.on_b(&bin("shoal"));
+    let mut join = hosts.on_b(&program(Program::Shoal));
     join.args([
         "join",
         scenario_file.to_str().unwrap(),
@@ -538,19 +537,13 @@ fn realtime_hexagon_under_way(hosts: &TwoHosts, dir: &TempDir, run_id: &str) -> 
     pair
 }
 
-/// The pid of the process of `shoal-vehicle --id ID` whose command line names `out`.
+/// The pid of the process of vehicle ID whose command line names `out`.
 fn vehicle_pid(out: &Path, id: u32) -> i32 {
-    processes_mentioning(out.to_str().unwrap())
-        .into_iter()
-        .find(|&p| {
-            std::fs::read(format!("/proc/{p}/cmdline"))
-                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&format!("\0--id\0{id}\0")))
-        })
-        .unwrap_or_else(|| panic!("vehicle {id}'s process"))
+    vehicle_process(out, id).unwrap_or_else(|| panic!("vehicle {id}'s process"))
 }
 
-fn kill(pid: i32, sig: rustix::process::Signal) {
-    rustix::process::kill_process(rustix::process::Pid::from_raw(pid).unwrap(), sig).unwrap();
+fn kill(pid: i32, sig: Signal) {
+    shoal_ipc::process::signal(pid, sig).unwrap();
 }
 
 /// Waits until the coordinator's host has logged `records` formation records.
@@ -576,7 +569,7 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
     let hosts = two_hosts("kill-remote");
     let dir = TempDir::new("hosts-kill");
     let pair = realtime_hexagon_under_way(&hosts, &dir, "hex-kill");
-    kill(vehicle_pid(&pair.out_b, 5), rustix::process::Signal::KILL);
+    kill(vehicle_pid(&pair.out_b, 5), Signal::KILL);
     let b = pair.b.wait_with_deadline(DEADLINE);
     pair.a.wait_with_deadline(DEADLINE).assert_success();
     b.assert_success();
@@ -620,7 +613,7 @@ fn a_remote_vehicle_killed_on_its_host_is_lost_within_its_deadline_and_the_rest_
 /// Kills host B's `shoal join` and waits until its vehicles have died with it (they take
 /// their launcher's death as their own).
 fn kill_join(b: ChildGuard, out_b: &Path) {
-    b.signal(rustix::process::Signal::KILL);
+    b.signal(Signal::KILL);
     let killed = b.wait_with_deadline(DEADLINE);
     assert!(killed.code().is_none(), "killed by a signal");
     wait_until(
@@ -751,13 +744,13 @@ fn a_cut_link_is_detected_the_remote_vehicles_go_to_safe_mode_and_a_restored_lin
     } else {
         // No link to cut over loopback: freeze the joining host's launcher (its bridge and
         // Zenoh session) instead; its vehicles go on, unheard.
-        pair.b.signal(rustix::process::Signal::STOP);
+        pair.b.signal(Signal::STOP);
     }
     std::thread::sleep(Duration::from_secs(3));
     if hosts.is_namespaces() {
         hosts.restore().unwrap();
     } else {
-        pair.b.signal(rustix::process::Signal::CONT);
+        pair.b.signal(Signal::CONT);
     }
     let restored_after = cut_at.elapsed();
     let b = pair.b.wait_with_deadline(DEADLINE);
@@ -824,7 +817,7 @@ fn a_join_with_the_wrong_run_id_or_another_scenario_is_refused_in_one_line() {
     let dir = TempDir::new("hosts-refuse");
     let ep = hosts.endpoint();
     let out_a = dir.join("a");
-    let mut run = hosts.on_a(&bin("shoal"));
+    let mut run = hosts.on_a(&program(Program::Shoal));
     run.args([
         "run",
         scenario("hexagon.toml").to_str().unwrap(),

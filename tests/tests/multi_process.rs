@@ -247,13 +247,18 @@ fn sigint_stops_every_process_within_2_s_and_leaves_nothing() {
 }
 
 #[test]
-fn a_missing_child_binary_is_a_clear_error_not_a_hang() {
+fn a_missing_child_program_is_a_clear_error_not_a_hang() {
     let dir = TempDir::new("nobin");
     let out = dir.join("out");
-    let f = run("triangle.toml", &out, &["--bin-dir", "/no/such/dir"]);
+    let f = run(
+        "triangle.toml",
+        &out,
+        &["--child-program", "coordinator=/no/such/dir/shoal"],
+    );
     assert_eq!(f.code(), Some(1), "{}", f.stderr);
     assert!(
-        f.stderr.contains("/no/such/dir/shoal-coordinator") && f.stderr.contains("not found"),
+        f.stderr.contains("shoal-coordinator: /no/such/dir/shoal")
+            && f.stderr.contains("not found"),
         "{}",
         f.stderr
     );
@@ -263,26 +268,16 @@ fn a_missing_child_binary_is_a_clear_error_not_a_hang() {
 #[test]
 fn a_vehicle_that_dies_before_connecting_is_named() {
     let dir = TempDir::new("die");
-    let bins = dir.join("bin");
-    std::fs::create_dir_all(&bins).unwrap();
-    std::os::unix::fs::symlink(bin("shoal-coordinator"), bins.join("shoal-coordinator")).unwrap();
-    let fake = bins.join("shoal-vehicle");
+    let fake = dir.join("fake-vehicle");
     std::fs::write(
         &fake,
         "#!/bin/sh\necho 'error: cannot open the sonar' >&2\nexit 3\n",
     )
     .unwrap();
-    std::os::unix::fs::PermissionsExt::set_mode(
-        &mut std::fs::metadata(&fake).unwrap().permissions(),
-        0o755,
-    );
     std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let out = dir.join("out");
-    let f = run(
-        "triangle.toml",
-        &out,
-        &["--bin-dir", bins.to_str().unwrap()],
-    );
+    let stand_in = format!("vehicle={}", fake.display());
+    let f = run("triangle.toml", &out, &["--child-program", &stand_in]);
     assert_eq!(f.code(), Some(1), "{}", f.stderr);
     assert!(
         f.stderr.contains("vehicle")
@@ -299,24 +294,81 @@ fn a_vehicle_that_dies_before_connecting_is_named() {
     );
 }
 
+/// The arguments of a child of the triangle that no run started (nothing else listens).
+fn lone_child_args(scenario: std::path::PathBuf) -> shoal_ipc::control::ChildArgs {
+    shoal_ipc::control::ChildArgs {
+        scenario,
+        prefix: "shltestx0_".into(),
+        root: "/tmp/shoal/unused/".into(),
+        rows: "/dev/null".into(),
+        timing: shoal_ipc::control::Timing::Lockstep,
+        time_scale: 1.0,
+        incarnation: 0,
+        log_json: false,
+        no_replay_record: false,
+    }
+}
+
+/// Starts `shoal` as `which` with `args` (its JSON), stdin closed, within 20 s.
+fn lone_child(which: Program, args: Vec<std::ffi::OsString>) -> Finished {
+    ChildGuard::spawn(program(which).command().args(args))
+        .wait_with_deadline(Duration::from_secs(20))
+}
+
 #[test]
 fn a_vehicle_started_with_a_bad_id_exits_2_naming_it() {
-    let f = ChildGuard::spawn(Command::new(bin("shoal-vehicle")).args([
-        "--scenario",
-        scenario("triangle.toml").to_str().unwrap(),
-        "--id",
-        "9",
-        "--prefix",
-        "shltestx0_",
-        "--root",
-        "/tmp/shoal/unused/",
-        "--rows",
-        "/dev/null",
-    ]))
-    .wait_with_deadline(Duration::from_secs(20));
+    let args = shoal_ipc::control::VehicleArgs {
+        run: lone_child_args(scenario("triangle.toml")),
+        id: 9,
+        coordinator_deadline_ms: None,
+        misbehave: None,
+    };
+    let f = lone_child(Program::Vehicle, args.to_args());
     assert_eq!(f.code(), Some(2), "{}", f.stderr);
     assert!(
         f.stderr.contains("--id 9") && f.stderr.contains("1..=3"),
+        "{}",
+        f.stderr
+    );
+}
+
+#[test]
+fn a_vehicle_started_with_a_missing_scenario_exits_2_naming_the_file() {
+    let args = shoal_ipc::control::VehicleArgs {
+        run: lone_child_args("/no/such.toml".into()),
+        id: 1,
+        coordinator_deadline_ms: None,
+        misbehave: None,
+    };
+    let f = lone_child(Program::Vehicle, args.to_args());
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
+    assert!(f.stderr.contains("/no/such.toml"), "{}", f.stderr);
+}
+
+#[test]
+fn a_coordinator_started_with_a_time_scale_of_0_exits_2_naming_it() {
+    let mut run = lone_child_args(scenario("triangle.toml"));
+    run.time_scale = 0.0;
+    let args = shoal_ipc::control::CoordinatorArgs {
+        run,
+        hang_deadline_ms: None,
+        report_at: Vec::new(),
+        rejoin_at: Vec::new(),
+        pause: Vec::new(),
+        rendezvous_at: None,
+        misbehave: None,
+    };
+    let f = lone_child(Program::Coordinator, args.to_args());
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
+    assert!(f.stderr.contains("--time-scale"), "{}", f.stderr);
+}
+
+#[test]
+fn a_child_started_with_arguments_that_are_not_its_json_exits_2_saying_so() {
+    let f = lone_child(Program::Vehicle, vec!["--id".into(), "3".into()]);
+    assert_eq!(f.code(), Some(2), "{}", f.stderr);
+    assert!(
+        f.stderr.contains("shoal-vehicle: expected one argument"),
         "{}",
         f.stderr
     );

@@ -12,7 +12,7 @@ const DEADLINE: Duration = Duration::from_secs(120);
 
 fn require_root_and_unshare() {
     assert!(
-        rustix::process::geteuid().is_root(),
+        shoal_ipc::process::is_root(),
         "these tests mount small file systems and need root (CI runs as root): run them as root"
     );
     assert!(

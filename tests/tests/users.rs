@@ -12,7 +12,7 @@ const DEADLINE: Duration = Duration::from_secs(120);
 
 fn require_root() {
     assert!(
-        rustix::process::geteuid().is_root(),
+        shoal_ipc::process::is_root(),
         "these tests run shoal as other users and need root (CI runs as root): run them as root"
     );
 }
@@ -30,10 +30,9 @@ impl Sandbox {
             std::fs::set_permissions(p, std::fs::Permissions::from_mode(mode)).unwrap()
         };
         open(dir.path(), 0o755);
-        for b in ["shoal", "shoal-vehicle", "shoal-coordinator"] {
-            std::fs::copy(bin(b), dir.join(b)).unwrap();
-            open(&dir.join(b), 0o755);
-        }
+        // One executable runs every process of a run.
+        std::fs::copy(bin("shoal"), dir.join("shoal")).unwrap();
+        open(&dir.join("shoal"), 0o755);
         std::fs::copy(scenario("triangle.toml"), dir.join("triangle.toml")).unwrap();
         open(&dir.join("triangle.toml"), 0o644);
         Self { dir }
@@ -43,9 +42,7 @@ impl Sandbox {
     fn shoal_as(&self, uid: u32, args: &[&str]) -> ChildGuard {
         let home = self.dir.join(&format!("home-{uid}"));
         std::fs::create_dir_all(&home).unwrap();
-        let id = |n| rustix::fs::Uid::from_raw(n);
-        let gid = |n| rustix::fs::Gid::from_raw(n);
-        rustix::fs::chown(&home, Some(id(uid)), Some(gid(uid))).unwrap();
+        shoal_ipc::process::chown(&home, uid, uid).unwrap();
         let mut cmd = Command::new(self.dir.join("shoal"));
         cmd.args(args)
             .current_dir(&home)
@@ -69,12 +66,7 @@ fn plant(uid_of_run: u32, owner: u32, mode: u32) -> Planted {
     let p = PathBuf::from(format!("/dev/shm/shoal-{uid_of_run}"));
     let _ = std::fs::remove_dir_all(&p);
     std::fs::create_dir(&p).unwrap();
-    rustix::fs::chown(
-        &p,
-        Some(rustix::fs::Uid::from_raw(owner)),
-        Some(rustix::fs::Gid::from_raw(owner)),
-    )
-    .unwrap();
+    shoal_ipc::process::chown(&p, owner, owner).unwrap();
     std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
     Planted(p)
 }
@@ -152,15 +144,10 @@ fn a_planted_root_is_refused_in_one_line_and_another_users_leftovers_are_never_t
     // A dead run's leftover of another user (uid 4646) stays when this user cleans up.
     let other = format!("/dev/shm/shl4646u{}x0_left.data", (1 << 22) + 1);
     std::fs::write(&other, b"x").unwrap();
-    rustix::fs::chown(
-        other.as_str(),
-        Some(rustix::fs::Uid::from_raw(4646)),
-        Some(rustix::fs::Gid::from_raw(4646)),
-    )
-    .unwrap();
+    shoal_ipc::process::chown(Path::new(&other), 4646, 4646).unwrap();
     let mine = format!(
         "/dev/shm/shl{}u{}x0_left.data",
-        rustix::process::geteuid().as_raw(),
+        shoal_ipc::process::euid(),
         (1 << 22) + 1
     );
     std::fs::write(&mine, b"x").unwrap();

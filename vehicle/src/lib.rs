@@ -10,6 +10,7 @@
 
 pub mod io;
 mod lockstep;
+mod process;
 mod realtime;
 pub mod replay;
 #[cfg(test)]
@@ -29,6 +30,7 @@ use shoal_ipc::sched;
 use std::time::Duration;
 use vehicle::Vehicle;
 
+pub use process::process_main;
 pub use shoal_ipc::control::VehicleArgs as Args;
 pub use shoal_ipc::stats::VehicleStats as Stats;
 

@@ -65,21 +65,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             let mut check_liveness = false;
             let mut woken = false;
             let order = loop {
-                let mut got: Option<Newest> = None;
-                let mut refused = None;
-                self.io.drain_commands(|m, verdict| match verdict {
-                    Ok(()) => {
-                        let sync = m.flags & COMMAND_FLAG_SYNC != 0;
-                        if got.is_none_or(|g| m.seq >= g.0) {
-                            got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
-                        }
-                    }
-                    Err(e) => refused = Some(e),
-                })?;
-                if let Some(e) = refused {
-                    self.refuse_command(k, &e);
-                }
-                if let Some((seq, inc, o, sync, pid)) = got {
+                if let Some((seq, inc, o, sync, pid)) = self.newest_command(k)? {
                     let new = last_cmd_seen != Some((inc, seq));
                     last_cmd_seen = Some((inc, seq));
                     if new {
@@ -122,14 +108,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                     }
                 }
                 if self.safe && lost_coordinator {
-                    // The fleet's time is the coordinator's: hold at this tick (the same one in
-                    // every run) until a coordinator is back and names the tick the fleet meets
-                    // at (replayed to, above); on alone when none is coming.
-                    let waited = holding_since.elapsed(&self.io);
-                    if self.io.alone() || waited > HOLD_ALONE {
-                        if !self.io.alone() {
-                            tracing::warn!(?waited, "no coordinator, no word from the launcher");
-                        }
+                    if self.hold_for_coordinator(&mut holding_since) {
                         self.replay_missed(k, self.sc.steps + 1)?;
                         break 'steps;
                     }
@@ -182,6 +161,39 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
         done.flags |= STATE_FLAG_DONE;
         self.io.send_state(&done, true)?;
         Ok(())
+    }
+
+    /// The newest command on the board, if any; a refused one is logged as refused at step
+    /// `k` (the newest refusal of the drain).
+    fn newest_command(&mut self, k: u64) -> Result<Option<Newest>> {
+        let mut got: Option<Newest> = None;
+        let mut refused = None;
+        self.io.drain_commands(|m, verdict| match verdict {
+            Ok(()) => {
+                let sync = m.flags & COMMAND_FLAG_SYNC != 0;
+                if got.is_none_or(|g| m.seq >= g.0) {
+                    got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
+                }
+            }
+            Err(e) => refused = Some(e),
+        })?;
+        if let Some(e) = refused {
+            self.refuse_command(k, &e);
+        }
+        Ok(got)
+    }
+
+    /// With the coordinator lost: the fleet's time is the coordinator's, so the vehicle holds
+    /// at this tick (the same one in every run) until a coordinator is back and names the tick
+    /// the fleet meets at; true when none is coming (the launcher is gone, or said nothing for
+    /// [`HOLD_ALONE`]), and the vehicle goes on alone.
+    fn hold_for_coordinator(&mut self, holding_since: &mut LazyInstant) -> bool {
+        let waited = holding_since.elapsed(&self.io);
+        let alone = self.io.alone();
+        if !alone && waited > HOLD_ALONE {
+            tracing::warn!(?waited, "no coordinator, no word from the launcher");
+        }
+        alone || waited > HOLD_ALONE
     }
 }
 

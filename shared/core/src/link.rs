@@ -116,16 +116,8 @@ impl LinkConfig {
         self.preset == LinkPreset::Ideal
     }
 
-    /// The figures for a fleet of `ids` (ascending) with simulation step `dt_s` and control
-    /// period `control_steps` steps, or (field, why) for a value that cannot be. `None` for the
-    /// ideal link (which takes no figures).
-    pub fn resolve(
-        &self,
-        ids: &[u32],
-        dt_s: f64,
-        control_steps: u64,
-        seed: u64,
-    ) -> Result<Option<LinkParams>, (&'static str, String)> {
+    /// The ideal link takes no figures: the first one set is named.
+    fn refuse_figures(&self) -> Result<(), (&'static str, String)> {
         let overridden = [
             ("sound_speed_mps", self.sound_speed_mps.is_some()),
             ("slot_s", self.slot_s.is_some()),
@@ -140,13 +132,19 @@ impl LinkConfig {
                 self.coordinator != CoordinatorSite::default(),
             ),
         ];
-        if self.is_ideal() {
-            if let Some((field, _)) = overridden.iter().find(|(_, set)| *set) {
-                let why = "the ideal link takes no figures: set preset = \"acoustic-modem\"";
-                return Err((field, why.to_owned()));
-            }
-            return Ok(None);
+        match overridden.iter().find(|(_, set)| *set) {
+            Some((field, _)) => Err((
+                field,
+                "the ideal link takes no figures: set preset = \"acoustic-modem\"".to_owned(),
+            )),
+            None => Ok(()),
         }
+    }
+
+    /// The preset's figures with the scenario's overrides, checked: (sound speed, slot,
+    /// packet, loss within range, nominal range, maximum range) for a control period of
+    /// `control_s`.
+    fn figures(&self, control_s: f64) -> Result<[f64; 6], (&'static str, String)> {
         let c = self.sound_speed_mps.unwrap_or(1500.0);
         let slot_s = self.slot_s.unwrap_or(4.0);
         let packet_s = self.packet_s.unwrap_or(3.0);
@@ -168,7 +166,6 @@ impl LinkConfig {
         if c <= 0.0 {
             return Err(("sound_speed_mps", format!("must be > 0, got {c}")));
         }
-        let control_s = dt_s * control_steps as f64;
         let periods = slot_s / control_s;
         if slot_s > 86_400.0 {
             return Err((
@@ -205,23 +202,42 @@ impl LinkConfig {
                 format!("must be > nominal_range_m = {nominal}, got {max}"),
             ));
         }
-        let host = match self.coordinator {
-            CoordinatorSite::Vehicle(id) => {
-                if !ids.contains(&id) {
-                    return Err(("coordinator", format!("vehicle {id} is not in the fleet")));
-                }
-                Some(id)
+        Ok([c, slot_s, packet_s, loss, nominal, max])
+    }
+
+    /// The vehicle that carries the coordinator's modem (None: it is on the surface, at a
+    /// finite position), checked against the fleet `ids`.
+    fn host(&self, ids: &[u32]) -> Result<Option<u32>, (&'static str, String)> {
+        match self.coordinator {
+            CoordinatorSite::Vehicle(id) if !ids.contains(&id) => {
+                Err(("coordinator", format!("vehicle {id} is not in the fleet")))
             }
-            CoordinatorSite::SurfaceM(p) => {
-                if !(p[0].is_finite() && p[1].is_finite()) {
-                    return Err((
-                        "coordinator",
-                        format!("surface_m must be finite, got {p:?}"),
-                    ));
-                }
-                None
-            }
-        };
+            CoordinatorSite::Vehicle(id) => Ok(Some(id)),
+            CoordinatorSite::SurfaceM(p) if !(p[0].is_finite() && p[1].is_finite()) => Err((
+                "coordinator",
+                format!("surface_m must be finite, got {p:?}"),
+            )),
+            CoordinatorSite::SurfaceM(_) => Ok(None),
+        }
+    }
+
+    /// The figures for a fleet of `ids` (ascending) with simulation step `dt_s` and control
+    /// period `control_steps` steps, or (field, why) for a value that cannot be. `None` for the
+    /// ideal link (which takes no figures).
+    pub fn resolve(
+        &self,
+        ids: &[u32],
+        dt_s: f64,
+        control_steps: u64,
+        seed: u64,
+    ) -> Result<Option<LinkParams>, (&'static str, String)> {
+        if self.is_ideal() {
+            return self.refuse_figures().map(|()| None);
+        }
+        let control_s = dt_s * control_steps as f64;
+        let [c, slot_s, packet_s, loss, nominal, max] = self.figures(control_s)?;
+        let host = self.host(ids)?;
+        // Slot 0 is the coordinator's; every vehicle not carrying it has the next.
         let mut next = 1;
         let slot_of: Vec<Option<u64>> = ids
             .iter()
@@ -238,7 +254,7 @@ impl LinkConfig {
         if !(timeout.is_finite() && timeout > 0.0) {
             return Err(("command_timeout_s", format!("must be > 0, got {timeout}")));
         }
-        let slot_steps = (periods.round() as u64)
+        let slot_steps = ((slot_s / control_s).round() as u64)
             .checked_mul(control_steps)
             .filter(|s| s.checked_mul(slots).is_some())
             .ok_or((

@@ -1,7 +1,8 @@
 //! The launcher's control channel with its children, one line at a time, as typed messages
 //! parsed and printed in one place ([`ToChild`], [`FromChild`]), and the arguments every child
 //! takes ([`ChildArgs`], [`VehicleArgs`], [`CoordinatorArgs`]), which the launcher builds as
-//! these structs and turns into an argument list with their `to_args`.
+//! these structs and hands over as one argument, their JSON (`to_args`, read back by
+//! `from_args`).
 //!
 //! The launcher writes to each child's stdin: `start <t0_ns>` (the CLOCK_MONOTONIC instant at
 //! which simulated time 0 begins, shared by every process on the machine), `go` (after acting
@@ -23,7 +24,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 /// Timing mode of a run (see `shoal run --help`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Timing {
     /// Tick by tick: vehicles and coordinator exchange every step; deterministic.
     Lockstep,
@@ -32,7 +34,7 @@ pub enum Timing {
 }
 
 impl Timing {
-    /// The `--timing` spelling.
+    /// Its name.
     pub fn name(self) -> &'static str {
         match self {
             Timing::Lockstep => "lockstep",
@@ -42,78 +44,59 @@ impl Timing {
 }
 
 /// The arguments every child process (vehicle or coordinator) takes from `shoal run`.
-#[derive(Debug, Clone, PartialEq, clap::Args)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ChildArgs {
     /// Scenario file.
-    #[arg(long)]
     pub scenario: PathBuf,
     /// iceoryx2 prefix of the run.
-    #[arg(long)]
     pub prefix: String,
     /// iceoryx2 root directory of the run.
-    #[arg(long)]
     pub root: String,
     /// File for this process's rows (trajectory or formation records).
-    #[arg(long)]
     pub rows: PathBuf,
     /// Timing mode.
-    #[arg(long, value_enum, default_value_t = Timing::Lockstep)]
     pub timing: Timing,
     /// Realtime: simulated seconds per wall second.
-    #[arg(long, default_value_t = 1.0)]
     pub time_scale: f64,
     /// Restart count of this process (0 for the first start).
-    #[arg(long, default_value_t = 0)]
     pub incarnation: u32,
     /// Log JSON lines on stderr.
-    #[arg(long)]
     pub log_json: bool,
     /// Realtime: do not write the replay record (`shoal bench` measures what it costs).
-    #[arg(long)]
     pub no_replay_record: bool,
 }
 
-impl ChildArgs {
-    /// The argument list that parses back into these arguments.
-    pub fn to_args(&self) -> Vec<OsString> {
-        let mut a: Vec<OsString> = vec![
-            "--scenario".into(),
-            self.scenario.clone().into(),
-            "--prefix".into(),
-            self.prefix.clone().into(),
-            "--root".into(),
-            self.root.clone().into(),
-            "--rows".into(),
-            self.rows.clone().into(),
-            "--timing".into(),
-            self.timing.name().into(),
-            "--time-scale".into(),
-            self.time_scale.to_string().into(),
-            "--incarnation".into(),
-            self.incarnation.to_string().into(),
-        ];
-        if self.log_json {
-            a.push("--log-json".into());
-        }
-        if self.no_replay_record {
-            a.push("--no-replay-record".into());
-        }
-        a
-    }
+/// A child's arguments as one argument, their JSON, and back.
+fn to_json_args(args: &impl serde::Serialize) -> Vec<OsString> {
+    // Plain data (numbers, strings, paths as UTF-8 text): serialising it cannot fail; a path
+    // that is not UTF-8 is refused when the child reads it back.
+    vec![serde_json::to_string(args).unwrap_or_default().into()]
 }
 
-/// Command line of `shoal-vehicle` (started by `shoal run`, not by hand).
-#[derive(Debug, Clone, PartialEq, clap::Parser)]
-#[command(
-    name = "shoal-vehicle",
-    about = "One Shoal AUV process (started by `shoal run`)"
-)]
+fn from_json_args<T: serde::de::DeserializeOwned>(
+    what: &str,
+    args: &[OsString],
+) -> Result<T, String> {
+    let [json] = args else {
+        return Err(format!(
+            "{what}: expected one argument (its arguments as JSON), got {}",
+            args.len()
+        ));
+    };
+    let text = json
+        .to_str()
+        .ok_or_else(|| format!("{what}: its argument is not UTF-8"))?;
+    serde_json::from_str(text).map_err(|e| format!("{what}: its argument: {e}"))
+}
+
+/// Arguments of a vehicle process (started by `shoal run`, not by hand).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct VehicleArgs {
     /// The arguments every child takes.
-    #[command(flatten)]
     pub run: ChildArgs,
     /// This vehicle's id, 1..N.
-    #[arg(long)]
     pub id: u32,
     /// The coordinator is lost when no command arrives for this long (wall, ms): the vehicle
     /// then enters safe mode (zero surge force, hold heading) and keeps integrating and logging.
@@ -121,98 +104,91 @@ pub struct VehicleArgs {
     /// (longer than the coordinator's 250 ms wait for a hung vehicle), counted from the first
     /// wait without news (at most one idle timeout, 20 ms, after the last command). A
     /// coordinator whose process exits is noticed at once through a pidfd.
-    #[arg(long)]
     pub coordinator_deadline_ms: Option<f64>,
     /// Test fixture: send garbage from a simulated time on (`nan@T`, `inf@T`, `wrong-id@T`,
     /// `stale-seq@T`).
-    #[arg(long, hide = true)]
     pub misbehave: Option<Misbehave>,
 }
 
 impl VehicleArgs {
-    /// The argument list (without the program name) that parses back into these arguments.
+    /// The argument list (without the program name) that [`VehicleArgs::from_args`] reads.
     pub fn to_args(&self) -> Vec<OsString> {
-        let mut a = self.run.to_args();
-        a.extend(["--id".into(), self.id.to_string().into()]);
-        if let Some(ms) = self.coordinator_deadline_ms {
-            a.extend(["--coordinator-deadline-ms".into(), ms.to_string().into()]);
-        }
-        if let Some(m) = self.misbehave {
-            a.extend(["--misbehave".into(), m.to_string().into()]);
-        }
-        a
+        to_json_args(self)
+    }
+
+    /// Reads the arguments [`VehicleArgs::to_args`] wrote.
+    pub fn from_args(args: &[OsString]) -> Result<Self, String> {
+        from_json_args("shoal-vehicle", args)
     }
 }
 
-/// Command line of `shoal-coordinator` (started by `shoal run`, not by hand).
-#[derive(Debug, Clone, PartialEq, clap::Parser)]
-#[command(
-    name = "shoal-coordinator",
-    about = "The Shoal formation coordinator process (started by `shoal run`)"
-)]
+/// Arguments of the coordinator process (started by `shoal run`, not by hand).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CoordinatorArgs {
     /// The arguments every child takes.
-    #[command(flatten)]
     pub run: ChildArgs,
     /// A vehicle silent for this long (wall, ms) is lost. Default: realtime 3 control periods
     /// at the time scale (at least 50 ms, the scheduling noise of a shared VM); lockstep 250
     /// (a lockstep tick has no wall-clock period; a false alarm would cost determinism).
-    #[arg(long)]
     pub hang_deadline_ms: Option<f64>,
-    /// Simulated times (s, comma-separated) at which to print `at T` for the launcher's fault
-    /// injection; in lockstep the coordinator then waits for `go`.
-    #[arg(long, value_delimiter = ',')]
+    /// Simulated times (s) at which to print `at T` for the launcher's fault injection; in
+    /// lockstep the coordinator then waits for `go`.
     pub report_at: Vec<f64>,
-    /// Lockstep: vehicles the run's faults bring back (`ID@T`, comma-separated: the end of a
-    /// stop window, a restart): the fleet waits for each at the first tick at or after T, so
-    /// that two runs with the same faults are the same. Ignored in realtime.
-    #[arg(long, value_delimiter = ',')]
+    /// Lockstep: vehicles the run's faults bring back (the end of a stop window, a restart):
+    /// the fleet waits for each at the first tick at or after T, so that two runs with the
+    /// same faults are the same. Ignored in realtime.
     pub rejoin_at: Vec<Rejoin>,
-    /// Lockstep: this coordinator's own stop windows (`T1-T2`, comma-separated): frozen
-    /// after the report of T1, it meets the fleet again at the first tick at or after T2.
-    #[arg(long, value_delimiter = ',')]
+    /// Lockstep: this coordinator's own stop windows: frozen after the report of T1, it meets
+    /// the fleet again at the first tick at or after T2.
     pub pause: Vec<Pause>,
     /// Lockstep, a restarted coordinator: meet the fleet at the first tick at or after this
     /// simulated time (the restart fault's), s; without it, 5 ticks ahead of the fleet.
-    #[arg(long)]
     pub rendezvous_at: Option<f64>,
     /// Test fixture: send garbage commands from a simulated time on (`nan@T`, `inf@T`).
-    #[arg(long, hide = true)]
     pub misbehave: Option<Misbehave>,
 }
 
 impl CoordinatorArgs {
-    /// The argument list (without the program name) that parses back into these arguments.
+    /// The argument list (without the program name) that [`CoordinatorArgs::from_args`] reads.
     pub fn to_args(&self) -> Vec<OsString> {
-        let mut a = self.run.to_args();
-        if let Some(ms) = self.hang_deadline_ms {
-            a.extend(["--hang-deadline-ms".into(), ms.to_string().into()]);
-        }
-        if !self.report_at.is_empty() {
-            let times: Vec<String> = self.report_at.iter().map(f64::to_string).collect();
-            a.extend(["--report-at".into(), times.join(",").into()]);
-        }
-        if !self.rejoin_at.is_empty() {
-            let rejoins: Vec<String> = self.rejoin_at.iter().map(Rejoin::to_string).collect();
-            a.extend(["--rejoin-at".into(), rejoins.join(",").into()]);
-        }
-        if !self.pause.is_empty() {
-            let pauses: Vec<String> = self.pause.iter().map(Pause::to_string).collect();
-            a.extend(["--pause".into(), pauses.join(",").into()]);
-        }
-        if let Some(t) = self.rendezvous_at {
-            a.extend(["--rendezvous-at".into(), t.to_string().into()]);
-        }
-        if let Some(m) = self.misbehave {
-            a.extend(["--misbehave".into(), m.to_string().into()]);
-        }
-        a
+        to_json_args(self)
+    }
+
+    /// Reads the arguments [`CoordinatorArgs::to_args`] wrote.
+    pub fn from_args(args: &[OsString]) -> Result<Self, String> {
+        from_json_args("shoal-coordinator", args)
     }
 }
 
+/// A value that travels in a child's arguments as its short text form (`3@45`, `100-120`,
+/// `nan@50`): its `Display` and `FromStr`.
+macro_rules! as_text_in_json {
+    ($t:ty) => {
+        impl From<$t> for String {
+            fn from(v: $t) -> String {
+                v.to_string()
+            }
+        }
+
+        impl TryFrom<String> for $t {
+            type Error = String;
+
+            fn try_from(s: String) -> Result<Self, String> {
+                s.parse()
+            }
+        }
+    };
+}
+
+as_text_in_json!(Rejoin);
+as_text_in_json!(Pause);
+as_text_in_json!(Misbehave);
+
 /// A vehicle a fault brings back at a simulated time (`ID@T`): thawed at the end of its stop
 /// window, or restarted.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub struct Rejoin {
     /// The vehicle, 1..N.
     pub vehicle_id: u32,
@@ -262,7 +238,8 @@ impl std::str::FromStr for Rejoin {
 }
 
 /// A stop window of the coordinator (`T1-T2`, simulated times).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub struct Pause {
     /// Frozen from this time, s.
     pub from_s: f64,
@@ -338,7 +315,8 @@ pub enum MisbehaveKind {
 /// A test fixture of the child binaries (`--misbehave KIND@T`): from simulated time `from_s`
 /// on, the child sends garbage of `kind`, so the tests can show what the receivers make of it
 /// through the real processes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub struct Misbehave {
     /// What goes wrong.
     pub kind: MisbehaveKind,
@@ -660,7 +638,6 @@ impl Control {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
     use proptest::prelude::*;
     use shoal_core::event::{EventKind, LossCause, Source};
 
@@ -695,10 +672,6 @@ mod tests {
             )
     }
 
-    fn with_program(program: &str, args: Vec<OsString>) -> Vec<OsString> {
-        std::iter::once(program.into()).chain(args).collect()
-    }
-
     proptest! {
         #[test]
         fn a_childs_argument_list_parses_back_into_its_arguments(
@@ -713,7 +686,7 @@ mod tests {
         ) {
             let misbehave = Some(Misbehave { kind: MisbehaveKind::StaleSeq, from_s: 12.5 });
             let v = VehicleArgs { run: run.clone(), id, coordinator_deadline_ms: deadline, misbehave };
-            let parsed = VehicleArgs::try_parse_from(with_program("shoal-vehicle", v.to_args()));
+            let parsed = VehicleArgs::from_args(&v.to_args());
             prop_assert_eq!(parsed.unwrap(), v);
             let c = CoordinatorArgs {
                 run,
@@ -724,8 +697,7 @@ mod tests {
                 rendezvous_at: deadline,
                 misbehave: None,
             };
-            let parsed =
-                CoordinatorArgs::try_parse_from(with_program("shoal-coordinator", c.to_args()));
+            let parsed = CoordinatorArgs::from_args(&c.to_args());
             prop_assert_eq!(parsed.unwrap(), c);
         }
     }

@@ -2,7 +2,7 @@
 //! vehicle and coordinator processes ([`protocol`]), the launcher's control channel with its
 //! children and their arguments ([`control`], [`stats`]), the row files each process logs into
 //! ([`rowfile`]), what a fleet needs of the machine ([`capacity`]), and the operating-system pieces under them: shared mappings ([`shm`]),
-//! futexes ([`futex`]), pidfds ([`pidfd`]), clocks ([`clock`]), scheduling ([`sched`]), a child's tie to its launcher ([`parent`]), the heap ([`memory`]),
+//! futexes ([`futex`]), pidfds ([`pidfd`]), processes ([`process`]), clocks ([`clock`]), scheduling ([`sched`]), a child's tie to its launcher ([`parent`]), the heap ([`memory`]),
 //! latency percentiles ([`percentiles`]) and logging set-up ([`logging`]).
 //!
 //! System calls go through `rustix`; the few it does not cover (SCHED_FIFO) through `libc`,
@@ -18,6 +18,7 @@ pub mod memory;
 pub mod parent;
 pub mod percentiles;
 pub mod pidfd;
+pub mod process;
 pub mod protocol;
 pub mod rowfile;
 pub mod sched;

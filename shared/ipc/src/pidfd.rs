@@ -25,6 +25,12 @@ impl Pidfd {
     pub fn exited(&self) -> bool {
         !wait_exits(&[((), self)], None).is_empty()
     }
+
+    /// Sends `sig` to the process this pidfd names (never to a recycled pid: once the process
+    /// is reaped, the signal goes nowhere and this is an error).
+    pub fn signal(&self, sig: crate::process::Signal) -> std::io::Result<()> {
+        Ok(rustix::process::pidfd_send_signal(&self.fd, sig)?)
+    }
 }
 
 /// Waits until one of `watched` exits or the CLOCK_MONOTONIC instant `until_ns` (None: return

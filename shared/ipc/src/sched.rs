@@ -5,6 +5,9 @@
 
 use std::time::Duration;
 
+/// A set of CPUs (what [`affinity`] returns and [`set_affinity`] takes).
+pub use rustix::thread::CpuSet;
+
 /// Prepares a periodic (realtime-mode) process: 1 us timer slack instead of 50 us, and, when
 /// `SHOAL_RT_PRIORITY` is set to 1..=99 and the process may, SCHED_FIFO at that priority.
 /// Returns the priority obtained (0: normal scheduling).

@@ -29,6 +29,37 @@ impl SharedMap {
         Ok(Self { ptr, len })
     }
 
+    /// Maps `len` bytes of file descriptor number `fd`, inherited from the parent process
+    /// (its number given on the command line). An `fd` that is not open is an error.
+    pub fn of_inherited_fd(fd: i32, len: usize) -> std::io::Result<Self> {
+        if fd < 0 {
+            return Err(rustix::io::Errno::BADF.into());
+        }
+        // SAFETY: the descriptor is only borrowed for the `mmap` call below, during which
+        // nothing in this process closes it (an inherited descriptor is never closed by
+        // Shoal); a number that is not open makes `mmap` fail with EBADF.
+        let borrowed = unsafe { std::os::fd::BorrowedFd::borrow_raw(fd) };
+        Self::new(borrowed, len)
+    }
+
+    /// The 32-bit word at byte `offset` of the mapping, for atomic access shared with the
+    /// other processes that map the file (None past the end or off a 4-byte boundary).
+    pub fn atomic_u32(&self, offset: usize) -> Option<&std::sync::atomic::AtomicU32> {
+        if !offset.is_multiple_of(4) || offset.checked_add(4)? > self.len {
+            return None;
+        }
+        // SAFETY: the word lies within this live mapping (checked above), is aligned (the
+        // mapping is page aligned and `offset` a multiple of 4), lives as long as `self`, and
+        // every process accesses it atomically only.
+        Some(unsafe {
+            &*self
+                .ptr
+                .as_ptr()
+                .add(offset)
+                .cast::<std::sync::atomic::AtomicU32>()
+        })
+    }
+
     /// Start of the mapping (page aligned).
     pub fn as_ptr(&self) -> *mut u8 {
         self.ptr.as_ptr()
@@ -87,6 +118,19 @@ mod tests {
             assert_eq!(b.as_ptr().add(5000).read_volatile(), 42);
         }
         a.advise(0, usize::MAX, rustix::mm::Advice::Random).unwrap();
+        let word = a.atomic_u32(128).unwrap();
+        word.store(7, std::sync::atomic::Ordering::SeqCst);
+        assert_eq!(
+            b.atomic_u32(128)
+                .unwrap()
+                .load(std::sync::atomic::Ordering::SeqCst),
+            7
+        );
+        assert!(
+            a.atomic_u32(8190).is_none()
+                && a.atomic_u32(8192).is_none()
+                && a.atomic_u32(2).is_none()
+        );
         drop((a, b));
         let mut bytes = Vec::new();
         std::io::Read::read_to_end(&mut &f, &mut bytes).unwrap();

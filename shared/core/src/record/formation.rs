@@ -3,10 +3,9 @@
 //! [`FormationRecord::push_row`] for a record) and the typed row a reader gets back
 //! ([`FormationRow`]).
 
-use super::{num, sep_num, ReadError, TrajectoryRecord};
+use super::{num, sep_int, sep_num, ReadError, TrajectoryRecord};
 use crate::formation::FormationStep;
 use nalgebra::Vector2;
-use std::fmt::Write as _;
 
 /// Header of `formation.csv` for N vehicles.
 pub fn formation_header(n: usize) -> String {
@@ -18,12 +17,12 @@ pub fn formation_header(n: usize) -> String {
 pub fn formation_header_with(n: usize, ages: bool) -> String {
     let mut h = String::from("t,qc_x,qc_y,qcd_x,qcd_y");
     for k in 1..n {
-        let _ = write!(h, ",rho{k}_err_x,rho{k}_err_y");
+        h.push_str(&format!(",rho{k}_err_x,rho{k}_err_y"));
     }
     h.push_str(",shape_error,center_error,n_active");
     if ages {
         for i in 1..=n {
-            let _ = write!(h, ",age_{i}");
+            h.push_str(&format!(",age_{i}"));
         }
     }
     h.push('\n');
@@ -156,7 +155,7 @@ impl FormationRecord {
         }
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR));
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR + 1));
-        let _ = write!(out, ",{}", Self::word(rec, 8 * self.values()));
+        sep_int(out, Self::word(rec, 8 * self.values()));
         for i in self.ages_at()..self.values() {
             sep_num(out, Self::value(rec, i));
         }
@@ -187,7 +186,7 @@ pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usiz
     }
     sep_num(out, f.shape_error_m);
     sep_num(out, f.center_error_m);
-    let _ = write!(out, ",{}", f.commands_mps2.len());
+    sep_int(out, f.commands_mps2.len());
     for &age in &f.ages_s {
         sep_num(out, age);
     }

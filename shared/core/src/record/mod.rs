@@ -34,6 +34,12 @@ fn sep_num(out: &mut String, x: f64) {
     num(out, x);
 }
 
+/// `,x` for an integer `x`.
+fn sep_int(out: &mut String, x: impl itoa::Integer) {
+    out.push(',');
+    out.push_str(itoa::Buffer::new().format(x));
+}
+
 /// Why a CSV file of a run could not be read. Each variant displays as one line naming the
 /// file (and the line, where there is one).
 #[derive(Debug, thiserror::Error)]

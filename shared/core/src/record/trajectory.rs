@@ -2,11 +2,10 @@
 //! ([`TrajectoryRecord`]), the text row made of it ([`push_trajectory_row`]) and the typed row
 //! a reader gets back ([`TrajectoryRow`]).
 
-use super::{num, sep_num};
+use super::{num, sep_int, sep_num};
 use crate::model::{Inputs, VehicleState};
 use crate::orientation::OrientationOutput;
 use nalgebra::Vector2;
-use std::fmt::Write as _;
 
 /// Header of `trajectory.csv` (the paper's columns; [`TrajectoryColumns`] appends more).
 pub const TRAJECTORY_HEADER: &str =
@@ -246,7 +245,7 @@ impl TrajectoryRecord {
 /// and the optional `columns`.
 pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord, columns: TrajectoryColumns) {
     num(out, r.t_s);
-    let _ = write!(out, ",{}", r.vehicle_id);
+    sep_int(out, r.vehicle_id);
     for v in r.state {
         sep_num(out, v);
     }
@@ -259,7 +258,8 @@ pub fn push_trajectory_row(out: &mut String, r: &TrajectoryRecord, columns: Traj
     ] {
         sep_num(out, v);
     }
-    let _ = write!(out, ",{},{}", r.saturated & 1, (r.saturated >> 1) & 1);
+    sep_int(out, r.saturated & 1);
+    sep_int(out, (r.saturated >> 1) & 1);
     if columns.current {
         sep_num(out, r.current_mps[0]);
         sep_num(out, r.current_mps[1]);

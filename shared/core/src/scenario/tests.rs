@@ -2,6 +2,7 @@
 //! overrides, and refusals naming their field.
 
 use super::*;
+use std::path::Path;
 
 fn triangle_with(extra: &str) -> Result<Scenario, ScenarioError> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");

@@ -1,6 +1,6 @@
 //! [`ProtocolError`]: why the protocol could not be set up or a message was refused.
 
-use super::messages::{MAX_VEHICLES, PROTOCOL_VERSION};
+use super::version::{MAX_VEHICLES, PROTOCOL_VERSION};
 
 /// Why the protocol could not be set up or a message was refused.
 #[derive(Debug, thiserror::Error)]

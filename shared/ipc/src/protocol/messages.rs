@@ -6,13 +6,7 @@ use super::error::ProtocolError;
 use iceoryx2::prelude::*;
 use shoal_core::bounds::StateBounds;
 
-/// Version of the message layouts below; a peer with another version is refused.
-pub const PROTOCOL_VERSION: u32 = 2;
-
-/// Largest fleet the protocol addresses: a bound on what a hostile or mistyped N can make a
-/// process allocate (the gate's words, the command board's entries), far above what a machine
-/// runs (the machine's own limits are planned first: `shoal_ipc::capacity`).
-pub const MAX_VEHICLES: usize = 1 << 16;
+pub use super::version::{MAX_VEHICLES, PROTOCOL_VERSION};
 
 /// `flags` bit of [`VehicleStateMsg`]: the vehicle is in safe mode (coordinator lost).
 pub const STATE_FLAG_SAFE_MODE: u32 = 1;

@@ -21,8 +21,8 @@
 //! In realtime mode nobody waits for the other side: each process reads the latest value and
 //! judges its age by the simulation time it carries.
 //!
-//! The modules follow the protocol's seams: [`messages`] (the wire types, their version and
-//! checks), [`names`] (the run's namespace, service names and the limits every process
+//! The modules follow the protocol's seams: [`version`] (the layouts' version and the largest
+//! fleet), [`messages`] (the wire types and their checks), [`names`] (the run's namespace, service names and the limits every process
 //! derives from N), `board` (blackboards written and read, following a restarted peer to its
 //! new board), [`gate`] (the futex page of the lockstep wake-ups and the launcher's bell) and
 //! [`ports`] (what a vehicle and the coordinator open, named by direction) and [`relay`] (what
@@ -37,6 +37,7 @@ pub mod ports;
 pub mod relay;
 #[cfg(test)]
 mod testing;
+pub mod version;
 
 pub use error::ProtocolError;
 pub use gate::GateBell;

@@ -1,0 +1,40 @@
+//! The coordinator process's entry ([`process_main`]), which the one `shoal` executable runs
+//! when it is started as `shoal-coordinator`: read its arguments, start logging, run the
+//! coordinator, map the result to an exit code (0 done or stopped, 2 bad arguments or
+//! scenario, 1 anything else).
+
+use crate::{run, Args, BadArgs};
+use shoal_ipc::control::{announce, FromChild};
+use shoal_ipc::stats::ProcessStats;
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+/// Runs the coordinator process with `args` (its arguments, without the program name).
+pub fn process_main(args: &[OsString]) -> ExitCode {
+    let args = match Args::from_args(args) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    shoal_ipc::logging::init("coordinator", args.run.log_json);
+    let span = tracing::info_span!("coordinator", incarnation = args.run.incarnation);
+    let _enter = span.enter();
+    match run(&args) {
+        Ok(stats) => {
+            announce(&FromChild::Stats(Box::new(ProcessStats::Coordinator(
+                stats,
+            ))));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{:#}", e);
+            eprintln!("error: coordinator: {e:#}");
+            let bad = e
+                .chain()
+                .any(|c| c.is::<BadArgs>() || c.is::<shoal_core::scenario::ScenarioError>());
+            ExitCode::from(if bad { 2 } else { 1 })
+        }
+    }
+}
