@@ -155,7 +155,7 @@ impl TwoHosts {
             None => program.command(),
             Some(ns) => {
                 // `ip netns exec` and `unshare` exec in place, and bash's `exec -a` keeps the
-                // program's name as its argv[0] (what the one `shoal` executable dispatches
+                // program's name as its `argv[0]` (what the one `shoal` executable dispatches
                 // on): the process is `program` itself.
                 let mut c = Command::new("ip");
                 c.args([

@@ -1,5 +1,5 @@
 //! The programs of the one `shoal` executable. A run's children are this executable started
-//! under another name (argv[0]): `shoal-vehicle`, `shoal-coordinator`, the futex floor's
+//! under another name (`argv[0]`): `shoal-vehicle`, `shoal-coordinator`, the futex floor's
 //! processes, the benchmark's baselines. `shoal`'s `main` dispatches on that name
 //! ([`Program::of_argv0`]), so one installed file runs every mode and `ps` shows what each
 //! process is. [`Programs`] says where each child is started from: this executable, or, for
@@ -36,7 +36,7 @@ impl Program {
         Program::BenchChild,
     ];
 
-    /// The name it runs under (its argv[0]).
+    /// The name it runs under (its `argv[0]`).
     pub fn name(self) -> &'static str {
         match self {
             Program::Shoal => "shoal",
@@ -47,7 +47,7 @@ impl Program {
         }
     }
 
-    /// The program an executable started as `argv0` runs: the child whose name is argv[0]'s
+    /// The program an executable started as `argv0` runs: the child whose name is `argv[0]`'s
     /// file name, else `shoal` (however the file is called).
     pub fn of_argv0(argv0: &OsStr) -> Program {
         let name = Path::new(argv0).file_name().unwrap_or(argv0);
@@ -61,7 +61,7 @@ impl Program {
 /// A program to start, and the file it is started from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ProgramPath {
-    /// The program (its argv[0]).
+    /// The program (its `argv[0]`).
     pub program: Program,
     /// The file executed.
     pub path: PathBuf,

@@ -1,4 +1,4 @@
-//! Running `shoal bench` ([`bench`]): the plan of cases, run round after round, the
+//! Running `shoal bench` ([`bench()`]): the plan of cases, run round after round, the
 //! sweep, export and cross-host cases, and the report; and the baselines' processes
 //! ([`child_main`]).
 
@@ -123,11 +123,11 @@ pub fn child_main(args_json: &str) -> Result<()> {
         BenchChildRole::TimerFloor => Some(to_json(crate::timer::run(&args)?)?),
         #[cfg(feature = "zenoh")]
         BenchChildRole::ZenohPong => {
-            crate::hosts_case::pong(args.endpoint.as_deref().unwrap_or_default())?;
+            shoal_bridge::ping_pong::pong(args.endpoint.as_deref().unwrap_or_default())?;
             None
         }
         #[cfg(feature = "zenoh")]
-        BenchChildRole::ZenohPing => Some(to_json(crate::hosts_case::ping(
+        BenchChildRole::ZenohPing => Some(to_json(shoal_bridge::ping_pong::ping(
             args.endpoint.as_deref().unwrap_or_default(),
             args.steps,
         )?)?),

@@ -13,7 +13,7 @@
 //! futex floor's as `shoal-floor`, `shoal_supervise::floor`); every process is killed and
 //! reaped on every path (`shoal_base::children::ChildSet`).
 //!
-//! The pieces: [`bench`] (the run as a whole and the baselines' processes), [`options`]
+//! The pieces: [`mod@bench`] (the run as a whole and the baselines' processes), [`options`]
 //! (what the bench and each baseline process are asked), `plan` (which
 //! cases run, with how many steps), `runners` (running a plan round after round, and one case
 //! of each kind), `records` (what a case records and the derivations between records:

@@ -233,7 +233,7 @@ pub struct RunInfo {
     pub replay_record: bool,
     /// A join of a run already started (a restarted `shoal join --resume`): the run's t0 on
     /// the coordinator's host's CLOCK_MONOTONIC, ns (the joining host maps it onto its own
-    /// clock, [`clock`]); None: wait for the start.
+    /// clock, [`crate::clock`]); None: wait for the start.
     #[serde(default)]
     pub t0_coordinator_ns: Option<u64>,
 }

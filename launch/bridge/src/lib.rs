@@ -28,6 +28,7 @@ mod host;
 mod join;
 #[cfg(feature = "zenoh")]
 mod link;
+pub mod ping_pong;
 #[cfg(feature = "zenoh")]
 mod relay;
 #[cfg(not(feature = "zenoh"))]

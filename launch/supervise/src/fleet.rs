@@ -681,7 +681,7 @@ mod tests {
         let script = format!("echo ready; read start; {then}");
         ChildSpec {
             role,
-            // Any program's name will do as the shell's argv[0].
+            // Any program's name will do as the shell's `argv[0]`.
             program: ProgramPath {
                 program: Program::Vehicle,
                 path: PathBuf::from("/bin/sh"),
