@@ -129,14 +129,30 @@ pub fn check(path: &Path, mode: Mode) -> Result<String, Error> {
     Ok(shoal_run::check::describe(&sc))
 }
 
+/// Refuses a directory that holds no results of a run (no `summary.json`).
+fn results_dir(dir: &Path) -> Result<(), Error> {
+    if dir.join("summary.json").is_file() {
+        Ok(())
+    } else {
+        Err(Error::Input(format!(
+            "{}: not a results directory of `shoal run` or `shoal sweep` (no summary.json)",
+            dir.display()
+        )))
+    }
+}
+
 /// Draws the plots of the results directory `dir` again; returns the files written.
 pub fn plot(dir: &Path) -> Result<Vec<PathBuf>, Error> {
+    results_dir(dir)?;
     Ok(shoal_plots::render_run(dir)?)
 }
 
 /// Writes `dir/report.html` again: a run's page, or a sweep's (a directory with a
 /// `sweep.csv`); returns the page.
 pub fn report(dir: &Path) -> Result<PathBuf, Error> {
+    if !dir.join("sweep.csv").exists() {
+        results_dir(dir)?;
+    }
     Ok(if dir.join("sweep.csv").exists() {
         shoal_records::sweep_page::write_sweep_report(dir)?
     } else {

@@ -256,9 +256,15 @@ fn events_section(events: &[Event], duration_s: f64) -> String {
             let t = span * f64::from(i) / 4.0;
             writeln!(
             svg,
-            "<line x1=\"{0:.1}\" y1=\"37\" x2=\"{0:.1}\" y2=\"43\" stroke=\"#444\"/><text x=\"{0:.1}\" y=\"60\" font-size=\"11\" text-anchor=\"middle\">{1} s</text>",
+            "<line x1=\"{0:.1}\" y1=\"37\" x2=\"{0:.1}\" y2=\"43\" stroke=\"#444\"/><text x=\"{0:.1}\" y=\"60\" font-size=\"11\" text-anchor=\"{2}\">{1} s</text>",
             x(t),
-            num(Some(t))
+            num(Some(t)),
+            // The end labels run inward: centred on the axis's ends they would be cut.
+            match i {
+                0 => "start",
+                4 => "end",
+                _ => "middle",
+            }
         )?;
         }
         for e in events {

@@ -66,8 +66,13 @@ pub struct Sweep {
 
 impl Sweep {
     /// Reads and expands a sweep file (every run's scenario is built and checked when it
-    /// runs: a bad value is that run's error, not the sweep's).
+    /// runs: a bad value is that run's error, not the sweep's). Every error is the input's: a
+    /// file that cannot be read, is not a sweep file or asks for nothing.
     pub fn load(path: &Path) -> Result<Self> {
+        Self::read(path).map_err(|e| shoal_base::error::BadInput(format!("{e:#}")).into())
+    }
+
+    fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let config: SweepConfig = toml::from_str(&text)
