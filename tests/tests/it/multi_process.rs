@@ -520,3 +520,37 @@ fn a_killed_launchers_parts_are_recovered_into_results_and_a_run_into_them_says_
     assert_eq!(f.code(), Some(2));
     assert!(f.stderr.contains("nothing to recover"), "{}", f.stderr);
 }
+
+#[test]
+fn logs_written_to_a_pipe_or_a_file_carry_no_colour_codes() {
+    let _heavy = heavy();
+    let dir = TempDir::new("nocolour");
+    let out = dir.join("out");
+    // At info, with a fault: the coordinator and the launcher have something to say.
+    let mut cmd = Command::new(bin("shoal"));
+    cmd.args([
+        "run",
+        scenario("triangle.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--no-plots",
+        "--fault",
+        "kill:2@5",
+    ])
+    .env("RUST_LOG", "info");
+    let f = ChildGuard::spawn(&mut cmd).wait_with_deadline(Duration::from_secs(120));
+    f.assert_success();
+    let mut said = f.stderr.clone();
+    for e in std::fs::read_dir(out.join("logs")).unwrap().flatten() {
+        said.push_str(&std::fs::read_to_string(e.path()).unwrap());
+    }
+    assert!(
+        said.contains("INFO") && said.contains("WARN"),
+        "the logs say something at info and warn level:\n{said}"
+    );
+    assert!(
+        !said.contains('\u{1b}'),
+        "an escape code in a log that is not a terminal:\n{said}"
+    );
+}

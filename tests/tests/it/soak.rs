@@ -6,7 +6,7 @@
 //! no process and no `/dev/shm` entry is left; and `shoal replay` reproduces its CSV files byte
 //! for byte. The suite runs 12 faults; the full soak:
 //!
-//! `SHOAL_SOAK_FAULTS=100 cargo test --profile release-test -p shoal-tests --test soak -- --ignored --nocapture`
+//! `SHOAL_SOAK_FAULTS=100 cargo test --profile release-test -p shoal-tests --test it -- soak:: --ignored --nocapture`
 //!
 //! (`SHOAL_SOAK_SEED` picks another draw of faults; the figures are printed.)
 

@@ -1,7 +1,7 @@
 //! `shoal sweep`: a grid over a scenario field and seeds in one sweep.csv, failed runs as
 //! rows, and shards merged into the unsharded file.
 
-use shoal_tests::{repo_root, shoal, TempDir};
+use shoal_tests::{heavy, repo_root, shoal, TempDir};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -44,6 +44,8 @@ fn rows(out: &Path) -> Vec<csv::StringRecord> {
 
 #[test]
 fn a_sweep_writes_one_row_per_run_and_a_bad_value_is_a_failed_row() {
+    // Sweeps work on every core.
+    let _heavy = heavy();
     let dir = TempDir::new("sweep");
     let path = sweep_file(&dir);
     let out = dir.join("out");
@@ -102,6 +104,8 @@ fn a_sweep_writes_one_row_per_run_and_a_bad_value_is_a_failed_row() {
 
 #[test]
 fn two_shards_merged_are_the_unsharded_sweep_byte_for_byte() {
+    // Sweeps work on every core.
+    let _heavy = heavy();
     let dir = TempDir::new("shards");
     let path = sweep_file(&dir);
     let (whole, s0, s1, merged) = (
@@ -144,6 +148,8 @@ fn two_shards_merged_are_the_unsharded_sweep_byte_for_byte() {
 
 #[test]
 fn kept_runs_leave_their_directories_and_their_scenario_reproduces_them() {
+    // Sweeps work on every core.
+    let _heavy = heavy();
     let dir = TempDir::new("keep");
     let path = sweep_file(&dir);
     let out = dir.join("out");
