@@ -15,7 +15,6 @@ use shoal_base::output::OutputDir;
 use shoal_base::placement::Pin;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::percentiles::{histogram, Percentiles};
-use shoal_supervise::floor::TickLoop;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -238,7 +237,12 @@ fn uds(
     timeout: Duration,
 ) -> Result<CaseRecord> {
     let socket = format!("shoal-bench-{}-n{n}", std::process::id());
-    let command = |role: BenchChildRole, index: usize| -> Result<std::process::Command> {
+    let command = |index: usize| -> Result<std::process::Command> {
+        let role = if index == 0 {
+            BenchChildRole::UdsCoordinator
+        } else {
+            BenchChildRole::UdsVehicle
+        };
         let mut a = BenchChildArgs::new(role, n, steps);
         a.id = index as u32;
         a.cpu = pin.cpu_for(index);
@@ -251,31 +255,8 @@ fn uds(
         });
         a.command()
     };
-    let cpu_before_s = shoal_ipc::process::children_cpu_s();
-    let mut set = ChildSet::new();
-    let mut how = Spawn::new("coordinator", scratch.join("coordinator.log"));
-    how.stdout_lines = true;
-    let coordinator = set.spawn(command(BenchChildRole::UdsCoordinator, 0)?, how)?;
-    set.expect_line(coordinator, "ready", Duration::from_secs(30))
-        .map_err(|e| set.with_log_tail(coordinator, e))?;
-    for id in 1..=n {
-        let log = scratch.join(format!("vehicle-{id}.log"));
-        set.spawn(
-            command(BenchChildRole::UdsVehicle, id)?,
-            Spawn::new(format!("vehicle {id}"), log),
-        )?;
-    }
-    let result = set
-        .expect_line(coordinator, "result", timeout)
-        .map_err(|e| set.with_log_tail(coordinator, e))?;
-    set.wait_all(Duration::from_secs(30))?;
-    drop(set);
-    let cpu_s = shoal_ipc::process::children_cpu_s() - cpu_before_s;
-    let result: TickLoop =
-        serde_json::from_str(&result).context("parsing the coordinator's result")?;
-    if result.ticks == 0 || result.loop_wall_s <= 0.0 {
-        bail!("the coordinator measured no ticks");
-    }
+    let (result, cpu_s) =
+        shoal_supervise::floor_run::run_tick_loop(n, (scratch, "uds"), timeout, &command)?;
     let mut r = CaseRecord::lockstep(Transport::Uds, n, steps, &result.tick_us);
     r.ticks = result.ticks;
     r.ticks_per_s = result.ticks as f64 / result.loop_wall_s;

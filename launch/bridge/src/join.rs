@@ -92,8 +92,7 @@ pub fn join(opts: &JoinOptions) -> Result<()> {
     // The vehicles' readiness tokens, kept until the results are handed over (their end
     // before that would read as a lost host at the coordinator's).
     let mut tokens = Vec::new();
-    let placement =
-        shoal_supervise::probe::choose(opts.pin, info.mode == Mode::Realtime, ids.len());
+    let placement = shoal_supervise::probe::choose(opts.pin, info.mode, ids.len());
     tracing::debug!(pin = placement.pin.name(), why = placement.why, "placement");
     let outcome = run_vehicles(
         &sc,

@@ -151,7 +151,7 @@ impl How {
                 ..Self::in_process()
             };
         }
-        let placement = shoal_supervise::probe::choose(pin, mode == Mode::Realtime, n);
+        let placement = shoal_supervise::probe::choose(pin, mode, n);
         tracing::debug!(pin = ?placement.pin, why = placement.why, "placement");
         Self {
             mode,

@@ -41,9 +41,13 @@ fn cpu_of(pin: Pin, index: usize) -> Option<usize> {
 pub fn measure(n: usize, steps: u64, pin: Pin, logs: &Path, timeout: Duration) -> Result<FloorRun> {
     let page = create_page()?;
     let program = Programs::this_executable().path(Program::Floor)?;
-    let command = |role: FloorRole, id: usize| -> Result<std::process::Command> {
+    let command = |id: usize| -> Result<std::process::Command> {
         let args = FloorArgs {
-            role,
+            role: if id == 0 {
+                FloorRole::Coordinator
+            } else {
+                FloorRole::Vehicle
+            },
             n,
             steps,
             id,
@@ -55,18 +59,43 @@ pub fn measure(n: usize, steps: u64, pin: Pin, logs: &Path, timeout: Duration) -
             .arg(serde_json::to_string(&args).context("encoding the floor's arguments")?);
         Ok(cmd)
     };
+    let (result, cpu_s) = run_tick_loop(n, (logs, "floor"), timeout, &command)?;
+    drop(page);
+    Ok(FloorRun {
+        ticks: result.ticks,
+        ticks_per_s: result.ticks as f64 / result.loop_wall_s,
+        tick_us: result.tick_us,
+        cpu_s,
+    })
+}
+
+/// Runs a lockstep baseline of `n` vehicles: its coordinator (`command(0)`) and, once that
+/// said `ready`, its vehicles (`command(1..=n)`), each logging in `logs` under `label`; waits
+/// for the coordinator's `result {json}` within `timeout`. Returns the coordinator's
+/// [`TickLoop`] (at least one tick) and the CPU time of the processes, s. A process that
+/// fails is named with the last line of its log. (The futex floor, and the benchmark's
+/// Unix-socket baseline.)
+pub fn run_tick_loop(
+    n: usize,
+    (logs, label): (&Path, &str),
+    timeout: Duration,
+    command: &dyn Fn(usize) -> Result<std::process::Command>,
+) -> Result<(TickLoop, f64)> {
     let cpu_before_s = shoal_ipc::process::children_cpu_s();
     let mut set = ChildSet::new();
-    let mut how = Spawn::new("floor coordinator", logs.join("floor-coordinator.log"));
+    let mut how = Spawn::new(
+        format!("{label} coordinator"),
+        logs.join(format!("{label}-coordinator.log")),
+    );
     how.stdout_lines = true;
-    let coordinator = set.spawn(command(FloorRole::Coordinator, 0)?, how)?;
+    let coordinator = set.spawn(command(0)?, how)?;
     set.expect_line(coordinator, "ready", Duration::from_secs(30))
         .map_err(|e| set.with_log_tail(coordinator, e))?;
     for id in 1..=n {
-        let log = logs.join(format!("floor-vehicle-{id}.log"));
+        let log = logs.join(format!("{label}-vehicle-{id}.log"));
         set.spawn(
-            command(FloorRole::Vehicle, id)?,
-            Spawn::new(format!("floor vehicle {id}"), log),
+            command(id)?,
+            Spawn::new(format!("{label} vehicle {id}"), log),
         )?;
     }
     let result = set
@@ -74,19 +103,13 @@ pub fn measure(n: usize, steps: u64, pin: Pin, logs: &Path, timeout: Duration) -
         .map_err(|e| set.with_log_tail(coordinator, e))?;
     set.wait_all(Duration::from_secs(30))?;
     drop(set);
-    drop(page);
     let cpu_s = shoal_ipc::process::children_cpu_s() - cpu_before_s;
-    let result: TickLoop =
-        serde_json::from_str(&result).context("parsing the floor coordinator's result")?;
+    let result: TickLoop = serde_json::from_str(&result)
+        .with_context(|| format!("parsing the {label} coordinator's result"))?;
     if result.ticks == 0 || result.loop_wall_s <= 0.0 {
-        bail!("the floor's coordinator measured no ticks");
+        bail!("the {label} coordinator measured no ticks");
     }
-    Ok(FloorRun {
-        ticks: result.ticks,
-        ticks_per_s: result.ticks as f64 / result.loop_wall_s,
-        tick_us: result.tick_us,
-        cpu_s,
-    })
+    Ok((result, cpu_s))
 }
 
 /// The floor's ticks per second for a fleet of `n` over `steps` ticks placed as `pin` says:

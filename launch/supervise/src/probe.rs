@@ -2,16 +2,17 @@
 //! measurement, not by a constant ([`choose`], [`probe_lockstep`]): the fleet's futex floor
 //! ([`crate::floor`]) run on one CPU, left to the scheduler and split over the CPUs.
 
+use shoal_base::mode::Mode;
 use shoal_base::placement::{Pin, Placement, PlacementProbe, PROBE_MAX_N, PROBE_ROUNDS};
 use shoal_ipc::sched::cpus;
 
-/// The placement of a fleet of `n` vehicles for `--pin pin`, in realtime (true) or
-/// lockstep (false) timing: what was asked for, else the mode's rule (realtime) or what
-/// the probe measured here and now (lockstep). `shoal run` and `shoal join` both place so.
-pub fn choose(pin: Pin, realtime: bool, n: usize) -> Placement {
-    match (pin, realtime) {
-        (Pin::Auto, true) => Placement::realtime(),
-        (Pin::Auto, false) => probe_lockstep(n),
+/// The placement of a fleet of `n` vehicles run in `mode` for `--pin pin`: what was asked
+/// for, else the mode's rule (realtime: the scheduler's) or what the probe measures here and
+/// now (lockstep). `shoal run` and `shoal join` both place so.
+pub fn choose(pin: Pin, mode: Mode, n: usize) -> Placement {
+    match (pin, mode) {
+        (Pin::Auto, Mode::Realtime) => Placement::realtime(),
+        (Pin::Auto, _) => probe_lockstep(n),
         (pin, _) => Placement::asked(pin),
     }
 }
@@ -64,19 +65,15 @@ mod tests {
 
     #[test]
     fn a_placement_asked_for_is_kept_and_auto_follows_the_mode() {
-        for realtime in [false, true] {
+        for mode in [Mode::Lockstep, Mode::Realtime] {
             for pin in [Pin::None, Pin::OneCpu, Pin::Spread] {
-                let p = choose(pin, realtime, 6);
-                assert_eq!(
-                    (p.pin, p.probe),
-                    (pin, None),
-                    "{pin:?}, realtime {realtime}"
-                );
+                let p = choose(pin, mode, 6);
+                assert_eq!((p.pin, p.probe), (pin, None), "{pin:?}, {mode:?}");
                 assert_eq!(p.why, format!("--pin {}", pin.name()));
             }
         }
         // (Lockstep's auto runs the probe, which starts the real binaries: tested where they
         // are built, in tests/placement.rs and by the hosts tests' `join.json`.)
-        assert_eq!(choose(Pin::Auto, true, 6), Placement::realtime());
+        assert_eq!(choose(Pin::Auto, Mode::Realtime, 6), Placement::realtime());
     }
 }
