@@ -109,8 +109,11 @@ fn run_command(
         "--run-id",
         run_id,
     ])
+    // Realtime: the claim is that the link carries the formation, not that a shared 2-core
+    // machine never stalls a process for the default 3 periods (50 ms at 10x): a vehicle is
+    // declared lost only after a silent second.
     .args(if mode == "realtime" {
-        vec!["--time-scale", TIME_SCALE]
+        vec!["--time-scale", TIME_SCALE, "--hang-deadline-ms", "1000"]
     } else {
         vec![]
     })
