@@ -349,10 +349,13 @@ pub fn triangle_with_a_kill(out: &Path, plots: bool) {
 /// logged inputs and compares with the vehicle's next row when that is the next step: the
 /// largest difference of any state value, and the number of consecutive pairs compared. The
 /// model and step are the results directory's own (`summary.json`: each vehicle's `params`
-/// and `dt_s`), not the scenario's, so the check needs nothing but the results. Exact f64 in
-/// the CSV, so a log that tells the truth agrees to rounding (1e-9).
+/// and `dt_s`), and the current the one its `scenario.toml` describes (with its seed: the
+/// field each step integrates through, whose value at the vehicle each row logs), so the
+/// check needs nothing but the results. Exact f64 in the CSV, so a log that tells the truth
+/// agrees to rounding (1e-9).
 pub fn reintegration_error(dir: &Path) -> (f64, usize) {
-    use shoal_core::model::{step_in_current, Inputs, VehicleParams};
+    use shoal_core::current::CurrentProcess;
+    use shoal_core::model::{step_in_field, Inputs, VehicleParams};
     let s = summary(dir);
     let params: Vec<VehicleParams> = s["vehicles"]
         .as_array()
@@ -361,6 +364,10 @@ pub fn reintegration_error(dir: &Path) -> (f64, usize) {
         .map(|v| serde_json::from_value(v["params"].clone()).expect("each vehicle's params"))
         .collect();
     let dt_s = s["dt_s"].as_f64().expect("summary.json has dt_s");
+    let sc = shoal_core::scenario::Scenario::load(&dir.join("scenario.toml"))
+        .expect("the results' scenario.toml");
+    let mut water =
+        vec![CurrentProcess::new(sc.config.current, sc.config.seed, dt_s); params.len()];
     let mut last: Vec<Option<TrajectoryRow>> = vec![None; params.len()];
     let (mut worst, mut pairs) = (0.0f64, 0);
     for row in trajectory_rows(&dir.join("trajectory.csv")) {
@@ -371,14 +378,17 @@ pub fn reintegration_error(dir: &Path) -> (f64, usize) {
                     surge_force_n: prev.surge_force_n,
                     yaw_moment_nm: prev.yaw_moment_nm,
                 };
-                // In the current the row says it was integrated in (still water without one).
-                let next = step_in_current(
-                    &params[i],
-                    &prev.vehicle_state(),
-                    &inputs,
-                    prev.current_mps(),
-                    dt_s,
+                let k = (prev.t_s / dt_s).round() as u64;
+                let logged = water[i].at(k, prev.vehicle_state().position_m());
+                assert!(
+                    (logged - prev.current_mps()).norm() < 1e-12,
+                    "vehicle {} at {} s logged the current {} where the scenario has {logged}",
+                    row.vehicle_id,
+                    prev.t_s,
+                    prev.current_mps()
                 );
+                let field = water[i].field(k);
+                let next = step_in_field(&params[i], &prev.vehicle_state(), &inputs, &field, dt_s);
                 let got = row.vehicle_state();
                 for (a, b) in [
                     (next.x_m, got.x_m),

@@ -75,7 +75,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         None
     };
     if let Some(row) = &resumed {
-        core.resume_after(row, sc.dt_s);
+        core.resume_after(row, &sc);
     }
     let mut rows = if args.run.incarnation > 0 {
         RowFile::append_records_to(&args.run.rows)

@@ -127,7 +127,7 @@ pub fn replay_vehicle(
             // A restarted process: a fresh core resumed after the last row, as `run` does.
             let mut core = VehicleCore::new(spec);
             if let Some(row) = v.io.rows.last() {
-                core.resume_after(row, sc.dt_s);
+                core.resume_after(row, sc);
             }
             v = Vehicle::new(sc, v.io, core, r.incarnation);
         } else if last_k.is_some_and(|l| k != l + 1) {
@@ -246,7 +246,7 @@ mod tests {
         // Incarnation 0 logs steps 0..=15 and dies; incarnation 1 resumes after row 15, from
         // step 16, as `run` does (state of row 15 integrated over its step).
         let mut core = VehicleCore::new(&sc.vehicles[0]);
-        core.resume_after(&full[15], sc.dt_s);
+        core.resume_after(&full[15], &sc);
         let io = ReplayIo {
             rows: full[..16].to_vec(),
             start: Instant::now(),

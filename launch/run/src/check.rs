@@ -72,7 +72,7 @@ fn describe_into(s: &mut String, sc: &Scenario) -> std::fmt::Result {
         } else {
             "general model"
         };
-        writeln!(
+        write!(
             s,
             "  vehicle {:>3}: {form}, m11 {} kg, m22 {} kg, m33 {} kg m^2, heading law {:?}{}",
             v.vehicle_id,
@@ -86,6 +86,13 @@ fn describe_into(s: &mut String, sc: &Scenario) -> std::fmt::Result {
                 ""
             },
         )?;
+        if let Some(rudder) = &p.rudder {
+            write!(s, ", a rudder ({:.3} U^2 N m)", rudder.authority_kg())?;
+        }
+        if let Some(u_min) = v.orientation.min_water_speed_mps {
+            write!(s, ", keeps {u_min} m/s through the water")?;
+        }
+        writeln!(s)?;
     }
     if !sc.config.current.is_none() {
         writeln!(

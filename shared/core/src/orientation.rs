@@ -181,6 +181,9 @@ pub struct OrientationConfig {
     pub compensation: HeadingCompensation,
     /// `Some`: the reference model replaces the observer.
     pub reference: Option<HeadingReference>,
+    /// `Some(u_min)`: the surge force never lets the speed through the water fall below
+    /// u_min, m/s ([`speed_floor_n`]): a fin-steered vehicle keeps way on to steer.
+    pub min_water_speed_mps: Option<f64>,
 }
 
 /// The orientation loop's explicit state between steps.
@@ -256,6 +259,18 @@ pub fn projection_surge_force_n(
     (command_mps2.x * c + command_mps2.y * s) * p.surge_inertia_kg()
 }
 
+/// How fast the speed floor restores the water speed, 1/s.
+const SPEED_FLOOR_GAIN_PER_S: f64 = 1.0;
+
+/// The least surge force that keeps a vehicle at `water_speed_mps` from falling below
+/// `min_mps` through the water, N: the thrust that holds u_min plus `m11 (u_min - U) / 1 s`. A
+/// rudder's authority goes with U^2, so a vehicle the formation asks to stop (its slot behind
+/// it) would lose its steering and never turn round; with the floor it turns at speed.
+pub fn speed_floor_n(p: &VehicleParams, min_mps: f64, water_speed_mps: f64) -> f64 {
+    crate::model::report::thrust_to_hold_n(p, min_mps)
+        + p.surge_inertia_kg() * SPEED_FLOOR_GAIN_PER_S * (min_mps - water_speed_mps)
+}
+
 /// Clamps `x` to `[-limit, limit]`; reports whether it clamped.
 fn saturate(x: f64, limit: Option<f64>) -> (f64, bool) {
     match limit {
@@ -296,30 +311,30 @@ pub fn heading_law_nm(
                     - k.k1_per_s2 * heading_error_rad
                     - k.k2_per_s * (x.r_radps - psi_d_dot));
             if cfg.compensation == HeadingCompensation::Munk {
-                law + (p.x_udot_kg - p.y_vdot_kg) * x.u_mps * x.v_mps
+                law + p.munk_coefficient_kg() * x.u_mps * x.v_mps
             } else {
                 law
             }
         }
         HeadingCompensation::Model => {
-            // r_dot = (m22 (f_r + tau) - m23 f_v) / det (model::solve_sway_yaw) set to alpha.
+            // The moment that makes r_dot = alpha, the model's sway-yaw rows solved.
             let alpha =
                 psi_d_ddot - k.k1_per_s2 * heading_error_rad - k.k2_per_s * (x.r_radps - psi_d_dot);
-            let [_, f_v, f_r] = crate::model::unforced_body_forces(p, x.u_mps, x.v_mps, x.r_radps);
-            (p.sway_yaw_determinant() * alpha + p.sway_yaw_inertia_kg_m() * f_v)
-                / p.sway_inertia_kg()
-                - f_r
+            crate::model::yaw_moment_for_nm(p, x.u_mps, x.v_mps, x.r_radps, alpha)
         }
     }
 }
 
 /// One orientation step at the vehicle: from the commanded acceleration and the vehicle's
-/// state at time t, the inputs held over [t, t + dt).
+/// state at time t, the inputs held over [t, t + dt), clamped to the thrust range and to the
+/// yaw authority at the vehicle's speed through the water `water_speed_mps` (what its speed
+/// log reads; the plant applies the same limits, [`crate::model::actuator_forces`]).
 pub fn step(
     cfg: &OrientationConfig,
     p: &VehicleParams,
     st: &mut OrientationState,
     x: &VehicleState,
+    water_speed_mps: f64,
     command_mps2: Vector2<f64>,
 ) -> OrientationOutput {
     // Eq. (48) as corrected: psi_d = atan2(u2, u1), unwrapped next to the previous value (or
@@ -365,8 +380,13 @@ pub fn step(
     let heading_error = wrap_angle_rad(x.psi_rad - psi_d_rad);
     let yaw_moment = heading_law_nm(cfg, p, x, heading_error, psi_d_dot, psi_d_ddot);
     let surge = projection_surge_force_n(p, x.psi_rad, command_mps2);
+    let surge = match cfg.min_water_speed_mps {
+        Some(min_mps) => surge.max(speed_floor_n(p, min_mps, water_speed_mps)),
+        None => surge,
+    };
     let (surge_force_n, surge_saturated) = saturate_range(surge, p.surge_force_range_n());
-    let (yaw_moment_nm, yaw_saturated) = saturate(yaw_moment, p.yaw_moment_limit_nm(x.u_mps));
+    let (yaw_moment_nm, yaw_saturated) =
+        saturate(yaw_moment, p.yaw_moment_limit_nm(water_speed_mps));
     st.yaw_saturated = yaw_saturated;
     OrientationOutput {
         inputs: Inputs {
@@ -466,6 +486,7 @@ mod tests {
             command_deadband_mps2: 1e-9,
             compensation: HeadingCompensation::Munk,
             reference: None,
+            min_water_speed_mps: None,
         };
         let p = VehicleParams::odin();
         let x = VehicleState {
@@ -473,9 +494,23 @@ mod tests {
             ..Default::default()
         };
         let mut st = OrientationState::default();
-        let a = step(&cfg, &p, &mut st, &x, Vector2::new(0.0, 1.0));
+        let a = step(
+            &cfg,
+            &p,
+            &mut st,
+            &x,
+            x.u_mps.hypot(x.v_mps),
+            Vector2::new(0.0, 1.0),
+        );
         assert_relative_eq!(a.psi_d_rad, std::f64::consts::FRAC_PI_2);
-        let b = step(&cfg, &p, &mut st, &x, Vector2::zeros());
+        let b = step(
+            &cfg,
+            &p,
+            &mut st,
+            &x,
+            x.u_mps.hypot(x.v_mps),
+            Vector2::zeros(),
+        );
         assert_relative_eq!(b.psi_d_rad, std::f64::consts::FRAC_PI_2);
         assert_eq!(b.inputs.surge_force_n, 0.0);
     }
@@ -491,12 +526,13 @@ mod tests {
                 command_deadband_mps2: 1e-9,
                 compensation: HeadingCompensation::Munk,
                 reference: None,
+                min_water_speed_mps: None,
             };
             let mut p = VehicleParams::odin();
             p.i_z_kg_m2 = 1.0;
             let x = VehicleState { psi_rad: psi, ..Default::default() };
             let mut st = OrientationState::default();
-            let out = step(&cfg, &p, &mut st, &x, Vector2::new((psi + d).cos(), (psi + d).sin()));
+            let out = step(&cfg, &p, &mut st, &x, x.u_mps.hypot(x.v_mps), Vector2::new((psi + d).cos(), (psi + d).sin()));
             prop_assert!((out.inputs.yaw_moment_nm - d).abs() < 1e-9, "tau {} d {}", out.inputs.yaw_moment_nm, d);
             prop_assert!((wrap_angle_rad(out.psi_d_rad - psi) - d).abs() < 1e-9);
             let w = wrap_angle_rad(psi);
@@ -514,6 +550,7 @@ mod tests {
             command_deadband_mps2: 1e-9,
             compensation: HeadingCompensation::Model,
             reference,
+            min_water_speed_mps: None,
         }
     }
 
@@ -525,9 +562,13 @@ mod tests {
 
     /// Drives a REMUS 100 whose commanded vector swings through (near) zero to the opposite
     /// direction, as at a formation's start; returns the peaks of |psi_d_ddot|, |r|, |tau_psi|.
+    /// Its yaw is unlimited (a pure moment): the peaks are the laws', not the rudder's.
     fn reversal_peaks(reference: Option<HeadingReference>) -> (f64, f64, f64) {
         let cfg = torpedo_config(reference);
-        let p = VehicleParams::remus100();
+        let p = VehicleParams {
+            rudder: None,
+            ..VehicleParams::remus100()
+        };
         let mut x = VehicleState {
             u_mps: 1.5,
             ..Default::default()
@@ -538,7 +579,14 @@ mod tests {
             let t = k as f64 * 0.01;
             // (0.2, 0.001) -> (-0.2, 0.001) over 2 s around t = 5 s: psi_d = atan2 jumps ~pi.
             let u1 = 0.2 * (1.0 - 2.0 * ((t - 4.0) / 2.0).clamp(0.0, 1.0));
-            let out = step(&cfg, &p, &mut st, &x, Vector2::new(u1, 0.001));
+            let out = step(
+                &cfg,
+                &p,
+                &mut st,
+                &x,
+                x.u_mps.hypot(x.v_mps),
+                Vector2::new(u1, 0.001),
+            );
             acc = acc.max(out.psi_d_ddot_radps2.abs());
             rate = rate.max(x.r_radps.abs());
             tau = tau.max(out.inputs.yaw_moment_nm.abs());
@@ -598,8 +646,7 @@ mod tests {
                 accel_limit_radps2: 0.5,
                 bandwidth_radps: 4.0,
             }));
-            let mut p = VehicleParams::remus100();
-            p.fin_yaw_kg = Some(1.46);
+            let p = VehicleParams::remus100();
             let mut x = VehicleState {
                 u_mps: 0.2,
                 ..Default::default()
@@ -611,7 +658,14 @@ mod tests {
                 if !anti_windup {
                     st.yaw_saturated = false;
                 }
-                let out = step(&cfg, &p, &mut st, &x, Vector2::new(0.0, 0.05));
+                let out = step(
+                    &cfg,
+                    &p,
+                    &mut st,
+                    &x,
+                    x.u_mps.hypot(x.v_mps),
+                    Vector2::new(0.0, 0.05),
+                );
                 saturated += usize::from(out.yaw_saturated);
                 lead = lead.max(wrap_angle_rad(out.psi_d_rad - x.psi_rad).abs());
                 x = crate::model::step(&p, &x, &out.inputs, 0.01);
@@ -637,8 +691,14 @@ mod tests {
             e in -3.0..3.0f64, rd in -0.5..0.5f64, add in -0.5..0.5f64,
         ) {
             let cfg = torpedo_config(None);
-            let p = VehicleParams::remus100();
+            // Prestero's coupled table (m23 != 0) with a rudder strong enough never to
+            // saturate here, so the rudder's sway force enters the yaw row through m23.
+            let p = VehicleParams {
+                rudder: Some(crate::model::Rudder { x_m: -0.8, lift_kg_per_m: 1e6, max_angle_rad: 0.26 }),
+                ..crate::model::prestero_table()
+            };
             let x = VehicleState { u_mps: u, v_mps: v, r_radps: r, ..Default::default() };
+            prop_assume!(u.hypot(v) > 0.1);
             let tau = heading_law_nm(&cfg, &p, &x, e, rd, add);
             let d = crate::model::state_derivative(&p, &x.to_array(),
                 &Inputs { surge_force_n: 0.0, yaw_moment_nm: tau });

@@ -5,7 +5,7 @@
 use crate::model::{self, Inputs, VehicleParams, VehicleState};
 use crate::orientation::{self, OrientationConfig, OrientationOutput, OrientationState};
 use crate::record::TrajectoryRecord;
-use crate::scenario::VehicleSpec;
+use crate::scenario::{Scenario, VehicleSpec};
 use nalgebra::Vector2;
 
 /// One vehicle's complete explicit state and parameters.
@@ -23,8 +23,11 @@ pub struct VehicleCore {
     pub config: OrientationConfig,
     /// The current it swims in.
     pub water: crate::current::CurrentProcess,
-    /// The world current over the present step, m/s ([`VehicleCore::sense_current`]).
+    /// The world current at the vehicle at the present step's start, m/s (logged;
+    /// [`VehicleCore::sense_current`]).
     pub current_mps: Vector2<f64>,
+    /// The current over the present step, as the dynamics see it.
+    pub field: crate::current::CurrentField,
     /// Its navigation: what it knows of its state ([`crate::sensing`]).
     pub navigation: crate::sensing::Navigation,
     /// Its estimate of its state at the present step ([`VehicleCore::sense_current`]): what
@@ -43,17 +46,19 @@ impl VehicleCore {
             config: spec.orientation,
             water: spec.current,
             current_mps: Vector2::zeros(),
+            field: crate::current::CurrentField::STILL,
             navigation: spec.navigation,
             measured: spec.initial,
         }
     }
 
-    /// Samples the current at the start of step `k` at the vehicle's position: the current
-    /// held over the step (the physics' input, logged with the row; the vehicle's controllers
-    /// do not see it).
+    /// Samples the current at the start of step `k` at the vehicle's position (logged with
+    /// the row) and the field the dynamics integrate through over the step (the physics'
+    /// input; the vehicle's controllers do not see it).
     /// Its estimate of its own state is taken here too (and a fix, if one is due).
     pub fn sense_current(&mut self, k: u64) -> Vector2<f64> {
         self.current_mps = self.water.at(k, self.state.position_m());
+        self.field = self.water.field(k);
         self.measured = self.navigation.estimate(k, &self.state);
         self.navigation.update(k, self.state.position_m());
         self.current_mps
@@ -85,11 +90,13 @@ impl VehicleCore {
 
     /// The inputs to hold over [t, t + dt) given the command `u_i` received for time t.
     pub fn control(&mut self, command_mps2: Vector2<f64>) -> OrientationOutput {
+        let water_speed_mps = self.water_speed_mps();
         orientation::step(
             &self.config,
             &self.params,
             &mut self.orientation,
             &self.measured,
+            water_speed_mps,
             command_mps2,
         )
     }
@@ -97,14 +104,18 @@ impl VehicleCore {
     /// Where the vehicle is one step after its logged `row`: the row's state integrated over
     /// `dt_s` with the row's inputs, exactly as the process that logged it did. A restarted
     /// vehicle resumes here, so its rows go on without a gap or a jump.
-    pub fn resume_after(&mut self, row: &TrajectoryRecord, dt_s: f64) {
-        let current = Vector2::new(row.current_mps[0], row.current_mps[1]);
-        self.state = model::step_in_current(
+    pub fn resume_after(&mut self, row: &TrajectoryRecord, sc: &Scenario) {
+        // A row's time is always one of the run's steps (rows are validated on reading).
+        let row_step = sc
+            .step_of(row.t_s)
+            .unwrap_or_else(|| (row.t_s / sc.dt_s).round().max(0.0) as u64);
+        let field = self.water.field(row_step);
+        self.state = model::step_in_field(
             &self.params,
             &row.vehicle_state(),
             &row.inputs(),
-            current,
-            dt_s,
+            &field,
+            sc.dt_s,
         );
         // A restarted vehicle's navigation starts from a fix where it is.
         self.navigation.restart_at(self.state.position_m());
@@ -112,8 +123,17 @@ impl VehicleCore {
 
     /// Integrates the dynamics over one step with `inputs` (and the sensed current) held.
     pub fn advance(&mut self, inputs: &Inputs, dt_s: f64) {
-        self.state =
-            model::step_in_current(&self.params, &self.state, inputs, self.current_mps, dt_s);
+        self.state = model::step_in_field(&self.params, &self.state, inputs, &self.field, dt_s);
+    }
+
+    /// Its true speed through the water at the present step, m/s: what its speed log reads,
+    /// and what its rudder's authority goes with.
+    pub fn water_speed_mps(&self) -> f64 {
+        let (s, c) = self.state.psi_rad.sin_cos();
+        let (vx, vy) = (self.current_mps.x, self.current_mps.y);
+        let u_r = self.state.u_mps - (c * vx + s * vy);
+        let v_r = self.state.v_mps - (-s * vx + c * vy);
+        u_r.hypot(v_r)
     }
 
     /// Safe mode (no command to follow): zero surge force and hold the heading (the yaw rate is
@@ -126,7 +146,7 @@ impl VehicleCore {
         let p = &self.params;
         let yaw = p.yaw_inertia_kg_m2() * (-k.k2_per_s * self.measured.r_radps);
         let yaw_moment_nm = p
-            .yaw_moment_limit_nm(self.state.u_mps)
+            .yaw_moment_limit_nm(self.water_speed_mps())
             .map_or(yaw, |l| yaw.clamp(-l, l));
         OrientationOutput {
             inputs: Inputs {
@@ -145,7 +165,6 @@ impl VehicleCore {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::Scenario;
 
     #[test]
     fn a_vehicle_resumed_after_its_last_row_is_exactly_where_its_predecessor_went() {
@@ -167,7 +186,7 @@ mod tests {
             v.advance(&out.inputs, sc.dt_s);
         }
         let mut resumed = VehicleCore::new(&sc.vehicles[0]);
-        resumed.resume_after(&last.unwrap(), sc.dt_s);
+        resumed.resume_after(&last.unwrap(), &sc);
         assert_eq!(resumed.state, v.state, "bit for bit");
         assert_ne!(resumed.state, sc.vehicles[0].initial);
     }

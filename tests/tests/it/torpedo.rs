@@ -73,18 +73,20 @@ fn six_remus100_hold_the_hexagon_within_5_cm_without_spinning_up() {
 }
 
 #[test]
-fn the_papers_odin_controller_fails_on_six_remus100() {
+fn the_papers_odin_controller_forms_the_shape_but_lags_the_center_on_six_remus100() {
     let dir = TempDir::new("remus_unc");
     let out = run_in_process("hexagon-remus100-uncompensated.toml", &dir);
-    let (shape, _) = second_half_errors(&out);
+    let (shape, center) = second_half_errors(&out);
+    // A REMUS runs straight on its own, so the shape forms; the law's a X_u is not its drag.
+    assert!(shape < 0.05, "shape error {shape} m");
     assert!(
-        shape > 10.0,
-        "shape error {shape} m: the paper's controller should fail here"
+        center > 1.0,
+        "center error {center} m: the uncompensated drag should leave a lag"
     );
     let s = summary(&out);
     assert_eq!(
         s["status"], "ok",
-        "a failing controller is a result, not an error"
+        "a lagging controller is a result, not an error"
     );
 }
 
@@ -102,11 +104,12 @@ fn a_mixed_fleet_of_odins_and_remus100_converges_below_5_cm() {
     for v in s["vehicles"].as_array().unwrap() {
         let id = v["id"].as_u64().unwrap();
         let mass = v["params"]["mass_kg"].as_f64().unwrap();
-        let want = if id % 2 == 1 { 125.0 } else { 30.48 };
-        assert_eq!(mass, want, "vehicle {id}: {}", v["params"]);
+        let want = if id % 2 == 1 { 125.0 } else { 31.029 };
+        assert!((mass - want).abs() < 1e-3, "vehicle {id}: {}", v["params"]);
     }
-    assert_eq!(s["vehicles"][1]["params"]["n_rdot_kg_m2"], -4.88);
-    assert_eq!(s["vehicles"][1]["params"]["max_surge_force_n"], 9.0);
+    assert_eq!(s["vehicles"][1]["params"]["added_mass_coriolis"], "dropped");
+    assert_eq!(s["vehicles"][1]["params"]["max_surge_force_n"], 39.8);
+    assert_eq!(s["vehicles"][1]["params"]["rudder"]["x_m"], -0.8);
     assert!(s["vehicles"][0]["params"]["max_surge_force_n"].is_null());
     let (worst, _) = reintegration_error(&out);
     assert!(worst < 1e-9, "{worst}");
@@ -119,7 +122,7 @@ fn a_mixed_fleet_of_odins_and_remus100_converges_below_5_cm() {
     assert!(
         f.stdout.contains("vehicle   1: the paper's form")
             && f.stdout.contains("vehicle   2: general model")
-            && f.stdout.contains("rate-limited psi_d")
+            && f.stdout.contains("keeps 1 m/s through the water")
             && f.stdout.contains("compensates each vehicle's coupling"),
         "{}",
         f.stdout
@@ -127,7 +130,7 @@ fn a_mixed_fleet_of_odins_and_remus100_converges_below_5_cm() {
 }
 
 #[test]
-fn three_remus100_on_the_line_converge_turning_at_most_at_the_reference_rate() {
+fn three_remus100_on_the_line_converge_inside_their_rudders_authority() {
     let dir = TempDir::new("remus_tri");
     let out = run_in_process("triangle-remus100.toml", &dir);
     let (shape, center) = second_half_errors(&out);
@@ -135,12 +138,23 @@ fn three_remus100_on_the_line_converge_turning_at_most_at_the_reference_rate() {
         shape < 1e-3 && center < 1e-3,
         "shape {shape} m, center {center} m"
     );
-    // The paper's start spun a REMUS at up to ~100 rad/s under the ODIN controller; the rate
-    // limit of the desired heading (0.1 rad/s) holds the vehicles near it.
-    let (r, tau) = peaks(&out, 0.0, 30.0);
+    // The rudder can give 0.714 U^2 N m: every row's moment is within it at the row's speed
+    // through the water (still water here: the row's speed), and the start uses it.
+    let rows = trajectory_rows(&out.join("trajectory.csv"));
+    let (start_r, start_tau) = peaks(&out, 0.0, 30.0);
+    for r in &rows {
+        let authority = 0.7145 * (r.u_mps * r.u_mps + r.v_mps * r.v_mps);
+        assert!(
+            r.yaw_moment_nm.abs() <= authority + 1e-9,
+            "t {} vehicle {}: {} N m beyond {authority}",
+            r.t_s,
+            r.vehicle_id,
+            r.yaw_moment_nm
+        );
+    }
     assert!(
-        r < 0.15 && tau < 20.0,
-        "start peaks |r| {r} rad/s, |tau_psi| {tau} N m"
+        start_r < 0.3 && start_tau > 1.0,
+        "start peaks |r| {start_r} rad/s, |tau_psi| {start_tau} N m"
     );
 }
 

@@ -1,13 +1,25 @@
 //! The 3-DOF horizontal vehicle model: kinematics `eta_dot = R(psi) nu` and dynamics
 //! `M nu_dot + C(nu) nu + D(nu) nu = tau` (Fossen 2011, sec. 6.5 and 7.1), of which the paper's
-//! eq. (1)-(3) is the special case with M diagonal and D linear ([`params`] says which terms).
+//! eq. (1)-(3) is the special case with M diagonal and D linear ([`params`] says which terms),
+//! in still water or in a current that may vary in space and time ([`step_in_field`]).
 //!
 //! Inputs are the surge force `tau_x` and the yaw moment `tau_psi`; the sway force is zero
-//! (Section IV.C). Parameters follow SNAME notation: added-mass and damping coefficients are
-//! negative numbers, so `M` and `D` are positive definite (ERRATA item 2).
+//! (Section IV.C) unless the vehicle steers with a rudder ([`actuators`]). Parameters follow
+//! SNAME notation: added-mass and damping coefficients are negative numbers, so `M` and `D` are
+//! positive definite (ERRATA item 2). [`report`] linearises a model and measures its turns.
 
+pub mod actuators;
+pub mod hull;
 pub mod params;
+mod presets;
+pub mod report;
+#[cfg(test)]
+mod water_tests;
 
+use crate::current::{CurrentField, WaterMotion};
+pub use actuators::{actuator_forces, Rudder};
+pub use hull::{coriolis_forces, damping_forces, AddedMassCoriolis, Crossflow};
+use nalgebra::Vector2;
 pub use params::{ParamError, VehicleParams};
 use serde::{Deserialize, Serialize};
 /// The state of one vehicle: pose in the world frame and velocity in the body frame.
@@ -60,14 +72,14 @@ impl VehicleState {
     }
 
     /// World-frame position p = (x, y), m.
-    pub fn position_m(&self) -> nalgebra::Vector2<f64> {
-        nalgebra::Vector2::new(self.x_m, self.y_m)
+    pub fn position_m(&self) -> Vector2<f64> {
+        Vector2::new(self.x_m, self.y_m)
     }
 
     /// World-frame velocity p_dot = R(psi) (u, v), m/s, eq. (4).
-    pub fn world_velocity_mps(&self) -> nalgebra::Vector2<f64> {
+    pub fn world_velocity_mps(&self) -> Vector2<f64> {
         let (s, c) = self.psi_rad.sin_cos();
-        nalgebra::Vector2::new(
+        Vector2::new(
             c * self.u_mps - s * self.v_mps,
             s * self.u_mps + c * self.v_mps,
         )
@@ -83,8 +95,8 @@ pub struct Inputs {
     pub yaw_moment_nm: f64,
 }
 
-/// The time derivative of `[x, y, psi, u, v, r]` with tau_y = 0: the paper's eq. (1)-(3) for a
-/// vehicle in the paper's form ([`VehicleParams::is_paper_form`], computed by exactly the
+/// The time derivative of `[x, y, psi, u, v, r]` in still water: the paper's eq. (1)-(3) for
+/// a vehicle in the paper's form ([`VehicleParams::is_paper_form`], computed by exactly the
 /// paper's expressions, so ODIN's logs keep their bytes), else the general model
 /// ([`general_state_derivative`]).
 ///
@@ -92,6 +104,8 @@ pub struct Inputs {
 /// - (m - X_udot) u_dot = tau_x + (m - Y_vdot) v r + X_u u
 /// - (m - Y_vdot) v_dot = -(m - X_udot) u r + Y_v v
 /// - I_z r_dot = tau_psi - (X_udot - Y_vdot) u v + N_r r  (eq. 10, ERRATA item 3)
+///
+/// with the inputs clamped to the vehicle's limits ([`actuator_forces`]).
 pub fn state_derivative(p: &VehicleParams, x: &[f64; 6], inputs: &Inputs) -> [f64; 6] {
     if !p.is_paper_form() {
         return general_state_derivative(p, x, inputs);
@@ -100,34 +114,23 @@ pub fn state_derivative(p: &VehicleParams, x: &[f64; 6], inputs: &Inputs) -> [f6
     let (s, c) = psi.sin_cos();
     let m11 = p.surge_inertia_kg();
     let m22 = p.sway_inertia_kg();
+    let [tau_x, _, tau_psi] = actuator_forces(p, inputs, u, v);
     [
         c * u - s * v,
         s * u + c * v,
         r,
-        (inputs.surge_force_n + m22 * v * r + p.x_u_kg_per_s * u) / m11,
+        (tau_x + m22 * v * r + p.x_u_kg_per_s * u) / m11,
         (-m11 * u * r + p.y_v_kg_per_s * v) / m22,
-        (inputs.yaw_moment_nm - (p.x_udot_kg - p.y_vdot_kg) * u * v + p.n_r_kg_m2_per_s * r)
-            / p.i_z_kg_m2,
+        (tau_psi - (p.x_udot_kg - p.y_vdot_kg) * u * v + p.n_r_kg_m2_per_s * r) / p.i_z_kg_m2,
     ]
 }
 
 /// The body-frame forces on the vehicle other than its inputs, `-C(nu) nu - D(nu) nu`
-/// (surge N, sway N, yaw N m), with Fossen's C(nu) of the symmetric M (his `m2c`):
-/// `c13 = -(m22 v + m23 r)`, `c23 = m11 u`, `C = [[0, 0, c13], [0, 0, c23], [-c13, -c23, 0]]`,
-/// so `C nu = (c13 r, c23 r, -c13 u - c23 v)`; and the damping
-/// `-D(nu) nu = (X_u u + X_u|u| |u| u, Y_v v + Y_v|v| |v| v, N_r r + N_r|r| |r| r)`.
-/// C is skew-symmetric, so it does no work: `nu . C nu = 0`.
+/// (surge N, sway N, yaw N m): [`coriolis_forces`] plus [`damping_forces`].
 pub fn unforced_body_forces(p: &VehicleParams, u: f64, v: f64, r: f64) -> [f64; 3] {
-    let m11 = p.surge_inertia_kg();
-    let m22 = p.sway_inertia_kg();
-    let m23 = p.sway_yaw_inertia_kg_m();
-    let c13 = -(m22 * v + m23 * r);
-    let c23 = m11 * u;
-    [
-        -c13 * r + (p.x_u_kg_per_s + p.x_uu_kg_per_m * u.abs()) * u,
-        -c23 * r + (p.y_v_kg_per_s + p.y_vv_kg_per_m * v.abs()) * v,
-        c13 * u + c23 * v + (p.n_r_kg_m2_per_s + p.n_rr_kg_m2 * r.abs()) * r,
-    ]
+    let c = coriolis_forces(p, u, v, r);
+    let d = damping_forces(p, u, v, r);
+    [c[0] + d[0], c[1] + d[1], c[2] + d[2]]
 }
 
 /// Solves M's sway-yaw block: `[[m22, m23], [m23, m33]] [v_dot, r_dot] = [b_v, b_r]`.
@@ -139,34 +142,72 @@ pub fn solve_sway_yaw(p: &VehicleParams, b_v: f64, b_r: f64) -> (f64, f64) {
     ((m33 * b_v - m23 * b_r) / det, (m22 * b_r - m23 * b_v) / det)
 }
 
-/// The time derivative of `[x, y, psi, u, v, r]` of the general model:
-/// `M nu_dot = tau - C(nu) nu - D(nu) nu` with tau = (tau_x, 0, tau_psi)
-/// ([`unforced_body_forces`]), the sway and yaw rows solved together ([`solve_sway_yaw`]).
-/// With the optional terms zero it equals the paper's eq. (1)-(3) up to rounding.
-pub fn general_state_derivative(p: &VehicleParams, x: &[f64; 6], inputs: &Inputs) -> [f64; 6] {
-    relative_state_derivative(p, x, inputs, (0.0, 0.0))
+/// The yaw moment that gives the yaw acceleration `r_dot` at (u, v, r) relative to still
+/// water, N m, with the sway-yaw block of M solved and a rudder's sway force `tau / x_m`
+/// counted: `m22 (f_r + tau) - m23 (f_v + tau / x_m) = det r_dot`. The heading law that cancels
+/// the model ([`crate::orientation::HeadingCompensation::Model`]) and the coordinator's drift
+/// model ([`drift_acceleration_mps2`], `r_dot = 0`) both use it.
+pub fn yaw_moment_for_nm(p: &VehicleParams, u: f64, v: f64, r: f64, r_dot: f64) -> f64 {
+    let [_, f_v, f_r] = unforced_body_forces(p, u, v, r);
+    let det = p.sway_yaw_determinant();
+    let m22 = p.sway_inertia_kg();
+    let m23 = p.sway_yaw_inertia_kg_m();
+    match &p.rudder {
+        None => (det * r_dot + m23 * f_v) / m22 - f_r,
+        Some(rudder) => (det * r_dot + m23 * f_v - m22 * f_r) / (m22 - m23 / rudder.x_m),
+    }
 }
 
-/// The general model with the body-frame current `(u_c, v_c)`: the hydrodynamics on the
-/// relative velocity, the kinematics on the absolute one (see [`state_derivative_in_current`]).
+/// The time derivative of `[x, y, psi, u, v, r]` of the general model in still water:
+/// `M nu_dot = tau - C(nu) nu - D(nu) nu` ([`unforced_body_forces`], [`actuator_forces`]),
+/// the sway and yaw rows solved together ([`solve_sway_yaw`]). With the optional terms zero it
+/// equals the paper's eq. (1)-(3) up to rounding.
+pub fn general_state_derivative(p: &VehicleParams, x: &[f64; 6], inputs: &Inputs) -> [f64; 6] {
+    relative_state_derivative(p, x, inputs, &WaterMotion::default())
+}
+
+/// The general model in the water `w` (world frame, at the vehicle): Fossen's relative-velocity
+/// form `M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau` with `nu_r = nu - nu_c`,
+/// `nu_c = (R(psi)^T V_c, omega_c)` (omega_c the water's turn rate, so yaw damping acts on
+/// r - omega_c), the kinematics on the absolute velocity, and
+/// `nu_dot = nu_r_dot + nu_c_dot`, `nu_c_dot = (r v_c, -r u_c, 0) + (R(psi)^T dV_c/dt, 0)`:
+/// the body turning in the current, and the current's rate along the path
+/// (`dV_c/dt = dV_c/dt|_point + J p_dot`, [`WaterMotion::rate_along_mps2`]). For a uniform,
+/// steady current the last term is zero and this is Fossen's constant-current model.
 fn relative_state_derivative(
     p: &VehicleParams,
     x: &[f64; 6],
     inputs: &Inputs,
-    (u_c, v_c): (f64, f64),
+    w: &WaterMotion,
 ) -> [f64; 6] {
     let [_, _, psi, u, v, r] = *x;
     let (s, c) = psi.sin_cos();
-    let [f_u, f_v, f_r] = unforced_body_forces(p, u - u_c, v - v_c, r);
-    let (v_r_dot, r_dot) = solve_sway_yaw(p, f_v, f_r + inputs.yaw_moment_nm);
-    [
-        c * u - s * v,
-        s * u + c * v,
-        r,
-        (inputs.surge_force_n + f_u) / p.surge_inertia_kg() + r * v_c,
+    let (u_c, v_c) = (
+        c * w.velocity_mps.x + s * w.velocity_mps.y,
+        -s * w.velocity_mps.x + c * w.velocity_mps.y,
+    );
+    let steady = w.is_uniform_and_steady();
+    let r_r = if steady { r } else { r - w.turn_rate_radps() };
+    let (u_r, v_r) = (u - u_c, v - v_c);
+    let [f_u, f_v, f_r] = unforced_body_forces(p, u_r, v_r, r_r);
+    let [tau_x, tau_y, tau_psi] = actuator_forces(p, inputs, u_r, v_r);
+    let (v_r_dot, r_dot) = if tau_y == 0.0 {
+        solve_sway_yaw(p, f_v, f_r + tau_psi)
+    } else {
+        solve_sway_yaw(p, f_v + tau_y, f_r + tau_psi)
+    };
+    let p_dot = Vector2::new(c * u - s * v, s * u + c * v);
+    let mut nu_dot = [
+        (tau_x + f_u) / p.surge_inertia_kg() + r * v_c,
         v_r_dot - r * u_c,
         r_dot,
-    ]
+    ];
+    if !steady {
+        let a = w.rate_along_mps2(p_dot);
+        nu_dot[0] += c * a.x + s * a.y;
+        nu_dot[1] += -s * a.x + c * a.y;
+    }
+    [p_dot.x, p_dot.y, r, nu_dot[0], nu_dot[1], nu_dot[2]]
 }
 
 /// Kinetic energy 1/2 nu^T M nu, J. With zero input it never grows (C skew, D >= 0).
@@ -180,67 +221,123 @@ pub fn kinetic_energy_j(p: &VehicleParams, s: &VehicleState) -> f64 {
 
 /// The world-frame acceleration of a vehicle with zero surge force whose yaw moment holds its
 /// turn rate (r_dot = 0), m/s^2: `p_ddot = R(psi) (S(r) gamma + gamma_dot)` (eq. 13) with
-/// `gamma_dot = (f_u / m11, f_v / m22)`, f the unforced body forces
-/// ([`unforced_body_forces`]). For the paper's form this is `G(psi, r) p_dot` of eq. (15),
+/// `gamma_dot = ((f_u + X_r) / m11, (f_v + Y_r) / m22)`, f the unforced body forces
+/// ([`unforced_body_forces`]) and (X_r, Y_r) a rudder's drag and sway force for the holding
+/// moment ([`yaw_moment_for_nm`], [`Rudder::forces_n`]). For the paper's form this is `G(psi, r) p_dot` of eq. (15),
 /// `a X_u p_dot` for ODIN (eq. 30). With M's sway-yaw coupling m23 the yaw moment also pushes
 /// sideways; the moment that holds r (the one a vehicle cruising on a gentle path applies)
-/// makes the sway row exactly `m22 v_dot = f_v`, which is why it is the one assumed here.
-pub fn drift_acceleration_mps2(p: &VehicleParams, s: &VehicleState) -> nalgebra::Vector2<f64> {
+/// makes the sway row exactly `m22 v_dot = f_v + tau_y`, which is why it is the one assumed.
+pub fn drift_acceleration_mps2(p: &VehicleParams, s: &VehicleState) -> Vector2<f64> {
     let (u, v, r) = (s.u_mps, s.v_mps, s.r_radps);
     let [f_u, f_v, _] = unforced_body_forces(p, u, v, r);
-    let body = nalgebra::Vector2::new(
-        f_u / p.surge_inertia_kg() - r * v,
-        f_v / p.sway_inertia_kg() + r * u,
+    let (surge_force_n, sway_force_n) = match &p.rudder {
+        None => (f_u, f_v),
+        Some(rudder) => {
+            let hold_nm = yaw_moment_for_nm(p, u, v, r, 0.0);
+            let (drag, sway) = rudder.forces_n(hold_nm, u * u + v * v);
+            (f_u + drag, f_v + sway)
+        }
+    };
+    let body = Vector2::new(
+        surge_force_n / p.surge_inertia_kg() - r * v,
+        sway_force_n / p.sway_inertia_kg() + r * u,
     );
     let (sn, cs) = s.psi_rad.sin_cos();
-    nalgebra::Vector2::new(cs * body.x - sn * body.y, sn * body.x + cs * body.y)
+    Vector2::new(cs * body.x - sn * body.y, sn * body.x + cs * body.y)
 }
 
-/// The time derivative of `[x, y, psi, u, v, r]` in a current `current_mps` (world frame, held
-/// over the step), the way Fossen's simulators do it: the hydrodynamic terms act on the
-/// velocity relative to the water `nu_r = nu - nu_c`, `nu_c = R(psi)^T V_c`, so
-/// `M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau` (the constant, irrotational current form,
-/// rigid-body terms in nu_r too), while the kinematics use the absolute velocity nu; the state
-/// is nu, with `nu_dot = nu_r_dot + nu_c_dot` and `nu_c_dot = (r v_c, -r u_c, 0)` (the body
-/// turning in a current fixed in the world). Still water: exactly [`state_derivative`].
+/// The time derivative of `[x, y, psi, u, v, r]` in a uniform, steady current `current_mps`
+/// (world frame): [`relative_state_derivative`] with that water. Still water: exactly
+/// [`state_derivative`].
 pub fn state_derivative_in_current(
     p: &VehicleParams,
     x: &[f64; 6],
     inputs: &Inputs,
-    current_mps: nalgebra::Vector2<f64>,
+    current_mps: Vector2<f64>,
 ) -> [f64; 6] {
     if current_mps.x == 0.0 && current_mps.y == 0.0 {
         return state_derivative(p, x, inputs);
     }
-    let (s, c) = x[2].sin_cos();
-    let body = (
-        c * current_mps.x + s * current_mps.y,
-        -s * current_mps.x + c * current_mps.y,
-    );
-    relative_state_derivative(p, x, inputs, body)
+    let water = WaterMotion {
+        velocity_mps: current_mps,
+        ..WaterMotion::default()
+    };
+    relative_state_derivative(p, x, inputs, &water)
 }
 
-/// Advances the vehicle by one step in the current `current_mps` (world frame, held over the
-/// step); still water is exactly [`step`].
+/// Advances the vehicle by one step in the current `field` (sampled at each RK4 stage's
+/// position and time); still water is exactly [`step`]. The stage time rides along as a
+/// seventh state with derivative 1, so the RK4 stages see the water at t, t + h/2 and t + h.
+pub fn step_in_field(
+    p: &VehicleParams,
+    s: &VehicleState,
+    inputs: &Inputs,
+    field: &CurrentField,
+    dt_s: f64,
+) -> VehicleState {
+    if field.is_still() {
+        return step(p, s, inputs, dt_s);
+    }
+    let [a, b, c, d, e, f] = s.to_array();
+    let x = crate::integrator::rk4_step(
+        |x: &[f64; 7]| {
+            let six = [x[0], x[1], x[2], x[3], x[4], x[5]];
+            let water = field.at(Vector2::new(x[0], x[1]), x[6]);
+            let d = if water.velocity_mps == Vector2::zeros() && water.is_uniform_and_steady() {
+                state_derivative(p, &six, inputs)
+            } else {
+                relative_state_derivative(p, &six, inputs, &water)
+            };
+            [d[0], d[1], d[2], d[3], d[4], d[5], 1.0]
+        },
+        &[a, b, c, d, e, f, 0.0],
+        dt_s,
+    );
+    VehicleState::from_array([x[0], x[1], x[2], x[3], x[4], x[5]])
+}
+
+/// Advances the vehicle by one step in the uniform, steady current `current_mps` (world
+/// frame); still water is exactly [`step`].
 pub fn step_in_current(
     p: &VehicleParams,
     s: &VehicleState,
     inputs: &Inputs,
-    current_mps: nalgebra::Vector2<f64>,
+    current_mps: Vector2<f64>,
     dt_s: f64,
 ) -> VehicleState {
-    let x = crate::integrator::rk4_step(
-        |x| state_derivative_in_current(p, x, inputs, current_mps),
-        &s.to_array(),
-        dt_s,
-    );
-    VehicleState::from_array(x)
+    let field = CurrentField::Uniform {
+        start_mps: current_mps,
+        rate_mps2: Vector2::zeros(),
+    };
+    step_in_field(p, s, inputs, &field, dt_s)
 }
 
 /// Advances the vehicle by one step `dt_s` with the inputs held (RK4, [`crate::integrator`]).
 pub fn step(p: &VehicleParams, s: &VehicleState, inputs: &Inputs, dt_s: f64) -> VehicleState {
     let x = crate::integrator::rk4_step(|x| state_derivative(p, x, inputs), &s.to_array(), dt_s);
     VehicleState::from_array(x)
+}
+
+/// Prestero's REMUS 100 table (m23 != 0, no rudder, the Munk moment kept, no lift): the
+/// general model's coupled case in tests, and a vehicle that cannot run straight.
+#[cfg(test)]
+pub(crate) fn prestero_table() -> VehicleParams {
+    VehicleParams {
+        mass_kg: 30.48,
+        x_udot_kg: -0.93,
+        y_vdot_kg: -35.5,
+        x_u_kg_per_s: 0.0,
+        y_v_kg_per_s: -42.9,
+        n_r_kg_m2_per_s: -3.0,
+        i_z_kg_m2: 3.45,
+        n_rdot_kg_m2: -4.88,
+        y_rdot_kg_m: 1.93,
+        n_vdot_kg_m: 1.93,
+        x_uu_kg_per_m: -1.62,
+        y_vv_kg_per_m: -131.0,
+        n_rr_kg_m2: -9.4,
+        ..VehicleParams::odin()
+    }
 }
 
 #[cfg(test)]
@@ -268,9 +365,20 @@ mod tests {
             (-10.0..0.0f64, -2.0..2.0f64, -0.2..0.2f64),
             (-50.0..0.0f64, -200.0..0.0f64, -20.0..0.0f64),
             (-5.0..0.0f64, -300.0..0.0f64, -20.0..0.0f64),
+            (
+                0.0..5.0f64,
+                proptest::option::of(0.1..2.0f64),
+                any::<bool>(),
+            ),
         )
             .prop_map(
-                |((m, xu, yv, iz), (nr, yr, xg), (dxu, dyv, dnr), (qu, qv, qr))| VehicleParams {
+                |(
+                    (m, xu, yv, iz),
+                    (nr, yr, xg),
+                    (dxu, dyv, dnr),
+                    (qu, qv, qr),
+                    (fade, cd, drop),
+                )| VehicleParams {
                     mass_kg: m,
                     x_udot_kg: xu,
                     y_vdot_kg: yv,
@@ -285,6 +393,17 @@ mod tests {
                     x_uu_kg_per_m: qu,
                     y_vv_kg_per_m: qv,
                     n_rr_kg_m2: qr,
+                    linear_damping_fade_s_per_m: fade,
+                    crossflow: cd.map(|drag_coefficient| Crossflow {
+                        length_m: 1.5,
+                        draft_m: 0.2,
+                        drag_coefficient,
+                    }),
+                    added_mass_coriolis: if drop {
+                        AddedMassCoriolis::Dropped
+                    } else {
+                        AddedMassCoriolis::Kept
+                    },
                     ..VehicleParams::odin()
                 },
             )
@@ -296,33 +415,74 @@ mod tests {
             })
     }
 
+    fn coupled() -> VehicleParams {
+        prestero_table()
+    }
+
     #[test]
     fn the_general_model_is_refused_when_m_is_not_symmetric_or_not_positive_definite() {
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
         p.n_vdot_kg_m = 0.0;
         let e = p.validate().unwrap_err();
         assert_eq!(e.field(), "n_vdot_kg_m");
         assert!(e.to_string().contains("symmetric"), "{e}");
         // A centre of gravity 2 m ahead on a 1.3 m vehicle: m23^2 > m22 m33.
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
         p.x_g_m = 2.0;
         assert_eq!(p.validate().unwrap_err().field(), "y_rdot_kg_m");
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
         p.n_rdot_kg_m2 = p.i_z_kg_m2 + 1.0;
         let e = p.validate().unwrap_err();
         assert!(matches!(e, ParamError::NonPositiveInertia { .. }));
         // A positive damping coefficient could push the vehicle: refused, named.
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
         p.y_vv_kg_per_m = 5.0;
         assert_eq!(p.validate().unwrap_err().field(), "y_vv_kg_per_m");
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
         p.fin_yaw_kg = Some(0.0);
         assert_eq!(p.validate().unwrap_err().field(), "fin_yaw_kg");
     }
 
     #[test]
+    fn the_new_terms_are_refused_naming_their_field_when_they_are_not_physical() {
+        let refused = |f: &dyn Fn(&mut VehicleParams)| {
+            let mut p = VehicleParams::remus100();
+            f(&mut p);
+            let e = p.validate().unwrap_err();
+            (e.field(), e.to_string())
+        };
+        let (field, msg) = refused(&|p| p.fin_yaw_kg = Some(1.0));
+        assert_eq!(field, "fin_yaw_kg");
+        assert!(msg.contains("rudder"), "{msg}");
+        assert_eq!(
+            refused(&|p| p.linear_damping_fade_s_per_m = -1.0).0,
+            "linear_damping_fade_s_per_m"
+        );
+        assert_eq!(
+            refused(&|p| p.linear_damping_fade_s_per_m = f64::NAN).0,
+            "linear_damping_fade_s_per_m"
+        );
+        let mut rudder = VehicleParams::remus100().rudder.unwrap();
+        rudder.x_m = 0.0;
+        assert_eq!(refused(&|p| p.rudder = Some(rudder)).0, "rudder.x_m");
+        rudder.x_m = -0.8;
+        rudder.max_angle_rad = 2.0;
+        assert_eq!(
+            refused(&|p| p.rudder = Some(rudder)).0,
+            "rudder.max_angle_rad"
+        );
+        let mut crossflow = VehicleParams::remus100().crossflow.unwrap();
+        crossflow.drag_coefficient = -1.0;
+        assert_eq!(
+            refused(&|p| p.crossflow = Some(crossflow)).0,
+            "crossflow.drag_coefficient"
+        );
+    }
+
+    #[test]
     fn a_fin_steered_vehicle_has_no_yaw_authority_at_rest_and_u_squared_under_way() {
-        let mut p = VehicleParams::remus100();
+        let mut p = coupled();
+        p.max_surge_force_n = Some(9.0);
         assert_eq!(p.yaw_moment_limit_nm(0.0), None);
         p.fin_yaw_kg = Some(1.5);
         assert_eq!(p.yaw_moment_limit_nm(0.0), Some(0.0));
@@ -332,22 +492,61 @@ mod tests {
         assert_eq!(p.surge_force_range_n(), (-9.0, 9.0));
         p.max_reverse_force_n = Some(3.0);
         assert_eq!(p.surge_force_range_n(), (-3.0, 9.0));
+        // Fossen's rudder: 0.8 m x 3.41 kg/m x 15 degrees = 0.714 N m per (m/s)^2.
+        let remus = VehicleParams::remus100();
+        let k = remus.yaw_moment_limit_nm(1.0).unwrap();
+        assert!((k - 0.7145).abs() < 1e-4, "{k}");
+        assert_eq!(remus.yaw_moment_limit_nm(0.0), Some(0.0));
+    }
+
+    #[test]
+    fn a_rudder_pushes_the_stern_sideways_and_drags_and_the_plant_holds_its_limit() {
+        let p = VehicleParams::remus100();
+        let rudder = p.rudder.unwrap();
+        let inputs = Inputs {
+            surge_force_n: 10.0,
+            yaw_moment_nm: 0.5,
+        };
+        let [x, y, n] = actuator_forces(&p, &inputs, 1.5, 0.0);
+        assert_eq!(n, 0.5);
+        assert_eq!(y, 0.5 / rudder.x_m);
+        assert!(y < 0.0, "a left turn pushes the stern right");
+        // delta = -N / (x L U^2); drag = -L U^2 delta^2.
+        let delta = -0.5 / (rudder.x_m * rudder.lift_kg_per_m * 2.25);
+        assert!((x - (10.0 - rudder.lift_kg_per_m * 2.25 * delta * delta)).abs() < 1e-12);
+        // Beyond the authority at the water speed, the moment is the authority.
+        let big = Inputs {
+            surge_force_n: 100.0,
+            yaw_moment_nm: 50.0,
+        };
+        let [x, _, n] = actuator_forces(&p, &big, 1.0, 0.0);
+        assert!((n - rudder.authority_kg()).abs() < 1e-12);
+        assert!(
+            x < 39.8,
+            "thrust clamped to the limit, less the rudder drag: {x}"
+        );
+        // At rest in the water the rudder does nothing.
+        assert_eq!(actuator_forces(&p, &big, 0.0, 0.0), [39.8, 0.0, 0.0]);
     }
 
     #[test]
     fn the_drift_is_the_models_acceleration_when_the_yaw_moment_holds_the_turn_rate() {
-        let p = VehicleParams::remus100();
+        for p in [coupled(), VehicleParams::remus100()] {
+            drift_matches_the_model(&p);
+        }
+    }
+
+    fn drift_matches_the_model(p: &VehicleParams) {
+        let p = *p;
         let s = VehicleState {
             x_m: 0.0,
             y_m: 0.0,
             psi_rad: -0.4,
             u_mps: 1.6,
-            v_mps: 0.2,
-            r_radps: -0.15,
+            v_mps: 0.1,
+            r_radps: -0.05,
         };
-        // The yaw moment with r_dot = 0: m23 v_dot = tau + f_r and m22 v_dot + 0 = f_v.
-        let [_, f_v, f_r] = unforced_body_forces(&p, s.u_mps, s.v_mps, s.r_radps);
-        let tau = p.sway_yaw_inertia_kg_m() * f_v / p.sway_inertia_kg() - f_r;
+        let tau = yaw_moment_for_nm(&p, s.u_mps, s.v_mps, s.r_radps, 0.0);
         let d = state_derivative(
             &p,
             &s.to_array(),
@@ -499,9 +698,8 @@ mod tests {
             let power = u * p.surge_inertia_kg() * ud
                 + v * (p.sway_inertia_kg() * vd + m23 * rd)
                 + r * (m23 * vd + p.yaw_inertia_kg_m2() * rd);
-            let damping = u * (p.x_u_kg_per_s + p.x_uu_kg_per_m * u.abs()) * u
-                + v * (p.y_v_kg_per_s + p.y_vv_kg_per_m * v.abs()) * v
-                + r * (p.n_r_kg_m2_per_s + p.n_rr_kg_m2 * r.abs()) * r;
+            let df = damping_forces(&p, u, v, r);
+            let damping = u * df[0] + v * df[1] + r * df[2];
             prop_assert!(damping <= 0.0);
             prop_assert!((power - damping).abs() < 1e-9 * (1.0 + damping.abs() + power.abs()), "{power} vs {damping}");
         }
@@ -536,7 +734,7 @@ mod tests {
             // With the damping removed, nu . (-C(nu) nu) = 0: the rigid-body and added-mass
             // Coriolis terms only exchange energy between the axes.
             let q = VehicleParams { x_u_kg_per_s: 0.0, y_v_kg_per_s: 0.0, n_r_kg_m2_per_s: 0.0,
-                x_uu_kg_per_m: 0.0, y_vv_kg_per_m: 0.0, n_rr_kg_m2: 0.0, ..p };
+                x_uu_kg_per_m: 0.0, y_vv_kg_per_m: 0.0, n_rr_kg_m2: 0.0, crossflow: None, ..p };
             let f = unforced_body_forces(&q, u, v, r);
             let power = u * f[0] + v * f[1] + r * f[2];
             prop_assert!(power.abs() < 1e-9 * (1.0 + f.iter().map(|x| x.abs()).sum::<f64>()), "{power}");

@@ -1,11 +1,14 @@
 //! [`VehicleParams`]: the rigid-body, hydrodynamic and actuator parameters of one vehicle in
-//! Fossen's 3-DOF horizontal form, the presets (`odin`, `remus100`), and their validation
-//! ([`ParamError`]: positive definite M, dissipative D, sane actuator limits).
+//! Fossen's 3-DOF horizontal form, and their validation ([`ParamError`]: positive definite M,
+//! dissipative D, sane actuator limits). The presets are in [`super::presets`], the terms'
+//! forces in [`super::hull`] and [`super::actuators`].
 //!
 //! Sign conventions are SNAME's: added-mass and damping coefficients are negative numbers.
 //! Every term beyond the paper's eq. (3) defaults to zero, and with all of them zero the model
 //! is exactly the paper's ([`VehicleParams::is_paper_form`]).
 
+use super::actuators::Rudder;
+use super::hull::{AddedMassCoriolis, Crossflow};
 use serde::{Deserialize, Serialize};
 
 /// Hydrodynamic, rigid-body and actuator parameters of one vehicle (Fossen 2011, sec. 6.5, the
@@ -14,8 +17,10 @@ use serde::{Deserialize, Serialize};
 /// The mass matrix is M = M_RB + M_A with
 /// `M = [[m - X_udot, 0, 0], [0, m - Y_vdot, m x_g - Y_rdot], [0, m x_g - N_vdot, I_z - N_rdot]]`,
 /// which must be symmetric (Y_rdot = N_vdot) and positive definite. Damping is
-/// `D(nu) = -diag(X_u + X_u|u| |u|, Y_v + Y_v|v| |v|, N_r + N_r|r| |r|)`, dissipative when every
-/// coefficient is <= 0. Body lift (Y_uv, N_uv, Y_ur, N_ur) is not modelled.
+/// `D(nu) = -diag(X_u f + X_u|u| |u|, Y_v f + Y_v|v| |v|, N_r + N_r|r| |r|)` with the fade
+/// `f = exp(-k U)` (1 unless `linear_damping_fade_s_per_m` is set), plus an optional strip-theory
+/// cross-flow drag ([`Crossflow`]); dissipative when every coefficient is <= 0. Body lift
+/// (Y_uv, N_uv, Y_ur, N_ur) is not modelled.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct VehicleParams {
     /// Rigid-body mass m, kg.
@@ -60,11 +65,27 @@ pub struct VehicleParams {
     pub max_reverse_force_n: Option<f64>,
     /// Optional actuator limit on |tau_psi|, N m. `None`: unlimited.
     pub max_yaw_moment_nm: Option<f64>,
-    /// Fin-actuated yaw: |tau_psi| <= `fin_yaw_kg` u^2 (N m for u in m/s), so a vehicle at rest
-    /// has no yaw authority (a rudder's moment is N_uu_delta u^2 delta, bounded by its stall
-    /// angle). `None`: thrusters, no speed dependence. Default none.
+    /// Fin-actuated yaw without a modelled rudder: |tau_psi| <= `fin_yaw_kg` U^2 (N m for the
+    /// water speed U in m/s), so a vehicle at rest in the water has no yaw authority.
+    /// `None`: thrusters, no speed dependence. Default none; refused beside `rudder` (which
+    /// brings its own authority).
     #[serde(default)]
     pub fin_yaw_kg: Option<f64>,
+    /// Which added-mass Coriolis terms act ([`AddedMassCoriolis`]). Default `kept`.
+    #[serde(default)]
+    pub added_mass_coriolis: AddedMassCoriolis,
+    /// k of the fade `exp(-k U)` on the linear surge and sway damping X_u, Y_v (U the water
+    /// speed), s/m: linear damping that vanishes at speed, where the quadratic drag takes over
+    /// (Fossen's `remus100.py` uses 3). Default 0 (no fade).
+    #[serde(default)]
+    pub linear_damping_fade_s_per_m: f64,
+    /// Cross-flow drag of the hull by strip theory ([`Crossflow`]). Default none.
+    #[serde(default)]
+    pub crossflow: Option<Crossflow>,
+    /// A rudder: yaw authority from the water speed, with its sway force and drag
+    /// ([`Rudder`]). Default none (the yaw moment is a pure moment).
+    #[serde(default)]
+    pub rudder: Option<Rudder>,
 }
 
 /// Why a parameter table is not a physical vehicle. Displays as "`field`: reason".
@@ -108,6 +129,13 @@ pub enum ParamError {
         /// Its value.
         value: f64,
     },
+    /// Any other refusal of one field, with its reason.
+    Invalid {
+        /// The offending field name.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 impl ParamError {
@@ -117,7 +145,8 @@ impl ParamError {
             Self::NotFinite { field, .. }
             | Self::NonPositiveInertia { field, .. }
             | Self::PositiveDamping { field, .. }
-            | Self::BadLimit { field, .. } => field,
+            | Self::BadLimit { field, .. }
+            | Self::Invalid { field, .. } => field,
             Self::Asymmetric { .. } => "n_vdot_kg_m",
         }
     }
@@ -134,6 +163,7 @@ impl ParamError {
                 format!("{value} must be <= 0 (SNAME damping coefficients are negative)")
             }
             Self::BadLimit { value, .. } => format!("{value} must be a positive finite number"),
+            Self::Invalid { reason, .. } => reason.clone(),
         }
     }
 }
@@ -147,91 +177,6 @@ impl std::fmt::Display for ParamError {
 impl std::error::Error for ParamError {}
 
 impl VehicleParams {
-    /// The ODIN vehicle of Section V as corrected in ERRATA item 1.
-    ///
-    /// ```
-    /// use approx::assert_relative_eq;
-    /// let odin = shoal_core::model::VehicleParams::odin();
-    /// // a X_u = -100 / 187.5 (ERRATA item 8).
-    /// assert_relative_eq!(odin.surge_drag_rate_per_s(), -0.533_333_333, epsilon = 1e-9);
-    /// assert!(odin.is_paper_form());
-    /// ```
-    pub fn odin() -> Self {
-        Self {
-            mass_kg: 125.0,
-            x_udot_kg: -62.5,
-            y_vdot_kg: -62.5,
-            x_u_kg_per_s: -100.0,
-            y_v_kg_per_s: -100.0,
-            n_r_kg_m2_per_s: -30.0,
-            i_z_kg_m2: 8.0,
-            ..Self::zero_extras()
-        }
-    }
-
-    /// A REMUS 100 (Prestero 2001, the MIT/WHOI thesis): m = 30.48 kg, I_z = 3.45 kg m^2,
-    /// X_udot = -0.93 kg, Y_vdot = -35.5 kg, N_rdot = -4.88 kg m^2, Y_rdot = N_vdot = 1.93 kg m,
-    /// x_g = 0, X_u|u| = -1.62 kg/m, and the cross-flow drag as computed from the hull,
-    /// Y_v|v| = -131 kg/m and N_r|r| = -9.4 kg m^2 (his *untuned* values: they follow from the
-    /// hull alone, 0.5 rho C_d L d = 143 kg/m checks the first; the tenfold tuned values fold
-    /// in the fins' lift, which this 3-DOF model leaves out). The linear sway and yaw damping
-    /// are his body-and-fin lift linearised at the 1.5 m/s design speed, Y_v = Y_uv U_0 =
-    /// -42.9 kg/s and N_r = N_ur U_0 = -3.0 kg m^2/s (the cross terms N_v, Y_r are not
-    /// modelled); X_u = 0 (he has only quadratic axial drag). Thrust at most 9 N either way
-    /// (top speed sqrt(9 / 1.62) = 2.36 m/s, the vehicle's 2.3 m/s); yaw unlimited unless a
-    /// scenario sets `fin_yaw_kg` or `max_yaw_moment_nm`.
-    ///
-    /// ```
-    /// let remus = shoal_core::model::VehicleParams::remus100();
-    /// assert!(remus.validate().is_ok() && !remus.is_paper_form());
-    /// // The Munk moment coefficient m22 - m11 = X_udot - Y_vdot, kg.
-    /// assert!((remus.sway_inertia_kg() - remus.surge_inertia_kg() - 34.57).abs() < 1e-9);
-    /// ```
-    pub fn remus100() -> Self {
-        Self {
-            mass_kg: 30.48,
-            x_udot_kg: -0.93,
-            y_vdot_kg: -35.5,
-            x_u_kg_per_s: 0.0,
-            y_v_kg_per_s: -42.9,
-            n_r_kg_m2_per_s: -3.0,
-            i_z_kg_m2: 3.45,
-            n_rdot_kg_m2: -4.88,
-            y_rdot_kg_m: 1.93,
-            n_vdot_kg_m: 1.93,
-            x_g_m: 0.0,
-            x_uu_kg_per_m: -1.62,
-            y_vv_kg_per_m: -131.0,
-            n_rr_kg_m2: -9.4,
-            max_surge_force_n: Some(9.0),
-            ..Self::zero_extras()
-        }
-    }
-
-    /// All-zero optional terms and no limits (the base of the presets).
-    fn zero_extras() -> Self {
-        Self {
-            mass_kg: 0.0,
-            x_udot_kg: 0.0,
-            y_vdot_kg: 0.0,
-            x_u_kg_per_s: 0.0,
-            y_v_kg_per_s: 0.0,
-            n_r_kg_m2_per_s: 0.0,
-            i_z_kg_m2: 0.0,
-            n_rdot_kg_m2: 0.0,
-            y_rdot_kg_m: 0.0,
-            n_vdot_kg_m: 0.0,
-            x_g_m: 0.0,
-            x_uu_kg_per_m: 0.0,
-            y_vv_kg_per_m: 0.0,
-            n_rr_kg_m2: 0.0,
-            max_surge_force_n: None,
-            max_reverse_force_n: None,
-            max_yaw_moment_nm: None,
-            fin_yaw_kg: None,
-        }
-    }
-
     /// True if every term beyond the paper's eq. (3) is zero: the model (and the logs) are the
     /// paper's exactly, computed by the paper's expressions.
     pub fn is_paper_form(&self) -> bool {
@@ -243,9 +188,13 @@ impl VehicleParams {
             self.x_uu_kg_per_m,
             self.y_vv_kg_per_m,
             self.n_rr_kg_m2,
+            self.linear_damping_fade_s_per_m,
         ]
         .iter()
         .all(|&c| c == 0.0)
+            && self.added_mass_coriolis == AddedMassCoriolis::Kept
+            && self.crossflow.is_none()
+            && self.rudder.is_none()
     }
 
     /// Checks that the table describes a physical, dissipative vehicle.
@@ -265,6 +214,10 @@ impl VehicleParams {
             ("x_uu_kg_per_m", self.x_uu_kg_per_m),
             ("y_vv_kg_per_m", self.y_vv_kg_per_m),
             ("n_rr_kg_m2", self.n_rr_kg_m2),
+            (
+                "linear_damping_fade_s_per_m",
+                self.linear_damping_fade_s_per_m,
+            ),
         ];
         for (field, value) in fields {
             if !value.is_finite() {
@@ -318,6 +271,35 @@ impl VehicleParams {
                 return Err(ParamError::PositiveDamping { field, value });
             }
         }
+        if self.linear_damping_fade_s_per_m < 0.0 {
+            return Err(ParamError::Invalid {
+                field: "linear_damping_fade_s_per_m",
+                reason: format!(
+                    "{} must be >= 0 (a negative fade would grow the damping without bound)",
+                    self.linear_damping_fade_s_per_m
+                ),
+            });
+        }
+        self.validate_limits()?;
+        if let Some(c) = &self.crossflow {
+            c.validate()?;
+        }
+        if let Some(r) = &self.rudder {
+            r.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The actuator limits: positive and finite, and one source of yaw authority.
+    fn validate_limits(&self) -> Result<(), ParamError> {
+        if self.rudder.is_some() && self.fin_yaw_kg.is_some() {
+            return Err(ParamError::Invalid {
+                field: "fin_yaw_kg",
+                reason: "a vehicle with a `rudder` takes its yaw authority from it; leave \
+                         fin_yaw_kg out"
+                    .to_owned(),
+            });
+        }
         for (field, limit) in [
             ("max_surge_force_n", self.max_surge_force_n),
             ("max_reverse_force_n", self.max_reverse_force_n),
@@ -359,6 +341,15 @@ impl VehicleParams {
         self.sway_inertia_kg() * self.yaw_inertia_kg_m2() - m23 * m23
     }
 
+    /// The Munk moment coefficient X_udot - Y_vdot, kg, of the yaw row's `-(X_udot - Y_vdot) u v`
+    /// (eq. 10): zero when the added-mass Coriolis terms are dropped.
+    pub fn munk_coefficient_kg(&self) -> f64 {
+        match self.added_mass_coriolis {
+            AddedMassCoriolis::Kept => self.x_udot_kg - self.y_vdot_kg,
+            AddedMassCoriolis::Dropped => 0.0,
+        }
+    }
+
     /// a X_u = X_u / (m - X_udot), 1/s: the surge drag rate, the `a X_u` of eq. (30)-(44).
     pub fn surge_drag_rate_per_s(&self) -> f64 {
         self.x_u_kg_per_s / self.surge_inertia_kg()
@@ -371,10 +362,12 @@ impl VehicleParams {
         (-astern, forward)
     }
 
-    /// The largest |tau_psi| available at surge speed `u_mps`, N m: the yaw limit, and for a
-    /// fin-actuated vehicle `fin_yaw_kg` u^2 (zero at rest). `None`: unlimited.
-    pub fn yaw_moment_limit_nm(&self, u_mps: f64) -> Option<f64> {
-        let fin = self.fin_yaw_kg.map(|c| c * u_mps * u_mps);
+    /// The largest |tau_psi| available at the water speed `water_speed_mps`, N m: the yaw
+    /// limit, and for a fin-actuated vehicle its authority `k U^2` (zero at rest in the water:
+    /// `fin_yaw_kg`, or the rudder's [`Rudder::authority_kg`]). `None`: unlimited.
+    pub fn yaw_moment_limit_nm(&self, water_speed_mps: f64) -> Option<f64> {
+        let authority = self.rudder.map(|r| r.authority_kg()).or(self.fin_yaw_kg);
+        let fin = authority.map(|c| c * water_speed_mps * water_speed_mps);
         match (self.max_yaw_moment_nm, fin) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),

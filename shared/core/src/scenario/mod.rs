@@ -124,6 +124,10 @@ pub struct ControlConfig {
     /// the observer (51)-(52), e.g. `{ rate_limit_radps = 0.3, accel_limit_radps2 = 0.2,
     /// bandwidth_radps = 1.0 }`. Default: none (the observer).
     pub heading_reference: Option<HeadingReference>,
+    /// The least speed through the water the surge force keeps, m/s: a fin-steered vehicle
+    /// that the formation asks to stop would lose its rudder and never turn round
+    /// ([`crate::orientation::speed_floor_n`]). Default: none.
+    pub min_water_speed_mps: Option<f64>,
     /// The coordinator cancels each vehicle's unforced dynamics (the G(psi, r) p_dot coupling
     /// of eq. 17) and replaces them with the fleet's drag rate, so that every vehicle is the
     /// ideal particle of eq. (30) ([`FormationController::compensate`]). Default false.
@@ -151,6 +155,7 @@ impl Default for ControlConfig {
             command_deadband_mps2: 1e-9,
             heading_compensation: HeadingCompensation::Munk,
             heading_reference: None,
+            min_water_speed_mps: None,
             compensate_coupling: false,
             predict_states: true,
         }

@@ -45,7 +45,7 @@ fn a_remus100_fleet_gets_the_presets_model_and_limits_and_overrides_win() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
     let text = std::fs::read_to_string(&path).unwrap().replace(
         "preset = \"odin\"",
-        "preset = \"remus100\"\nfin_yaw_kg = 1.46",
+        "preset = \"remus100\"\nrudder = { x_m = -0.6, lift_kg_per_m = 4.0, max_angle_rad = 0.2 }",
     );
     let text = text.replacen(
         "[[vehicles]]\nid = 2\n",
@@ -57,16 +57,32 @@ fn a_remus100_fleet_gets_the_presets_model_and_limits_and_overrides_win() {
     assert_eq!(
         a.params,
         VehicleParams {
-            fin_yaw_kg: Some(1.46),
+            rudder: Some(crate::model::Rudder {
+                x_m: -0.6,
+                lift_kg_per_m: 4.0,
+                max_angle_rad: 0.2
+            }),
             ..VehicleParams::remus100()
         }
     );
     assert_eq!(b.params.max_surge_force_n, Some(5.0));
     assert_eq!(
-        b.params.fin_yaw_kg,
-        Some(1.46),
+        b.params.rudder, a.params.rudder,
         "the rest from the fleet's model"
     );
+    // A fin limit beside the preset's rudder is one source of authority too many.
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "preset = \"odin\"",
+        "preset = \"remus100\"\nfin_yaw_kg = 1.46",
+    );
+    let e = Scenario::from_toml_str(&text, &path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("vehicle_model.fin_yaw_kg") && e.contains("rudder"),
+        "{e}"
+    );
+    assert!(!e.contains('\n'), "{e}");
     assert_eq!(a.orientation.compensation, HeadingCompensation::Munk);
     assert_eq!(a.orientation.reference, None);
     assert_eq!(b.orientation.compensation, HeadingCompensation::Model);

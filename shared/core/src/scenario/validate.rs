@@ -162,6 +162,9 @@ fn control(
     if let Some(r) = &c.heading_reference {
         heading_reference(f, "control", r)?;
     }
+    if let Some(x) = c.min_water_speed_mps {
+        f.positive("control.min_water_speed_mps", x)?;
+    }
     Ok(OrientationConfig {
         heading: HeadingGains {
             k1_per_s2: c.heading_k1_per_s2,
@@ -171,6 +174,7 @@ fn control(
         command_deadband_mps2: c.command_deadband_mps2,
         compensation: c.heading_compensation,
         reference: c.heading_reference,
+        min_water_speed_mps: c.min_water_speed_mps,
     })
 }
 
@@ -229,6 +233,7 @@ fn vehicle_orientation(
     for (field, x) in [
         ("autopilot.heading_k1_per_s2", a.heading_k1_per_s2),
         ("autopilot.heading_k2_per_s", a.heading_k2_per_s),
+        ("autopilot.min_water_speed_mps", a.min_water_speed_mps),
     ] {
         if let Some(x) = x {
             f.positive(&at(field), x)?;
@@ -242,6 +247,7 @@ fn vehicle_orientation(
     h.k2_per_s = a.heading_k2_per_s.unwrap_or(h.k2_per_s);
     orientation.compensation = a.heading_compensation.unwrap_or(orientation.compensation);
     orientation.reference = a.heading_reference.or(orientation.reference);
+    orientation.min_water_speed_mps = a.min_water_speed_mps.or(orientation.min_water_speed_mps);
     Ok(orientation)
 }
 

@@ -2,7 +2,7 @@
 //! general model, or a preset with fields overridden), [`AutopilotConfig`] (a vehicle's own
 //! orientation loop settings) and their resolution into [`VehicleParams`].
 
-use crate::model::VehicleParams;
+use crate::model::{AddedMassCoriolis, Crossflow, Rudder, VehicleParams};
 use crate::orientation::{HeadingCompensation, HeadingReference};
 use serde::{Deserialize, Serialize};
 
@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 pub enum Preset {
     /// The ODIN vehicle of Section V (ERRATA item 1).
     Odin,
-    /// A REMUS 100 after Prestero (2001), see [`VehicleParams::remus100`].
+    /// A REMUS 100 as Fossen's `remus100.py` models it, see [`VehicleParams::remus100`].
     Remus100,
 }
 
@@ -53,15 +53,29 @@ pub struct ModelConfig {
     pub y_vv_kg_per_m: Option<f64>,
     /// N_r|r|, kg m^2 (negative). Default 0.
     pub n_rr_kg_m2: Option<f64>,
-    /// Limit on forward thrust tau_x, N. Default: the preset's (none for `odin`, 9 N for
+    /// Limit on forward thrust tau_x, N. Default: the preset's (none for `odin`, 39.8 N for
     /// `remus100`).
     pub max_surge_force_n: Option<f64>,
     /// Limit on astern thrust -tau_x, N. Default: `max_surge_force_n`.
     pub max_reverse_force_n: Option<f64>,
     /// Limit on |tau_psi|, N m. Default: none.
     pub max_yaw_moment_nm: Option<f64>,
-    /// Fin-actuated yaw, |tau_psi| <= fin_yaw_kg u^2 (N m, u in m/s). Default: none.
+    /// Fin-actuated yaw without a rudder model, |tau_psi| <= fin_yaw_kg U^2 (N m, U the water
+    /// speed in m/s). Default: none. Refused with a `rudder`.
     pub fin_yaw_kg: Option<f64>,
+    /// `kept` (C = C_RB + C_A, the Munk moment in yaw) or `dropped` (C = C_RB, as Fossen's
+    /// `remus100.py`). Default: the preset's (`kept` for `odin`, `dropped` for `remus100`).
+    pub added_mass_coriolis: Option<AddedMassCoriolis>,
+    /// k of the fade exp(-k U) on X_u and Y_v, s/m (>= 0). Default: the preset's (0 for
+    /// `odin`, 3 for `remus100`).
+    pub linear_damping_fade_s_per_m: Option<f64>,
+    /// Strip-theory cross-flow drag: `{ length_m, draft_m, drag_coefficient }`. Default: the
+    /// preset's (none for `odin`; 1.6 m, 0.19 m, 1.1977 for `remus100`).
+    pub crossflow: Option<Crossflow>,
+    /// A rudder: `{ x_m, lift_kg_per_m, max_angle_rad }` (position, m, negative aft; 1/2 rho
+    /// A_r C_L, kg/m; largest deflection, rad). Default: the preset's (none for `odin`;
+    /// -0.8 m, 3.411 kg/m, 15 degrees for `remus100`).
+    pub rudder: Option<Rudder>,
 }
 
 /// A vehicle's own orientation loop settings, overriding `[control]`'s (each field optional).
@@ -77,6 +91,8 @@ pub struct AutopilotConfig {
     /// The desired heading's reference model (see `[control]`); `false` is not a value: leave
     /// it out to keep the fleet's.
     pub heading_reference: Option<HeadingReference>,
+    /// The least speed through the water, m/s (see `[control]`).
+    pub min_water_speed_mps: Option<f64>,
 }
 
 /// Resolves a model table against a preset (fleet) or a base model (per-vehicle override).
@@ -125,6 +141,15 @@ pub(super) fn resolve_model(
         max_reverse_force_n: limit(m.max_reverse_force_n, |p| p.max_reverse_force_n),
         max_yaw_moment_nm: limit(m.max_yaw_moment_nm, |p| p.max_yaw_moment_nm),
         fin_yaw_kg: limit(m.fin_yaw_kg, |p| p.fin_yaw_kg),
+        added_mass_coriolis: m
+            .added_mass_coriolis
+            .or(s.map(|p| p.added_mass_coriolis))
+            .unwrap_or_default(),
+        linear_damping_fade_s_per_m: extra(m.linear_damping_fade_s_per_m, |p| {
+            p.linear_damping_fade_s_per_m
+        }),
+        crossflow: m.crossflow.or(s.and_then(|p| p.crossflow)),
+        rudder: m.rudder.or(s.and_then(|p| p.rudder)),
     };
     p.validate()
         .map_err(|e| (e.field().to_owned(), e.reason()))?;
