@@ -7,7 +7,8 @@
 //! `formation.csv`, `summary.json`, `events.jsonl`, `run.mcap`, plots, `report.html`) and
 //! returns its [`Summary`]. [`sweep`] runs a scenario over a grid of its fields and seeds;
 //! [`replay`] re-runs a realtime run exactly from its record; [`check`] says what a scenario
-//! asks for, or why it cannot run in a mode.
+//! asks for, or why it cannot run in a mode; [`model`] says what a vehicle model does on its
+//! own (can it run straight, what thrust, how it turns).
 //!
 //! ```
 //! # fn main() -> Result<(), shoal::Error> {
@@ -41,11 +42,16 @@ pub use shoal_base::mode::{LogFormat, Mode};
 pub use shoal_base::placement::Pin;
 pub use shoal_base::programs::{Program, Programs};
 pub use shoal_core::faults::{Fault, Target};
+pub use shoal_core::model::report::{Eigenvalue, ModelReport, Turn};
+pub use shoal_core::model::VehicleParams;
 pub use shoal_core::scenario::{Scenario, ScenarioError};
 pub use shoal_records::summary::{Status, Summary};
 pub use shoal_run::finish::RunOutcome;
 pub use shoal_run::options::{parse_misbehave, Misbehaving, RunOptions};
 pub use shoal_run::replay::ReplayOutcome;
+pub use shoal_run::vehicle_model::{
+    describe as describe_models, to_json as models_json, ModelEntry,
+};
 pub use shoal_supervise::plan::{Restart, RestartPolicy};
 pub use shoal_sweep::selection::{KeepRuns, Shard};
 pub use shoal_sweep::sweep_run::{SweepOptions, SweepOutcome};
@@ -127,6 +133,41 @@ pub fn check(path: &Path, mode: Mode) -> Result<String, Error> {
     shoal_run::check::refuse_for_mode(&sc, mode, !sc.faults.is_empty())
         .map_err(|e| Error::Input(e.to_string()))?;
     Ok(shoal_run::check::describe(&sc))
+}
+
+/// What a vehicle model does on its own (`shoal model`): for a preset's name (`odin`,
+/// `remus100`) or each distinct model of a scenario file's fleet, its eigenvalues running
+/// straight at `cruise_mps`, the thrust for 1, 1.5 and 2 m/s and its steady turns under pure
+/// yaw moments ([`ModelReport`]).
+///
+/// ```
+/// let remus = &shoal::model("remus100", 1.5)?[0];
+/// assert!(remus.report.is_stable());
+/// // Fossen's remus100.py turns at 26.4 m under 1 N m from 1.5 m/s.
+/// assert!((remus.report.turning[2].radius_m - 26.4).abs() < 0.5);
+/// # Ok::<(), shoal::Error>(())
+/// ```
+pub fn model(target: &str, cruise_mps: f64) -> Result<Vec<ModelEntry>, Error> {
+    Ok(shoal_run::vehicle_model::models(target, cruise_mps)?)
+}
+
+/// Draws `entry`'s turning circles into `out_dir/turning.{png,svg}`, with another simulator's
+/// tracks of the same turns (a CSV `yaw_moment_nm,t_s,x_m,y_m`, named `reference_name`) dashed
+/// beside them when given.
+pub fn plot_turning(
+    entry: &ModelEntry,
+    out_dir: &Path,
+    reference: Option<(&str, &Path)>,
+) -> Result<Vec<PathBuf>, Error> {
+    let tracks = reference
+        .map(|(name, path)| {
+            shoal_run::vehicle_model::read_reference_tracks(path).map(|t| (name, t))
+        })
+        .transpose()?;
+    let reference = tracks.as_ref().map(|(name, t)| (*name, t.as_slice()));
+    Ok(shoal_run::vehicle_model::plot_turning(
+        entry, out_dir, reference,
+    )?)
 }
 
 /// Refuses a directory that holds no results of a run (no `summary.json`).

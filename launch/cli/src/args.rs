@@ -52,6 +52,14 @@ pub enum Command {
         #[arg(long, value_parser = choice::<Mode>(), default_value_t = run_defaults().mode)]
         mode: Mode,
     },
+    /// Say what a vehicle model does on its own: whether it runs straight (its eigenvalues at
+    /// cruise), the thrust for 1, 1.5 and 2 m/s, and its steady turns under pure yaw moments of
+    /// 0.25, 0.5 and 1 N m. MODEL is a preset (odin, remus100) or a scenario file (each of its
+    /// fleet's models).
+    #[command(
+        after_help = "Examples:\n  shoal model remus100\n  shoal model scenarios/hexagon-mixed.toml --json\n  shoal model remus100 --plot out/remus-turns --compare docs/models/fossen-remus100-turning.csv --compare-name Fossen"
+    )]
+    Model(ModelArgs),
     /// Benchmark the exchange: lockstep ticks/s and latency for iceoryx2, Unix sockets, a futex
     /// floor and in-process; realtime jitter. Writes bench.json and bench.md.
     #[command(after_help = "Example:\n  shoal bench --out out/bench")]
@@ -113,6 +121,29 @@ pub enum Command {
         after_help = "Examples:\n  shoal sweep scenarios/sweep-hexagon-current.toml --out out/sweep\n  shoal sweep SWEEP.toml --out out/s0 --shard 0/2   (and --shard 1/2 elsewhere)\n  shoal sweep merge out/s0 out/s1 --out out/sweep"
     )]
     Sweep(SweepArgs),
+}
+
+/// `shoal model`.
+#[derive(Debug, Args)]
+pub struct ModelArgs {
+    /// A preset (odin, remus100) or a scenario file.
+    pub model: String,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// The cruise speed the eigenvalues and turns are taken at, m/s.
+    #[arg(long, default_value_t = 1.5)]
+    pub cruise_mps: f64,
+    /// Draw the turning circles into DIR/turning.png and .svg (the first model's).
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+    /// With --plot: another simulator's tracks of the same turns, drawn dashed (a CSV
+    /// `yaw_moment_nm,t_s,x_m,y_m`).
+    #[arg(long, value_name = "CSV", requires = "plot")]
+    pub compare: Option<PathBuf>,
+    /// The name of the --compare tracks in the figure's legend.
+    #[arg(long, default_value = "reference", requires = "compare")]
+    pub compare_name: String,
 }
 
 /// `shoal run`.

@@ -25,6 +25,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             shoal::join(&args.resolve(log_format).map_err(|e| Error::Input(e.0))?)
         }
         Command::Check { scenario, mode } => print(&shoal::check(&scenario, mode)?),
+        Command::Model(args) => model(&args),
         Command::Bench(args) => Ok(shoal_bench::bench::bench(&args.resolve())?),
         Command::Clean => {
             let c = shoal::clean();
@@ -78,6 +79,25 @@ pub fn run(cli: Cli) -> Result<(), Error> {
 }
 
 /// `shoal run`: the run, then its summary table unless `--quiet`.
+/// `shoal model`: the report, and the turning figure when asked.
+fn model(args: &crate::args::ModelArgs) -> Result<(), Error> {
+    let entries = shoal::model(&args.model, args.cruise_mps)?;
+    if let (Some(dir), Some(first)) = (&args.plot, entries.first()) {
+        let reference = args
+            .compare
+            .as_deref()
+            .map(|p| (args.compare_name.as_str(), p));
+        for path in shoal::plot_turning(first, dir, reference)? {
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    if args.json {
+        print(&format!("{}\n", shoal::models_json(&entries)))
+    } else {
+        print(&shoal::describe_models(&entries))
+    }
+}
+
 fn run_scenario(args: crate::args::RunArgs, log_format: LogFormat) -> Result<(), Error> {
     let (scenario, opts) = args.resolve(log_format)?;
     let outcome = shoal::run(&scenario, &opts)?;

@@ -32,6 +32,7 @@ pub(crate) mod style;
 pub mod sweep_plots;
 #[cfg(test)]
 pub(crate) mod test_run;
+pub mod turning;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -17,3 +17,4 @@ pub mod progress;
 pub mod recover;
 pub mod replay;
 pub mod run;
+pub mod vehicle_model;

@@ -12,6 +12,7 @@ mod hosts;
 mod in_process;
 mod link;
 mod mcap;
+mod models;
 mod multi_process;
 mod placement;
 mod plots;
