@@ -176,6 +176,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
                     let sample = Sample {
                         state: m.state(),
                         t_s: m.t_s,
+                        medium_m: m.medium_position_m(),
                     };
                     self.exchange.uplink(k, i, sample);
                 }

@@ -88,7 +88,8 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             self.sc.time_s(k),
             self.incarnation,
             &self.core.measured(k),
-        );
+        )
+        .with_medium([self.core.state.x_m, self.core.state.y_m]);
         if self.safe {
             m.flags |= STATE_FLAG_SAFE_MODE;
         }

@@ -148,6 +148,12 @@ impl StateBounds {
         }
     }
 
+    /// Checks a position carried beside a state (`field` names it), m.
+    pub fn check_position(&self, field: &'static str, p_m: [f64; 2]) -> Result<(), OutOfBounds> {
+        Self::check(field, p_m[0], self.position_m)?;
+        Self::check(field, p_m[1], self.position_m)
+    }
+
     /// Which field of a refused state is wrong.
     #[cold]
     fn explain_state(&self, t_s: f64, s: &VehicleState) -> Result<(), OutOfBounds> {

@@ -28,6 +28,29 @@ pub struct Sample {
     pub state: VehicleState,
     /// Its time, s.
     pub t_s: f64,
+    /// Where the vehicle truly was, m: what the simulated medium ranges from (the controller
+    /// never reads it).
+    pub medium_m: Vector2<f64>,
+}
+
+impl Sample {
+    /// A sample whose state is the truth (exact navigation, or a plan).
+    pub fn exact(state: VehicleState, t_s: f64) -> Self {
+        Self {
+            state,
+            t_s,
+            medium_m: state.position_m(),
+        }
+    }
+}
+
+/// A report on its way to the coordinator: heard over `[start_s, end_s)` there, of vehicle `i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InFlight {
+    start_s: f64,
+    end_s: f64,
+    i: usize,
+    sample: Sample,
 }
 
 /// The coordinator's exchange with its fleet.
@@ -42,8 +65,11 @@ pub struct Exchange {
     heard: Vec<Option<Sample>>,
     /// The newest sample received of each vehicle.
     seen: Vec<Option<Sample>>,
-    /// Reports on their way: (arrival s, vehicle, sample).
-    up: Vec<(f64, usize, Sample)>,
+    /// Reports on their way to the coordinator.
+    up: Vec<InFlight>,
+    /// Reports sent recently (sent s, from m, vehicle), whether they reach the coordinator or
+    /// not: what a vehicle may hear over the broadcast.
+    sent: Vec<(f64, Vector2<f64>, usize)>,
     /// Broadcasts on their way: (arrival s, vehicle, command's time s, command).
     down: Vec<(f64, usize, f64, Vector2<f64>)>,
     /// What each vehicle holds: (command's time s, command).
@@ -71,9 +97,10 @@ impl Exchange {
             heard: vec![None; n],
             seen: initial
                 .iter()
-                .map(|&state| planned.map(|()| Sample { state, t_s: 0.0 }))
+                .map(|&state| planned.map(|()| Sample::exact(state, 0.0)))
                 .collect(),
             up: Vec::new(),
+            sent: Vec::new(),
             down: Vec::new(),
             held: vec![None; n],
             schedule: vec![Vec::new(); n],
@@ -106,10 +133,16 @@ impl Exchange {
     }
 
     fn coordinator_m(&self, link: &LinkParams) -> Vector2<f64> {
-        let host = link
-            .host()
-            .and_then(|h| self.heard[h].map(|s| s.state.position_m()));
+        let host = link.host().and_then(|h| self.heard[h].map(|s| s.medium_m));
         link.coordinator_at(host)
+    }
+
+    /// The slant range from the coordinator's modem to the one at `p_m`.
+    fn range_m(&self, link: &LinkParams, p_m: Vector2<f64>) -> f64 {
+        link.slant_m(
+            (p_m - self.coordinator_m(link)).norm(),
+            link.host().is_none(),
+        )
     }
 
     /// Vehicle i's state of time `t_s` as the medium carries it at step k (at tick k of
@@ -125,9 +158,25 @@ impl Exchange {
         if link.on_board(i) {
             self.receive(i, sample);
         } else if link.uplink_at(i, k) {
-            let range = (sample.state.position_m() - self.coordinator_m(link)).norm();
+            let range = self.range_m(link, sample.medium_m);
+            let sent_s = k as f64 * self.dt_s;
+            let horizon = sent_s - 2.0 * link.frame_s() - link.max_range_m / link.sound_speed_mps;
+            self.sent.retain(|(t, _, _)| *t >= horizon);
+            self.sent.push((sent_s, sample.medium_m, i));
             if let Some(travel) = link.uplink(i, k, self.dt_s, range) {
-                self.up.push((k as f64 * self.dt_s + travel, i, sample));
+                let packet = InFlight {
+                    start_s: sent_s + travel - link.packet_s,
+                    end_s: sent_s + travel,
+                    i,
+                    sample,
+                };
+                // Two reports heard at once at the coordinator are both lost.
+                let before = self.up.len();
+                self.up
+                    .retain(|o| !(o.start_s < packet.end_s && packet.start_s < o.end_s));
+                if self.up.len() == before {
+                    self.up.push(packet);
+                }
             }
         }
     }
@@ -142,9 +191,9 @@ impl Exchange {
     pub fn arrive(&mut self, t_s: f64) {
         let mut k = 0;
         while k < self.up.len() {
-            if self.up[k].0 <= t_s + 1e-9 {
-                let (_, i, s) = self.up.swap_remove(k);
-                self.receive(i, s);
+            if self.up[k].end_s <= t_s + 1e-9 {
+                let p = self.up.swap_remove(k);
+                self.receive(p.i, p.sample);
             } else {
                 k += 1;
             }
@@ -237,15 +286,21 @@ impl Exchange {
                 self.held[i] = Some((t_s, *c));
                 plan(&mut self.schedule[i], t_s, *u, self.seen[i]);
             } else if broadcast {
-                let range = self.heard[i].map_or(0.0, |h| (h.state.position_m() - here).norm());
+                let at = self.heard[i].map(|h| h.medium_m);
+                let range = at.map_or(0.0, |p| {
+                    link.slant_m((p - here).norm(), link.host().is_none())
+                });
                 plan(
                     &mut self.schedule[i],
                     t_s + link.travel_s(range),
                     *u,
                     self.seen[i],
                 );
+                let heard_clear = at.is_none_or(|p| !self.hears_a_report(link, i, p, t_s, range));
                 if let Some(travel) = link.downlink(i, k, self.dt_s, range) {
-                    self.down.push((t_s + travel, i, t_s, *c));
+                    if heard_clear {
+                        self.down.push((t_s + travel, i, t_s, *c));
+                    }
                 }
             }
         }
@@ -270,6 +325,27 @@ impl Exchange {
                     .map(|(_, u)| u)
             })
             .collect()
+    }
+}
+
+impl Exchange {
+    /// True if vehicle `i` at `p_m`, hearing the broadcast of `t_s` over `range_m`, hears
+    /// another vehicle's report at the same time (both signals at its modem: the broadcast is
+    /// lost there).
+    fn hears_a_report(
+        &self,
+        link: &LinkParams,
+        i: usize,
+        p_m: Vector2<f64>,
+        t_s: f64,
+        range_m: f64,
+    ) -> bool {
+        let c = link.sound_speed_mps;
+        let hear = (t_s + range_m / c, t_s + range_m / c + link.packet_s);
+        self.sent.iter().any(|&(sent_s, from_m, j)| {
+            let arrive = sent_s + (from_m - p_m).norm() / c;
+            j != i && arrive < hear.1 && hear.0 < arrive + link.packet_s
+        })
     }
 }
 
@@ -359,10 +435,7 @@ mod tests {
         let init = [still(0.0, 0.0, 1.0)];
         let mut x = Exchange::new(&init, None, 0.01, -0.5, true);
         assert_eq!(x.view(0, 0.0), None, "nothing heard yet");
-        let s = Sample {
-            state: still(3.0, 1.0, 1.0),
-            t_s: 0.5,
-        };
+        let s = Sample::exact(still(3.0, 1.0, 1.0), 0.5);
         x.uplink(50, 0, s);
         assert_eq!(x.view(0, 0.5), Some(s.state));
         assert_eq!(x.age_s(0, 0.5), 0.0);
@@ -379,14 +452,7 @@ mod tests {
     fn a_stale_sample_is_predicted_forward_under_the_commands_sent() {
         let init = [still(0.0, 0.0, 0.0)];
         let mut x = Exchange::new(&init, None, 0.01, -0.5, true);
-        x.uplink(
-            0,
-            0,
-            Sample {
-                state: still(0.0, 0.0, 1.0),
-                t_s: 0.0,
-            },
-        );
+        x.uplink(0, 0, Sample::exact(still(0.0, 0.0, 1.0), 0.0));
         let u = Vector2::new(0.5, 0.0);
         x.downlink(0, 0.0, &[Some(u)], &[Some(u)]);
         // u = -a v: the particle keeps its speed, 1 m/s, for the 2 s since the sample.
@@ -398,15 +464,98 @@ mod tests {
         assert_eq!(x.age_s(0, 2.0), 2.0);
         // Without prediction the stale sample is held.
         let mut held = Exchange::new(&init, None, 0.01, -0.5, false);
-        held.uplink(
-            0,
-            0,
-            Sample {
-                state: still(0.0, 0.0, 1.0),
-                t_s: 0.0,
-            },
-        );
+        held.uplink(0, 0, Sample::exact(still(0.0, 0.0, 1.0), 0.0));
         assert_eq!(held.view(0, 2.0).unwrap().x_m, 0.0);
+    }
+
+    /// A lossless acoustic link for `ids` with `f` applied to its table.
+    fn lossless(ids: &[u32], f: impl Fn(&mut LinkConfig)) -> Option<LinkParams> {
+        let mut c = LinkConfig {
+            preset: LinkPreset::AcousticModem,
+            loss_within_range: Some(0.0),
+            max_range_m: Some(1e5),
+            nominal_range_m: Some(5e4),
+            half_duplex: Some(false),
+            ..Default::default()
+        };
+        f(&mut c);
+        c.resolve(ids, 0.01, 1, 0).unwrap()
+    }
+
+    #[test]
+    fn a_report_travels_from_where_the_vehicle_is_not_where_it_thinks_it_is_and_down_to_it() {
+        let link = lossless(&[1], |c| c.vehicle_depth_m = Some(400.0));
+        let mut x = Exchange::new(&[still(0.0, 0.0, 0.0)], link, 0.01, -0.5, false);
+        // It believes it is at the coordinator; it is 300 m away, 400 m down: 500 m slant.
+        let sample = Sample {
+            state: still(0.0, 0.0, 1.0),
+            t_s: 4.0,
+            medium_m: Vector2::new(300.0, 0.0),
+        };
+        x.uplink(400, 0, sample);
+        x.arrive(7.0 + 0.333);
+        assert_eq!(x.sample(0).unwrap().t_s, 0.0, "still on its way");
+        x.arrive(7.0 + 0.334);
+        assert_eq!(
+            x.sample(0).unwrap().t_s,
+            4.0,
+            "3 s of signal and 500 m / 1500 m/s"
+        );
+    }
+
+    #[test]
+    fn two_reports_heard_at_once_at_the_coordinator_are_both_lost() {
+        // Vehicle 1 reports at 4 s from 2400 m (heard over [5.6, 8.6)), vehicle 2 at 8 s
+        // from 30 m (heard over [8.02, 11.02)): they overlap, and neither arrives.
+        let link = lossless(&[1, 2], |_| {});
+        let init = [still(0.0, 0.0, 0.0), still(0.0, 0.0, 0.0)];
+        let run = |far_m: f64| {
+            let mut x = Exchange::new(&init, link.clone(), 0.01, -0.5, false);
+            for k in 0..=1500u64 {
+                let t = k as f64 * 0.01;
+                x.uplink(k, 0, Sample::exact(still(far_m, 0.0, 1.0), t));
+                x.uplink(k, 1, Sample::exact(still(30.0, 0.0, 1.0), t));
+                x.arrive(t);
+            }
+            (x.sample(0).unwrap().t_s, x.sample(1).unwrap().t_s)
+        };
+        assert_eq!(run(2400.0), (0.0, 0.0), "both lost");
+        // From 1200 m vehicle 1's report is heard over [4.8, 7.8): clear of vehicle 2's.
+        assert_eq!(run(1200.0), (4.0, 8.0));
+    }
+
+    #[test]
+    fn a_broadcast_is_lost_at_a_vehicle_that_hears_another_report_at_the_same_time() {
+        // Vehicle 2 reports at 8 s, from 3000 m along x; the next broadcast (at 12 s) reaches
+        // vehicle 1, 3000 m along -x, over [14, 17); vehicle 2's report reaches vehicle 1
+        // (6000 m away) over [12, 15): at once.
+        let link = lossless(&[1, 2], |_| {});
+        let init = [still(-3000.0, 0.0, 0.0), still(3000.0, 0.0, 0.0)];
+        // The command of tick t is (t, 0): what vehicle 1 holds at 17.5 s says which
+        // broadcast reached it last.
+        let run = |report_from_m: f64| {
+            let mut x = Exchange::new(&init, link.clone(), 0.01, -0.5, false);
+            let mut held = None;
+            for k in 0..=1750u64 {
+                let t = k as f64 * 0.01;
+                x.uplink(k, 0, Sample::exact(still(-3000.0, 0.0, 0.0), t));
+                x.uplink(k, 1, Sample::exact(still(report_from_m, 0.0, 0.0), t));
+                x.arrive(t);
+                let u = Some(Vector2::new(t, 0.0));
+                held = x.downlink(k, t, &[u, u], &[u, u])[0].map(|c| c.x);
+            }
+            held
+        };
+        assert_eq!(
+            run(3000.0),
+            Some(0.0),
+            "the 12 s broadcast is lost at vehicle 1"
+        );
+        assert_eq!(
+            run(-2990.0),
+            Some(12.0),
+            "a report heard before it leaves it clear"
+        );
     }
 
     #[test]
@@ -421,10 +570,7 @@ mod tests {
         let mut x = Exchange::new(&init, link, 0.01, -0.5, false);
         // Before any report the plan stands in, as of t = 0.
         assert_eq!(x.sample(1).unwrap().t_s, 0.0);
-        let at = |t: f64| Sample {
-            state: still(1500.0, 0.0, 1.0),
-            t_s: t,
-        };
+        let at = |t: f64| Sample::exact(still(1500.0, 0.0, 1.0), t);
         for k in 0..=1000u64 {
             let t = k as f64 * 0.01;
             x.uplink(k, 1, at(t));
@@ -451,14 +597,7 @@ mod tests {
         let link = c.resolve(&[1], 0.01, 1, 0).unwrap();
         let init = [still(0.0, 0.0, 0.0)];
         let mut x = Exchange::new(&init, link, 0.01, -0.5, false);
-        x.uplink(
-            0,
-            0,
-            Sample {
-                state: still(0.0, 0.0, 0.0),
-                t_s: 0.0,
-            },
-        );
+        x.uplink(0, 0, Sample::exact(still(0.0, 0.0, 0.0), 0.0));
         let mut held = Vec::new();
         for k in 0..2000u64 {
             let t = k as f64 * 0.01;

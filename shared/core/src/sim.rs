@@ -68,8 +68,12 @@ pub fn simulate(sc: &Scenario, obs: &mut dyn SimObserver) -> Result<(), SimError
         let t_s = sc.time_s(k);
         if sc.is_control_step(k) {
             for (i, v) in vehicles.iter().enumerate() {
-                let state = v.measured(k);
-                exchange.uplink(k, i, Sample { state, t_s });
+                let sample = Sample {
+                    state: v.measured(k),
+                    t_s,
+                    medium_m: v.state.position_m(),
+                };
+                exchange.uplink(k, i, sample);
             }
             exchange.arrive(t_s);
             positions.clear();

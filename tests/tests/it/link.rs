@@ -248,6 +248,14 @@ fn a_bad_link_or_sensing_value_is_refused_naming_its_field() {
     for (set, extra, field) in [
         (vec![("slot_s", "0.013")], "", "link.slot_s"),
         (vec![("packet_s", "0.5")], "", "link.packet_s"),
+        // Shorter than the preamble (0.02 s) and a report's 224 bits at 32 kbit/s.
+        (vec![("packet_s", "0.021")], "", "link.packet_s"),
+        (
+            vec![],
+            "\n[link.burst]\ngood_to_bad = 0.1\nbad_to_good = 0.0\nloss_in_bad = 1.0\n",
+            "link.burst.bad_to_good",
+        ),
+        (vec![("loss_model", "\"lossy\"")], "", "link.loss_model"),
         (
             vec![("loss_within_range", "1.5")],
             "",

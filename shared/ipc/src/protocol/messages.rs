@@ -22,7 +22,7 @@ pub const COMMAND_FLAG_SYNC: u32 = 1;
 /// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("ShoalVehicleStateV2")]
+#[type_name("ShoalVehicleStateV3")]
 pub struct VehicleStateMsg {
     /// [`PROTOCOL_VERSION`] of the sender.
     pub protocol_version: u32,
@@ -52,6 +52,10 @@ pub struct VehicleStateMsg {
     pub v_mps: f64,
     /// Yaw rate, rad/s.
     pub r_radps: f64,
+    /// The vehicle's true world position (x, y), m: for the simulated acoustic medium's
+    /// ranges alone (a packet travels from where the vehicle is, not from where it thinks it
+    /// is); the coordinator's loops never read it.
+    pub medium_m: [f64; 2],
 }
 
 /// One vehicle's command for one tick (coordinator -> vehicle i): its entry of the fleet's
@@ -137,7 +141,21 @@ impl VehicleStateMsg {
             u_mps: s.u_mps,
             v_mps: s.v_mps,
             r_radps: s.r_radps,
+            medium_m: [s.x_m, s.y_m],
         }
+    }
+
+    /// The message with the sender's true position for the medium (by default the state's).
+    pub fn with_medium(self, p_m: [f64; 2]) -> Self {
+        Self {
+            medium_m: p_m,
+            ..self
+        }
+    }
+
+    /// The true position the medium ranges from, m.
+    pub fn medium_position_m(&self) -> nalgebra::Vector2<f64> {
+        nalgebra::Vector2::new(self.medium_m[0], self.medium_m[1])
     }
 
     /// The value of a state board before the vehicle's first write.
@@ -156,6 +174,7 @@ impl VehicleStateMsg {
         u_mps: 0.0,
         v_mps: 0.0,
         r_radps: 0.0,
+        medium_m: [0.0, 0.0],
     };
 
     /// Bit-for-bit equality (a NaN state equals itself): "nothing new on the board".
@@ -172,7 +191,18 @@ impl VehicleStateMsg {
             )
         };
         let floats = |m: &Self| {
-            [m.t_s, m.x_m, m.y_m, m.psi_rad, m.u_mps, m.v_mps, m.r_radps].map(f64::to_bits)
+            [
+                m.t_s,
+                m.x_m,
+                m.y_m,
+                m.psi_rad,
+                m.u_mps,
+                m.v_mps,
+                m.r_radps,
+                m.medium_m[0],
+                m.medium_m[1],
+            ]
+            .map(f64::to_bits)
         };
         ints(self) == ints(o) && floats(self) == floats(o)
     }
@@ -235,6 +265,7 @@ pub fn check_state(
     }
     bounds
         .check_state(msg.t_s, &msg.state())
+        .and_then(|()| bounds.check_position("medium_m", msg.medium_m))
         .map_err(|e| ProtocolError::Invalid {
             peer: format!("vehicle {}", msg.vehicle_id),
             detail: e.to_string(),

@@ -1,22 +1,31 @@
 //! The link between the vehicles and the coordinator: the `[link]` table of a scenario
 //! ([`LinkConfig`]), resolved against its preset to [`LinkParams`], and the pure functions of
 //! an acoustic channel the exchange ([`crate::exchange`]) is made of: the time-division
-//! schedule, the propagation delay, the range-dependent loss and half-duplex collisions.
+//! schedule, the propagation delay, the loss (a law of the range, or the packet error rate of
+//! the signal-to-noise ratio, [`channel`], with Gilbert-Elliott bursts), half-duplex and
+//! overlap collisions.
 //!
 //! The schedule is a frame of `1 + L` slots, L the vehicles on the acoustic link: slot 0 is the
 //! coordinator's broadcast of every vehicle's command, slot `1 + j` the state report of the
 //! j-th linked vehicle (by id). A vehicle's state reaches the coordinator once per frame, at
 //! best: `(1 + L) slot_s` apart. A packet sent at `t` arrives whole at `t + packet_s +
-//! range / c`; it is lost with probability [`LinkParams::loss_probability`] of the range (a
-//! seeded draw), or, half duplex, when it arrives while its receiver is sending.
+//! range / c`; it is lost with probability [`LinkParams::loss_probability`] (a seeded draw), or,
+//! half duplex, when it arrives while its receiver is sending, or when it overlaps another
+//! packet at its receiver (the exchange checks that). A packet must hold its preamble and its
+//! bits: `packet_s >= preamble_s + bits / bit_rate`, refused otherwise.
 //!
 //! A coordinator on one of the vehicles (`coordinator = { vehicle = ID }`) talks to that vehicle
 //! on board (no delay, no loss, no slot); ranges are taken from the host's position.
 //!
-//! Ranges are taken between the positions the exchange knows (what the vehicles report): a
-//! navigation error of metres moves a delay by milliseconds.
+//! Ranges are slant ranges between where the modems are (the vehicles' true positions, at
+//! `vehicle_depth_m` below a surface coordinator), not where the vehicles think they are.
+
+pub mod channel;
+mod figures;
 
 use crate::current::uniform;
+use channel::{Burst, Modulation, SnrChannel};
+pub use figures::LossModel;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +39,13 @@ pub enum LinkPreset {
     /// An acoustic modem: 4 s slots of 3 s packets, c = 1500 m/s, 5 % loss within 1000 m
     /// rising to 100 % at 2000 m, half duplex (WHOI Micro-Modem class figures, see the README).
     AcousticModem,
+    /// A WHOI Micro-Modem class modem with its loss from the signal-to-noise ratio: 25 kHz,
+    /// PSK at 500 bit/s in 5 kHz, 185 dB source level, 4 s slots of 3 s packets
+    /// (docs/models.md gives each figure's source).
+    MicroModem,
+    /// A short-range high-rate modem, loss from the SNR: 150 kHz, PSK at 32 kbit/s in 40 kHz,
+    /// 175 dB, 0.2 s slots of 0.05 s packets: about a kilometre (docs/models.md).
+    ShortRange,
 }
 
 /// Where the coordinator sits.
@@ -73,6 +89,30 @@ pub struct LinkConfig {
     pub command_timeout_s: Option<f64>,
     /// Where the coordinator is: `{ surface_m = [x, y] }` (default [0, 0]) or `{ vehicle = ID }`.
     pub coordinator: CoordinatorSite,
+    /// `range` (the loss of `loss_within_range`, `nominal_range_m`, `max_range_m`) or `snr`
+    /// (the packet error rate of the signal-to-noise ratio). Default: the preset's.
+    pub loss_model: Option<LossModel>,
+    /// Source level, dB re 1 uPa at 1 m (185; short-range 175).
+    pub source_level_db: Option<f64>,
+    /// Carrier frequency, kHz (25; short-range 150).
+    pub frequency_khz: Option<f64>,
+    /// Signal bandwidth, kHz (5; short-range 40).
+    pub bandwidth_khz: Option<f64>,
+    /// Noise spectral level in the band, dB re 1 uPa^2/Hz (50; short-range 35).
+    pub noise_level_db: Option<f64>,
+    /// Spreading exponent k of k 10 log10(r) (1.5).
+    pub spreading_exponent: Option<f64>,
+    /// Bit rate, bit/s (500; short-range 32000).
+    pub bit_rate_bps: Option<f64>,
+    /// The preamble (detection and synchronisation) before the bits, s (0.2; short-range 0.02).
+    pub preamble_s: Option<f64>,
+    /// `psk` or `fsk` (psk).
+    pub modulation: Option<Modulation>,
+    /// Gilbert-Elliott burst losses `{ good_to_bad, bad_to_good, loss_in_bad }` (per packet).
+    /// Default: none.
+    pub burst: Option<Burst>,
+    /// The vehicles' depth below the surface coordinator, m, for slant ranges (0).
+    pub vehicle_depth_m: Option<f64>,
 }
 
 /// A link's figures, resolved and checked.
@@ -98,6 +138,18 @@ pub struct LinkParams {
     pub command_timeout_s: f64,
     /// The coordinator's place.
     pub site: CoordinatorSite,
+    /// Which loss law.
+    pub loss_model: LossModel,
+    /// The SNR channel's figures (for [`LossModel::Snr`]).
+    pub channel: SnrChannel,
+    /// Burst losses, if any.
+    pub burst: Option<Burst>,
+    /// The vehicles' depth below a surface coordinator, m.
+    pub vehicle_depth_m: f64,
+    /// Bits of a vehicle's report ([`REPORT_BITS`]) and of the broadcast of every command.
+    pub report_bits: f64,
+    /// Bits of the coordinator's broadcast.
+    pub broadcast_bits: f64,
     /// Per vehicle (index): its slot in the frame (1..), or `None` on board the coordinator's.
     pub slot_of: Vec<Option<u64>>,
     /// Slots per frame.
@@ -109,116 +161,19 @@ pub struct LinkParams {
 /// The random stream of link losses (see [`crate::current::uniform`]).
 const UPLINK_STREAM: u64 = 0x6c69_6e6b_0000_0000; // "link"
 const DOWNLINK_STREAM: u64 = 0x6c69_6e6b_8000_0000;
+/// The streams of the burst chains (one per link direction and vehicle).
+const BURST_UP_STREAM: u64 = 0x6275_7273_0000_0000; // "burs"
+const BURST_DOWN_STREAM: u64 = 0x6275_7273_8000_0000;
+
+/// Bits of one state report over an acoustic link: t, x, y, psi, u, v, r as 32-bit floats.
+pub const REPORT_BITS: f64 = 7.0 * 32.0;
+/// Bits of the broadcast's header (a 64-bit tick); each command adds two 32-bit floats.
+pub const BROADCAST_HEADER_BITS: f64 = 64.0;
 
 impl LinkConfig {
     /// True for the ideal link.
     pub fn is_ideal(&self) -> bool {
         self.preset == LinkPreset::Ideal
-    }
-
-    /// The ideal link takes no figures: the first one set is named.
-    fn refuse_figures(&self) -> Result<(), (&'static str, String)> {
-        let overridden = [
-            ("sound_speed_mps", self.sound_speed_mps.is_some()),
-            ("slot_s", self.slot_s.is_some()),
-            ("packet_s", self.packet_s.is_some()),
-            ("loss_within_range", self.loss_within_range.is_some()),
-            ("nominal_range_m", self.nominal_range_m.is_some()),
-            ("max_range_m", self.max_range_m.is_some()),
-            ("half_duplex", self.half_duplex.is_some()),
-            ("command_timeout_s", self.command_timeout_s.is_some()),
-            (
-                "coordinator",
-                self.coordinator != CoordinatorSite::default(),
-            ),
-        ];
-        match overridden.iter().find(|(_, set)| *set) {
-            Some((field, _)) => Err((
-                field,
-                "the ideal link takes no figures: set preset = \"acoustic-modem\"".to_owned(),
-            )),
-            None => Ok(()),
-        }
-    }
-
-    /// The preset's figures with the scenario's overrides, checked: (sound speed, slot,
-    /// packet, loss within range, nominal range, maximum range) for a control period of
-    /// `control_s`.
-    fn figures(&self, control_s: f64) -> Result<[f64; 6], (&'static str, String)> {
-        let c = self.sound_speed_mps.unwrap_or(1500.0);
-        let slot_s = self.slot_s.unwrap_or(4.0);
-        let packet_s = self.packet_s.unwrap_or(3.0);
-        let loss = self.loss_within_range.unwrap_or(0.05);
-        let nominal = self.nominal_range_m.unwrap_or(1000.0);
-        let max = self.max_range_m.unwrap_or(2000.0);
-        for (field, x) in [
-            ("sound_speed_mps", c),
-            ("slot_s", slot_s),
-            ("packet_s", packet_s),
-            ("loss_within_range", loss),
-            ("nominal_range_m", nominal),
-            ("max_range_m", max),
-        ] {
-            if !x.is_finite() {
-                return Err((field, format!("must be a finite number, got {x}")));
-            }
-        }
-        if c <= 0.0 {
-            return Err(("sound_speed_mps", format!("must be > 0, got {c}")));
-        }
-        let periods = slot_s / control_s;
-        if slot_s > 86_400.0 {
-            return Err((
-                "slot_s",
-                format!("must be at most a day (86400 s), got {slot_s}"),
-            ));
-        }
-        if slot_s <= 0.0 || (periods - periods.round()).abs() > 1e-6 || periods.round() < 1.0 {
-            return Err((
-                "slot_s",
-                format!(
-                    "must be a positive multiple of the control period {control_s} s, got {slot_s}"
-                ),
-            ));
-        }
-        if !(0.0..=slot_s).contains(&packet_s) {
-            return Err((
-                "packet_s",
-                format!("must be in [0, slot_s = {slot_s}], got {packet_s}"),
-            ));
-        }
-        if !(0.0..=1.0).contains(&loss) {
-            return Err((
-                "loss_within_range",
-                format!("must be in [0, 1], got {loss}"),
-            ));
-        }
-        if nominal < 0.0 {
-            return Err(("nominal_range_m", format!("must be >= 0, got {nominal}")));
-        }
-        if max <= nominal {
-            return Err((
-                "max_range_m",
-                format!("must be > nominal_range_m = {nominal}, got {max}"),
-            ));
-        }
-        Ok([c, slot_s, packet_s, loss, nominal, max])
-    }
-
-    /// The vehicle that carries the coordinator's modem (None: it is on the surface, at a
-    /// finite position), checked against the fleet `ids`.
-    fn host(&self, ids: &[u32]) -> Result<Option<u32>, (&'static str, String)> {
-        match self.coordinator {
-            CoordinatorSite::Vehicle(id) if !ids.contains(&id) => {
-                Err(("coordinator", format!("vehicle {id} is not in the fleet")))
-            }
-            CoordinatorSite::Vehicle(id) => Ok(Some(id)),
-            CoordinatorSite::SurfaceM(p) if !(p[0].is_finite() && p[1].is_finite()) => Err((
-                "coordinator",
-                format!("surface_m must be finite, got {p:?}"),
-            )),
-            CoordinatorSite::SurfaceM(_) => Ok(None),
-        }
     }
 
     /// The figures for a fleet of `ids` (ascending) with simulation step `dt_s` and control
@@ -235,7 +190,7 @@ impl LinkConfig {
             return self.refuse_figures().map(|()| None);
         }
         let control_s = dt_s * control_steps as f64;
-        let [c, slot_s, packet_s, loss, nominal, max] = self.figures(control_s)?;
+        let f = self.figures(control_s)?;
         let host = self.host(ids)?;
         // Slot 0 is the coordinator's; every vehicle not carrying it has the next.
         let mut next = 1;
@@ -249,29 +204,37 @@ impl LinkConfig {
             })
             .collect();
         let slots = next;
-        let frame_s = slots as f64 * slot_s;
+        let broadcast_bits = BROADCAST_HEADER_BITS + 64.0 * ids.len() as f64;
+        f.refuse_short_packets(REPORT_BITS, broadcast_bits)?;
+        let frame_s = slots as f64 * f.slot_s;
         let timeout = self.command_timeout_s.unwrap_or(3.0 * frame_s);
         if !(timeout.is_finite() && timeout > 0.0) {
             return Err(("command_timeout_s", format!("must be > 0, got {timeout}")));
         }
-        let slot_steps = ((slot_s / control_s).round() as u64)
+        let slot_steps = ((f.slot_s / control_s).round() as u64)
             .checked_mul(control_steps)
             .filter(|s| s.checked_mul(slots).is_some())
             .ok_or((
                 "slot_s",
-                format!("{slot_s} s is too many steps of {dt_s} s"),
+                format!("{} s is too many steps of {dt_s} s", f.slot_s),
             ))?;
         Ok(Some(LinkParams {
-            sound_speed_mps: c,
+            sound_speed_mps: f.sound_speed_mps,
             slot_steps,
-            slot_s,
-            packet_s,
-            loss_within_range: loss,
-            nominal_range_m: nominal,
-            max_range_m: max,
+            slot_s: f.slot_s,
+            packet_s: f.packet_s,
+            loss_within_range: f.loss_within_range,
+            nominal_range_m: f.nominal_range_m,
+            max_range_m: f.max_range_m,
             half_duplex: self.half_duplex.unwrap_or(true),
             command_timeout_s: timeout,
             site: self.coordinator,
+            loss_model: f.loss_model,
+            channel: f.channel,
+            burst: self.burst,
+            vehicle_depth_m: f.vehicle_depth_m,
+            report_bits: REPORT_BITS,
+            broadcast_bits,
             slot_of,
             slots,
             seed,
@@ -310,9 +273,18 @@ impl LinkParams {
         self.slot_of.iter().position(Option::is_none)
     }
 
-    /// Loss probability at `range_m`: `loss_within_range` up to the nominal range, rising
-    /// linearly to 1 at the maximum range, 1 beyond.
-    pub fn loss_probability(&self, range_m: f64) -> f64 {
+    /// Loss probability of a packet of `bits` at `range_m`: the range law
+    /// ([`LinkParams::range_loss`]) or the SNR's packet error rate.
+    pub fn loss_probability(&self, range_m: f64, bits: f64) -> f64 {
+        match self.loss_model {
+            LossModel::Range => self.range_loss(range_m),
+            LossModel::Snr => self.channel.packet_error_rate(range_m, bits),
+        }
+    }
+
+    /// The range law: `loss_within_range` up to the nominal range, rising linearly to 1 at the
+    /// maximum range, 1 beyond.
+    pub fn range_loss(&self, range_m: f64) -> f64 {
         if range_m <= self.nominal_range_m {
             self.loss_within_range
         } else if range_m >= self.max_range_m {
@@ -328,9 +300,35 @@ impl LinkParams {
         self.packet_s + range_m / self.sound_speed_mps
     }
 
-    /// True if a packet over `range_m` survives the seeded draw `index` of `stream`.
-    fn survives(&self, stream: u64, index: u64, range_m: f64) -> bool {
-        uniform(self.seed, stream, index) >= self.loss_probability(range_m)
+    /// The slant range between modems `horizontal_m` apart: through the vehicles' depth when
+    /// the coordinator is on the surface (`to_surface`), level between vehicles.
+    pub fn slant_m(&self, horizontal_m: f64, to_surface: bool) -> f64 {
+        if to_surface {
+            horizontal_m.hypot(self.vehicle_depth_m)
+        } else {
+            horizontal_m
+        }
+    }
+
+    /// True if a packet of `bits` over `range_m` survives the seeded draw `index` of `stream`
+    /// (and, with bursts, its link's chain at its packet `index / frame`: lost with
+    /// `loss_in_bad` besides when bad).
+    fn survives(
+        &self,
+        stream: u64,
+        burst_stream: u64,
+        index: u64,
+        range_m: f64,
+        bits: f64,
+    ) -> bool {
+        let p = self.loss_probability(range_m, bits);
+        let p = match &self.burst {
+            Some(b) if b.is_bad(self.seed, burst_stream, index / self.frame_steps()) => {
+                1.0 - (1.0 - p) * (1.0 - b.loss_in_bad)
+            }
+            _ => p,
+        };
+        uniform(self.seed, stream, index) >= p
     }
 
     /// The fate of vehicle `i`'s report sent at step k from `range_m`: its arrival time (s
@@ -338,7 +336,14 @@ impl LinkParams {
     /// the coordinator broadcasts).
     pub fn uplink(&self, i: usize, k: u64, dt_s: f64, range_m: f64) -> Option<f64> {
         let travel = self.travel_s(range_m);
-        if !self.survives(UPLINK_STREAM + i as u64, k, range_m) {
+        let burst = BURST_UP_STREAM + i as u64;
+        if !self.survives(
+            UPLINK_STREAM + i as u64,
+            burst,
+            k,
+            range_m,
+            self.report_bits,
+        ) {
             return None;
         }
         if self.half_duplex {
@@ -363,7 +368,14 @@ impl LinkParams {
     /// sends its own report).
     pub fn downlink(&self, i: usize, k: u64, dt_s: f64, range_m: f64) -> Option<f64> {
         let travel = self.travel_s(range_m);
-        if !self.survives(DOWNLINK_STREAM + i as u64, k, range_m) {
+        let burst = BURST_DOWN_STREAM + i as u64;
+        if !self.survives(
+            DOWNLINK_STREAM + i as u64,
+            burst,
+            k,
+            range_m,
+            self.broadcast_bits,
+        ) {
             return None;
         }
         if let (true, Some(slot)) = (self.half_duplex, self.slot_of[i]) {
@@ -434,13 +446,85 @@ mod tests {
     }
 
     #[test]
+    fn the_snr_presets_lose_nothing_near_and_everything_far_and_a_bigger_fleet_loses_more() {
+        let preset = |p: LinkPreset, ids: &[u32]| {
+            LinkConfig {
+                preset: p,
+                ..Default::default()
+            }
+            .resolve(ids, 0.01, 1, 7)
+            .unwrap()
+            .unwrap()
+        };
+        let micro = preset(LinkPreset::MicroModem, &[1, 2, 3, 4, 5, 6]);
+        assert_eq!(micro.loss_model, LossModel::Snr);
+        assert!(micro.loss_probability(1000.0, REPORT_BITS) < 1e-9);
+        assert!(micro.loss_probability(20_000.0, REPORT_BITS) > 0.999);
+        // Where it starts to fail, the broadcast of six commands (448 bits) fails more often
+        // than a 224-bit report.
+        let edge = (1..400)
+            .map(|i| f64::from(i) * 50.0)
+            .find(|&r| micro.loss_probability(r, REPORT_BITS) > 0.01)
+            .unwrap();
+        assert!(
+            micro.loss_probability(edge, micro.broadcast_bits)
+                > micro.loss_probability(edge, REPORT_BITS)
+        );
+        let short = preset(LinkPreset::ShortRange, &[1, 2]);
+        assert!(short.loss_probability(300.0, REPORT_BITS) < 1e-6);
+        assert!(short.loss_probability(1500.0, REPORT_BITS) > 0.99);
+        assert!(
+            edge > 3000.0,
+            "the Micro-Modem class carries kilometres: {edge} m"
+        );
+    }
+
+    #[test]
+    fn bursts_lose_more_packets_and_lose_them_together() {
+        let mut p = modem(&[1]);
+        p.half_duplex = false;
+        p.loss_within_range = 0.0;
+        let fates = |p: &LinkParams| -> Vec<bool> {
+            (0..5000u64)
+                .map(|n| {
+                    p.uplink(0, n * p.frame_steps() + 400, 0.01, 100.0)
+                        .is_none()
+                })
+                .collect()
+        };
+        assert!(
+            fates(&p).iter().all(|&lost| !lost),
+            "no loss without bursts"
+        );
+        p.burst = Some(Burst {
+            good_to_bad: 0.02,
+            bad_to_good: 0.2,
+            loss_in_bad: 1.0,
+        });
+        let lost = fates(&p);
+        let share = lost.iter().filter(|&&l| l).count() as f64 / lost.len() as f64;
+        assert!((share - 0.02 / 0.22).abs() < 0.03, "lost {share}");
+        // Losses come in runs: after a loss the next packet is lost far more often.
+        let after = lost.windows(2).filter(|w| w[0] && w[1]).count() as f64
+            / lost.iter().filter(|&&l| l).count() as f64;
+        assert!(
+            after > 0.7,
+            "a loss is followed by a loss {after} of the time"
+        );
+    }
+
+    #[test]
     fn loss_is_flat_within_the_nominal_range_then_rises_to_one() {
         let p = modem(&[1]);
-        assert_eq!(p.loss_probability(10.0), 0.05);
-        assert_eq!(p.loss_probability(1000.0), 0.05);
-        assert!((p.loss_probability(1500.0) - 0.525).abs() < 1e-12);
-        assert_eq!(p.loss_probability(2000.0), 1.0);
-        assert_eq!(p.loss_probability(5000.0), 1.0);
+        assert_eq!(p.range_loss(10.0), 0.05);
+        assert_eq!(p.range_loss(1000.0), 0.05);
+        assert!((p.range_loss(1500.0) - 0.525).abs() < 1e-12);
+        assert_eq!(p.range_loss(2000.0), 1.0);
+        assert_eq!(p.range_loss(5000.0), 1.0);
+        assert_eq!(
+            p.loss_probability(1500.0, REPORT_BITS),
+            p.range_loss(1500.0)
+        );
     }
 
     #[test]
