@@ -247,8 +247,8 @@ pub fn drift_acceleration_mps2(p: &VehicleParams, s: &VehicleState) -> Vector2<f
 }
 
 /// The time derivative of `[x, y, psi, u, v, r]` in a uniform, steady current `current_mps`
-/// (world frame): [`relative_state_derivative`] with that water. Still water: exactly
-/// [`state_derivative`].
+/// (world frame): the relative-velocity form (`relative_state_derivative`) with that water.
+/// Still water: exactly [`state_derivative`].
 pub fn state_derivative_in_current(
     p: &VehicleParams,
     x: &[f64; 6],

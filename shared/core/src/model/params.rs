@@ -1,7 +1,8 @@
 //! [`VehicleParams`]: the rigid-body, hydrodynamic and actuator parameters of one vehicle in
 //! Fossen's 3-DOF horizontal form, and their validation ([`ParamError`]: positive definite M,
-//! dissipative D, sane actuator limits). The presets are in [`super::presets`], the terms'
-//! forces in [`super::hull`] and [`super::actuators`].
+//! dissipative D, sane actuator limits). The presets are constructors ([`VehicleParams::odin`],
+//! [`VehicleParams::remus100`], ...), the terms' forces in [`super::hull`] and
+//! [`super::actuators`].
 //!
 //! Sign conventions are SNAME's: added-mass and damping coefficients are negative numbers.
 //! Every term beyond the paper's eq. (3) defaults to zero, and with all of them zero the model

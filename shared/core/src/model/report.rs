@@ -147,7 +147,7 @@ pub fn cruise_eigenvalues(p: &VehicleParams, cruise_mps: f64) -> Vec<Eigenvalue>
 }
 
 /// The turn from straight ahead at `cruise_mps` under `thrust_n` and the pure yaw moment
-/// `yaw_moment_nm`, read after [`TURN_DURATION_S`].
+/// `yaw_moment_nm`, read after 400 s (`TURN_DURATION_S`).
 pub fn steady_turn(p: &VehicleParams, cruise_mps: f64, thrust_n: f64, yaw_moment_nm: f64) -> Turn {
     let q = unlimited(p);
     let inputs = Inputs {
