@@ -33,6 +33,8 @@ pub struct VehicleCore {
     /// Its estimate of its state at the present step ([`VehicleCore::sense_current`]): what
     /// its own loops use.
     pub measured: VehicleState,
+    /// The present step (set by [`VehicleCore::sense_current`]).
+    pub step: u64,
 }
 
 impl VehicleCore {
@@ -47,8 +49,9 @@ impl VehicleCore {
             water: spec.current,
             current_mps: Vector2::zeros(),
             field: crate::current::CurrentField::STILL,
-            navigation: spec.navigation,
+            navigation: spec.navigation.clone(),
             measured: spec.initial,
+            step: 0,
         }
     }
 
@@ -57,17 +60,23 @@ impl VehicleCore {
     /// input; the vehicle's controllers do not see it).
     /// Its estimate of its own state is taken here too (and a fix, if one is due).
     pub fn sense_current(&mut self, k: u64) -> Vector2<f64> {
+        self.step = k;
         self.current_mps = self.water.at(k, self.state.position_m());
         self.field = self.water.field(k);
-        self.measured = self.navigation.estimate(k, &self.state);
-        self.navigation.update(k, self.state.position_m());
+        self.measured = self.navigation.estimate(k, &self.state, self.current_mps);
         self.current_mps
     }
 
     /// Its estimate of its state at step k (what it reports; the same as after
-    /// [`VehicleCore::sense_current`] of step k).
+    /// [`VehicleCore::sense_current`] of step k, and may be asked before it).
     pub fn measured(&self, k: u64) -> VehicleState {
-        self.navigation.estimate(k, &self.state)
+        let current_mps = if self.navigation.needs_current() {
+            // A copy: asking must not move the current's process on.
+            { self.water }.at(k, self.state.position_m())
+        } else {
+            Vector2::zeros()
+        };
+        self.navigation.estimate(k, &self.state, current_mps)
     }
 
     /// The row of step k at `t_s` for `out`, the command it followed and its estimate.
@@ -118,11 +127,14 @@ impl VehicleCore {
             sc.dt_s,
         );
         // A restarted vehicle's navigation starts from a fix where it is.
-        self.navigation.restart_at(self.state.position_m());
+        self.navigation.restart_at();
     }
 
-    /// Integrates the dynamics over one step with `inputs` (and the sensed current) held.
+    /// Integrates the dynamics over one step with `inputs` (and the sensed current) held, and
+    /// the navigation's errors with them.
     pub fn advance(&mut self, inputs: &Inputs, dt_s: f64) {
+        self.navigation
+            .advance(self.step, &self.state, self.current_mps);
         self.state = model::step_in_field(&self.params, &self.state, inputs, &self.field, dt_s);
     }
 

@@ -154,7 +154,8 @@ fn information_ages_run_from_a_packets_travel_to_a_frame_and_more() {
 fn estimates_are_logged_beside_the_truth_and_drift_with_the_distance_made_good() {
     let dir = TempDir::new("drift");
     // Dead reckoning alone (no noise, no fix): the error grows as sqrt(b^2 + s^2) times the
-    // displacement since the start, the same ratio at every step.
+    // displacement since the start, the same ratio at every step (to the difference between
+    // the navigator's sum of sampled velocities and the integrated path, 1e-4 of it).
     let zero = [
         ("position_noise_m", "0.0"),
         ("heading_noise_rad", "0.0"),
@@ -175,7 +176,7 @@ fn estimates_are_logged_beside_the_truth_and_drift_with_the_distance_made_good()
     };
     let (mid, end) = (ratio(v2[10_000]), ratio(v2[20_000]));
     assert!(
-        mid > 1e-4 && (mid - end).abs() < 1e-9 * mid.max(1.0),
+        mid > 1e-4 && (mid - end).abs() < 1e-3 * mid,
         "{mid} vs {end}"
     );
     let end_error = (v2[20_000].est_x_m.unwrap() - v2[20_000].x_m)
@@ -245,6 +246,11 @@ fn realtime_over_an_acoustic_link_holds_the_formation_as_in_process() {
 #[test]
 fn a_bad_link_or_sensing_value_is_refused_naming_its_field() {
     let dir = TempDir::new("bad-link");
+    let usbl = |period_s: f64, noise_per_m: f64, more: &str| {
+        format!(
+            "\n[sensing.usbl]\ntransceiver_m = [100.0, 0.0]\nperiod_s = {period_s:?}\nnoise_m = 0.1\nnoise_per_m = {noise_per_m:?}\n{more}"
+        )
+    };
     for (set, extra, field) in [
         (vec![("slot_s", "0.013")], "", "link.slot_s"),
         (vec![("packet_s", "0.5")], "", "link.packet_s"),
@@ -269,6 +275,22 @@ fn a_bad_link_or_sensing_value_is_refused_naming_its_field() {
         (vec![("fix_noise_m", "-1.0")], "", "sensing.fix_noise_m"),
         (vec![("fix_period_s", "0.005")], "", "sensing.fix_period_s"),
         (vec![("link.preset", "\"ideal\"")], "", "link.slot_s"),
+        // USBL fixes ride the broadcast: their period must be whole frames (1.4 s here).
+        (
+            vec![],
+            usbl(1.0, 0.002, "").as_str(),
+            "sensing.usbl.period_s",
+        ),
+        (
+            vec![],
+            usbl(7.0, -0.002, "").as_str(),
+            "sensing.usbl.noise_per_m",
+        ),
+        (
+            vec![],
+            usbl(7.0, 0.002, "range_m = 3.0\n").as_str(),
+            "sensing.usbl",
+        ),
         (vec![], "\n[link.extra]\n", "link"),
     ] {
         let path = link_hexagon(&dir, "bad", &set, extra);
@@ -281,4 +303,52 @@ fn a_bad_link_or_sensing_value_is_refused_naming_its_field() {
             .unwrap_or("");
         assert!(first.contains(field), "{field}: {}", f.stderr);
     }
+}
+
+/// The largest and the second half's rms distance between each vehicle's estimate and its true
+/// position, m.
+fn navigation_errors_m(out: &Path) -> (f64, f64) {
+    let rows = trajectory_rows(&out.join("trajectory.csv"));
+    let error = |r: &shoal_core::record::TrajectoryRow| {
+        (r.est_x_m.unwrap() - r.x_m).hypot(r.est_y_m.unwrap() - r.y_m)
+    };
+    let worst = rows.iter().map(error).fold(0.0, f64::max);
+    let late: Vec<f64> = rows.iter().filter(|r| r.t_s >= 100.0).map(error).collect();
+    let rms = (late.iter().map(|e| e * e).sum::<f64>() / late.len() as f64).sqrt();
+    (worst, rms)
+}
+
+#[test]
+fn usbl_fixes_over_an_snr_link_bound_a_water_tracking_drift_and_lockstep_matches_in_process() {
+    let _heavy = heavy();
+    let dir = TempDir::new("usbl");
+    let (ls, ip) = (dir.join("lockstep"), dir.join("in_process"));
+    run_quiet(&scenario("hexagon-usbl.toml"), &ls, "lockstep");
+    run_quiet(&scenario("hexagon-usbl.toml"), &ip, "in-process");
+    for f in ["trajectory.csv", "formation.csv"] {
+        let (a, b) = (
+            std::fs::read(ls.join(f)).unwrap(),
+            std::fs::read(ip.join(f)).unwrap(),
+        );
+        assert!(a == b, "{f} differs ({} vs {} bytes)", a.len(), b.len());
+    }
+    // Measured: 1.7 m at worst, 0.54 m rms over the second half, with fixes every 7 s; 16 m
+    // at the end without them (the water-tracking DVL misses 0.1 m/s of set for 200 s).
+    let (worst, rms) = navigation_errors_m(&ip);
+    assert!(
+        worst < 4.0 && rms < 1.5,
+        "aided: worst {worst} m, rms {rms} m"
+    );
+    let text = std::fs::read_to_string(scenario("hexagon-usbl.toml")).unwrap();
+    let at = text.find("[sensing.usbl]").expect("a [sensing.usbl] table");
+    let end = at + text[at..].find("\n\n").expect("a blank line after it");
+    let unaided = dir.join("unaided.toml");
+    std::fs::write(&unaided, format!("{}{}", &text[..at], &text[end..])).unwrap();
+    let out = dir.join("unaided");
+    run_quiet(&unaided, &out, "in-process");
+    let (unaided_worst, _) = navigation_errors_m(&out);
+    assert!(
+        unaided_worst > 8.0 && unaided_worst > 4.0 * worst,
+        "unaided: worst {unaided_worst} m against {worst} m aided"
+    );
 }

@@ -139,7 +139,9 @@ impl LinkConfig {
     pub(super) fn figures(&self, control_s: f64) -> Result<Figures, (&'static str, String)> {
         let d = self.preset.figures();
         let f = Figures {
-            sound_speed_mps: self.sound_speed_mps.unwrap_or(1500.0),
+            sound_speed_mps: self
+                .sound_speed_mps
+                .unwrap_or(super::DEFAULT_SOUND_SPEED_MPS),
             slot_s: self.slot_s.unwrap_or(d.slot_s),
             packet_s: self.packet_s.unwrap_or(d.packet_s),
             loss_within_range: self.loss_within_range.unwrap_or(0.05),

@@ -37,7 +37,8 @@ pub enum LinkPreset {
     #[default]
     Ideal,
     /// An acoustic modem: 4 s slots of 3 s packets, c = 1500 m/s, 5 % loss within 1000 m
-    /// rising to 100 % at 2000 m, half duplex (WHOI Micro-Modem class figures, see the README).
+    /// rising to 100 % at 2000 m, half duplex (WHOI Micro-Modem class figures,
+    /// docs/models.md).
     AcousticModem,
     /// A WHOI Micro-Modem class modem with its loss from the signal-to-noise ratio: 25 kHz,
     /// PSK at 500 bit/s in 5 kHz, 185 dB source level, 4 s slots of 3 s packets
@@ -69,7 +70,7 @@ impl Default for CoordinatorSite {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
-    /// `ideal` (default) or `acoustic-modem`.
+    /// `ideal` (default), `acoustic-modem`, `micro-modem` or `short-range`.
     pub preset: LinkPreset,
     /// Speed of sound c, m/s (1500).
     pub sound_speed_mps: Option<f64>,
@@ -164,6 +165,13 @@ const DOWNLINK_STREAM: u64 = 0x6c69_6e6b_8000_0000;
 /// The streams of the burst chains (one per link direction and vehicle).
 const BURST_UP_STREAM: u64 = 0x6275_7273_0000_0000; // "burs"
 const BURST_DOWN_STREAM: u64 = 0x6275_7273_8000_0000;
+
+/// The speed of sound in sea water when a link does not say, m/s.
+pub const DEFAULT_SOUND_SPEED_MPS: f64 = 1500.0;
+/// Bits of a position fix in the broadcast: the ping's tick (64) and x, y as 32-bit floats.
+pub const FIX_BITS: f64 = 64.0 + 2.0 * 32.0;
+/// The stream of fix losses.
+const FIX_STREAM: u64 = 0x6669_7865_0000_0000; // "fixe"
 
 /// Bits of one state report over an acoustic link: t, x, y, psi, u, v, r as 32-bit floats.
 pub const REPORT_BITS: f64 = 7.0 * 32.0;
@@ -391,6 +399,15 @@ impl LinkParams {
             }
         }
         Some(travel)
+    }
+
+    /// The fate of vehicle `i`'s position fix measured at step k over `range_m` (it rides the
+    /// broadcast of step k): its arrival (s after t_k), or `None` if lost, by the loss law for
+    /// its bits and the vehicle's downlink burst chain (a bad channel loses both).
+    pub fn fix(&self, i: usize, k: u64, range_m: f64) -> Option<f64> {
+        let burst = BURST_DOWN_STREAM + i as u64;
+        self.survives(FIX_STREAM + i as u64, burst, k, range_m, FIX_BITS)
+            .then(|| self.travel_s(range_m))
     }
 
     /// The coordinator's position, given the host vehicle's (if it sits on one).

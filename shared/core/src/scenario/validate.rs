@@ -283,13 +283,7 @@ fn vehicles(
             initial,
             orientation: vehicle_orientation(f, i, v, fleet_orientation)?,
             current: crate::current::CurrentProcess::new(config.current, config.seed, dt_s),
-            navigation: crate::sensing::Navigation::new(
-                config.sensing,
-                config.seed,
-                v.id,
-                dt_s,
-                initial.position_m(),
-            ),
+            navigation: crate::sensing::Navigation::new(config.sensing, config.seed, v.id, dt_s),
         });
     }
     vehicles.sort_by_key(|v| v.vehicle_id);
@@ -467,6 +461,36 @@ fn faults(
     Ok(faults)
 }
 
+/// Over an acoustic link, the USBL fixes ride the broadcast: their period is a whole number
+/// of frames, and each vehicle's navigation is given the link.
+fn usbl_over_link(
+    f: &Fields,
+    config: &ScenarioConfig,
+    link: Option<&crate::link::LinkParams>,
+    vehicles: &mut [VehicleSpec],
+) -> Result<(), ScenarioError> {
+    let (Some(usbl), Some(link)) = (config.sensing.usbl, link) else {
+        return Ok(());
+    };
+    let frames = usbl.period_s / link.frame_s();
+    if (frames - frames.round()).abs() > 1e-6 || frames.round() < 1.0 {
+        return Err(f.invalid(
+            "sensing.usbl.period_s",
+            format!(
+                "over an acoustic link the fixes ride the broadcast: must be a multiple of the \
+                 link's frame ({} s), got {}",
+                link.frame_s(),
+                usbl.period_s
+            ),
+        ));
+    }
+    let shared = std::sync::Arc::new(link.clone());
+    for (i, v) in vehicles.iter_mut().enumerate() {
+        v.navigation.over_link(shared.clone(), i);
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// Validates an already-parsed configuration.
     pub fn from_config(config: ScenarioConfig, path: &Path) -> Result<Self, ScenarioError> {
@@ -474,7 +498,7 @@ impl Scenario {
         let t = timing(&f, &config)?;
         let fleet_orientation = control(&f, &config, t.dt_s)?;
         safety_and_sea(&f, &config, t.dt_s)?;
-        let vehicles = vehicles(&f, &config, fleet_orientation, t.dt_s)?;
+        let mut vehicles = vehicles(&f, &config, fleet_orientation, t.dt_s)?;
         let (formation, slots_m) = formation(&f, &config, &vehicles)?;
         let faults = faults(&f, &config, vehicles.len(), t.duration_s)?;
         let ids: Vec<u32> = vehicles.iter().map(|v| v.vehicle_id).collect();
@@ -482,6 +506,7 @@ impl Scenario {
             .link
             .resolve(&ids, t.dt_s, t.control_steps, config.seed)
             .map_err(|(field, message)| f.invalid(&format!("link.{field}"), message))?;
+        usbl_over_link(&f, &config, link.as_ref(), &mut vehicles)?;
         let name = config.name.clone().unwrap_or_else(|| {
             path.file_stem().map_or_else(
                 || "scenario".to_owned(),
