@@ -1,7 +1,7 @@
 //! The Unix-domain-socket baseline: the same lockstep exchange as Shoal's iceoryx2 path, over
 //! `SOCK_DGRAM` sockets in the abstract namespace (nothing on disk to clean up).
 //!
-//! Per tick k every vehicle process sends its [`VehicleStateMsg`] (its 88 bytes as they are in
+//! Per tick k every vehicle process sends its [`VehicleStateMsg`] (its 104 bytes as they are in
 //! memory) to the coordinator's socket and blocks in `recv` for its command; the coordinator
 //! blocks in `recv` until it holds the N states of tick k, runs the same
 //! `FormationController::step`, appends its binary formation record (as the real coordinator

@@ -8,7 +8,9 @@
 use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;
 use shoal_ipc::control::{FromChild, ToChild};
-use shoal_ipc::protocol::{check_command, check_state, VehicleCommandMsg, VehicleStateMsg};
+use shoal_ipc::protocol::{
+    check_command, check_state, VehicleCommandMsg, VehicleStateMsg, PROTOCOL_VERSION,
+};
 
 const BOUNDS: StateBounds = StateBounds {
     position_m: 1e5,
@@ -39,8 +41,8 @@ fn config() -> ProptestConfig {
 proptest! {
     #![proptest_config(config())]
     #[test]
-    fn any_88_bytes_as_a_state_are_judged_and_an_accepted_one_is_sound(
-        bytes in proptest::collection::vec(any::<u8>(), 88),
+    fn any_state_sized_bytes_are_judged_and_an_accepted_one_is_sound(
+        bytes in proptest::collection::vec(any::<u8>(), std::mem::size_of::<VehicleStateMsg>()),
         n in 1usize..=256,
     ) {
         let m: VehicleStateMsg = bytemuck::pod_read_unaligned(&bytes);
@@ -48,7 +50,7 @@ proptest! {
             Ok(()) => {
                 prop_assert!((1..=n as u32).contains(&m.vehicle_id));
                 let s = m.state();
-                prop_assert!([m.t_s, s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps]
+                prop_assert!([m.t_s, s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps, m.medium_m[0], m.medium_m[1]]
                     .iter()
                     .all(|x| x.is_finite()));
             }
@@ -59,7 +61,7 @@ proptest! {
     #[test]
     fn any_command_is_judged_and_an_accepted_active_one_is_finite(
         seq in any::<u64>(), t_bits in any::<u64>(), u1 in any::<u64>(), u2 in any::<u64>(),
-        version in prop_oneof![Just(2u32), any::<u32>()], id in 0u32..300, active in 0u32..3,
+        version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], id in 0u32..300, active in 0u32..3,
     ) {
         let m = VehicleCommandMsg {
             protocol_version: version, vehicle_id: id, seq, t_s: f64::from_bits(t_bits),

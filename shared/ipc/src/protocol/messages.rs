@@ -316,7 +316,7 @@ mod tests {
 
     #[test]
     fn the_messages_have_the_sizes_their_docs_and_the_bench_report_give() {
-        assert_eq!(std::mem::size_of::<VehicleStateMsg>(), 88);
+        assert_eq!(std::mem::size_of::<VehicleStateMsg>(), 104);
         assert_eq!(std::mem::size_of::<VehicleCommandMsg>(), 56);
         let s = VehicleStateMsg::new(3, 7, 0.07, 1, &shoal_core::model::VehicleState::default());
         let back: VehicleStateMsg = bytemuck::pod_read_unaligned(bytemuck::bytes_of(&s));
@@ -363,7 +363,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("host b") && e.contains("87 bytes where 88"),
+            e.contains("host b") && e.contains("87 bytes where 104"),
             "{e}"
         );
     }
