@@ -84,12 +84,22 @@ struct Pair {
     out_b: PathBuf,
 }
 
+/// How long host A's coordinator waits on a silent vehicle before it is lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Hang {
+    /// The default (realtime: 3 control periods, at least 50 ms): what detection tests measure.
+    Default,
+    /// A second: a test whose claim is not a timing bound (the link carries the formation) is
+    /// not failed by a shared 2-core machine stalling a process for 50 ms now and then.
+    Second,
+}
+
 /// `shoal run` on host A with vehicles 4-6 remote, listening on `link` (to spawn, or add to).
 fn run_command(
     hosts: &TwoHosts,
     out_a: &Path,
     run_id: &str,
-    mode: &str,
+    (mode, hang): (&str, Hang),
     scenario_file: &Path,
     link: &Link,
 ) -> std::process::Command {
@@ -109,11 +119,13 @@ fn run_command(
         "--run-id",
         run_id,
     ])
-    // Realtime: the claim is that the link carries the formation, not that a shared 2-core
-    // machine never stalls a process for the default 3 periods (50 ms at 10x): a vehicle is
-    // declared lost only after a silent second.
     .args(if mode == "realtime" {
-        vec!["--time-scale", TIME_SCALE, "--hang-deadline-ms", "1000"]
+        vec!["--time-scale", TIME_SCALE]
+    } else {
+        vec![]
+    })
+    .args(if hang == Hang::Second {
+        vec!["--hang-deadline-ms", "1000"]
     } else {
         vec![]
     })
@@ -157,7 +169,7 @@ fn start_pair(
     hosts: &TwoHosts,
     dir: &TempDir,
     run_id: &str,
-    mode: &str,
+    mode: (&str, Hang),
     scenario_file: &Path,
     link: &Link,
 ) -> Pair {
@@ -210,7 +222,7 @@ fn hexagon_lockstep_with_vehicles_4_to_6_on_a_second_host_is_byte_identical_to_i
         &hosts,
         &dir,
         "hex-lockstep",
-        "lockstep",
+        ("lockstep", Hang::Default),
         &scenario("hexagon.toml"),
         &Link::tcp(&hosts),
     );
@@ -317,7 +329,12 @@ fn hexagon_lockstep_over_quic_with_mutual_tls_is_byte_identical_and_a_stranger_i
     let (out_a, out_b) = (dir.join("a"), dir.join("b"));
     let hexagon = scenario("hexagon.toml");
     let a = ChildGuard::spawn(&mut run_command(
-        &hosts, &out_a, "hex-quic", "lockstep", &hexagon, &link,
+        &hosts,
+        &out_a,
+        "hex-quic",
+        ("lockstep", Hang::Default),
+        &hexagon,
+        &link,
     ));
     // A host whose certificate the CA did not sign is not let in: its join ends at its deadline.
     let mut stranger = join_command(
@@ -370,7 +387,7 @@ fn hexagon_realtime_across_two_hosts_converges_and_replays_exactly() {
         &hosts,
         &dir,
         "hex-rt",
-        "realtime",
+        ("realtime", Hang::Second),
         &scenario("hexagon.toml"),
         &Link::tcp(&hosts),
     );
@@ -471,7 +488,14 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
     // A lost datagram costs QUIC a probe timeout or more (doubling when a probe is lost too):
     // the deadlines are set past what this link can take, as a user of a lossy link would
     // (lockstep's defaults, 250 ms and 750 ms, are for one host).
-    let mut run = run_command(&hosts, &out_a, "hex-wan", "lockstep", &short, &link);
+    let mut run = run_command(
+        &hosts,
+        &out_a,
+        "hex-wan",
+        ("lockstep", Hang::Default),
+        &short,
+        &link,
+    );
     run.args([
         "--hang-deadline-ms",
         "20000",
@@ -535,7 +559,14 @@ fn hexagon_lockstep_over_a_delayed_lossy_link_is_byte_identical_to_in_process() 
 /// The realtime hexagon with 4-6 on host B over TCP, under way (3000 rows on host A).
 fn realtime_hexagon_under_way(hosts: &TwoHosts, dir: &TempDir, run_id: &str) -> Pair {
     let hexagon = scenario("hexagon.toml");
-    let pair = start_pair(hosts, dir, run_id, "realtime", &hexagon, &Link::tcp(hosts));
+    let pair = start_pair(
+        hosts,
+        dir,
+        run_id,
+        ("realtime", Hang::Default),
+        &hexagon,
+        &Link::tcp(hosts),
+    );
     wait_under_way(&pair.out_a, 3000);
     pair
 }
