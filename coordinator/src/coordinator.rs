@@ -9,6 +9,7 @@ use anyhow::Result;
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, LossCause, Source};
 use shoal_core::exchange::{Exchange, Sample};
+use shoal_core::law::{FormationLaw, Knowledge, Orders};
 use shoal_core::record::{FormationRecord, MemberChange, TickLayout, TickMember, TickRecord};
 use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::{Clock, LazyInstant};
@@ -57,13 +58,13 @@ pub struct Coordinator<'a, Io> {
     pub alone_deadline: Duration,
     /// A vehicle was lost or rejoined since the controller was last derived.
     pub(crate) changed: bool,
-    /// The center loop's integral of q_c - q_cd, m s (a restarted coordinator starts it
-    /// afresh).
-    pub(crate) center_integral_m_s: Vector2<f64>,
+    /// The scenario's formation law, with what it keeps between steps (a restarted
+    /// coordinator builds it afresh).
+    law: Box<dyn FormationLaw>,
+    /// What the law returned at the present tick.
+    orders: Orders,
     /// Between the vehicles and the controller: what it has of each and what each holds.
     pub(crate) exchange: Exchange,
-    /// The commands before the coupling compensation (see [`shoal_core::formation::FormationController::correct`]).
-    particle: Vec<Vector2<f64>>,
     /// What the present tick changed of each vehicle's membership, and whether it re-derived
     /// the controller (the replay record, [`TickRecord`]).
     pub(crate) tick_changes: Vec<MemberChange>,
@@ -74,9 +75,16 @@ pub struct Coordinator<'a, Io> {
 }
 
 impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
-    /// The coordinator of incarnation `incarnation` with a vehicle hang deadline of `hang`:
-    /// a first start counts every vehicle in, a restarted one waits to hear from them.
-    pub fn new(sc: &'a Scenario, io: Io, incarnation: u32, hang: Duration) -> Self {
+    /// The coordinator of incarnation `incarnation` flying `law` (the scenario's, built by
+    /// [`shoal_core::law::Laws::build`]) with a vehicle hang deadline of `hang`: a first start
+    /// counts every vehicle in, a restarted one waits to hear from them.
+    pub fn new(
+        sc: &'a Scenario,
+        law: Box<dyn FormationLaw>,
+        io: Io,
+        incarnation: u32,
+        hang: Duration,
+    ) -> Self {
         let layout = sc.formation_layout();
         let tick_layout = TickLayout { n: sc.n() };
         let mut exchange = Exchange::of(sc);
@@ -102,9 +110,9 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             refused: Vec::new(),
             alone_deadline: ALONE_DEADLINE_MIN.max(hang * 40),
             changed: false,
-            center_integral_m_s: Vector2::zeros(),
+            law,
+            orders: Orders::default(),
             exchange,
-            particle: Vec::new(),
             tick_changes: vec![MemberChange::default(); sc.n()],
             tick_reconfigured: false,
             tick_layout,
@@ -195,52 +203,47 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             if states.len() != active.len() {
                 anyhow::bail!("tick {k}: a vehicle of the formation has no state");
             }
-            let mut positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
-            let mut velocities: Vec<Vector2<f64>> =
+            let positions: Vec<Vector2<f64>> = states.iter().map(|s| s.position_m()).collect();
+            let velocities: Vec<Vector2<f64>> =
                 states.iter().map(|s| s.world_velocity_mps()).collect();
             let mut step = self.fleet.controller.step(t_s, &positions, &velocities);
             if self.sc.link.is_some() {
                 let n = self.sc.n();
                 step.ages_s = (0..n).map(|i| self.exchange.age_s(i, t_s)).collect();
             }
-            // The record says where the fleet is; a rejoining vehicle's command is computed
-            // against its gliding target (see `shoal_core::rejoin`).
+            // The record says where the fleet is; a rejoining vehicle is steered against its
+            // gliding target (see `shoal_core::rejoin`).
             self.record.clear();
             self.layout.push(&mut self.record, t_s, &step);
             self.io.log(&self.record)?;
-            let mut gliding = false;
-            for (j, &i) in active.iter().enumerate() {
-                let member = &mut self.fleet.members[i];
-                if let Some(g) = member.glide {
-                    if g.done(t_s) {
-                        member.glide = None;
-                    } else {
-                        (positions[j], velocities[j]) = g.seen(t_s, positions[j], velocities[j]);
-                        gliding = true;
-                    }
-                }
-            }
-            let center_error_m = step.center_m - step.reference.position_m;
-            let mut commanded = if gliding {
-                self.fleet.controller.step(t_s, &positions, &velocities)
-            } else {
-                step
+            let (steer_positions_m, steer_velocities_mps) =
+                self.steer(t_s, &active, &positions, &velocities);
+            let ages_s: Vec<f64> = active
+                .iter()
+                .map(|&i| self.exchange.age_s(i, t_s))
+                .collect();
+            let know = Knowledge {
+                t_s,
+                period_s: self.sc.control_period_s(),
+                members: &active,
+                states: &states,
+                ages_s: &ages_s,
+                positions_m: &positions,
+                velocities_mps: &velocities,
+                steer_positions_m: &steer_positions_m,
+                steer_velocities_mps: &steer_velocities_mps,
+                formation: &self.fleet.controller,
+                measured: &step,
+                slots_m: &self.sc.slots_m,
             };
-            // On the recorded (true) center error and states: the integral and the coupling
-            // are the fleet's, not the glide's.
-            self.fleet.controller.correct(
-                &mut commanded.commands_mps2,
-                &states,
-                center_error_m,
-                self.sc.control_period_s(),
-                &mut self.center_integral_m_s,
-                &mut self.particle,
-            );
+            self.orders.clear();
+            self.law.step(&know, &mut self.orders)?;
+            self.orders.check(&self.sc.config.control.law, &know)?;
             let mut meant: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
             for ((&i, u), p) in active
                 .iter()
-                .zip(&commanded.commands_mps2)
-                .zip(&self.particle)
+                .zip(&self.orders.commands_mps2)
+                .zip(&self.orders.particle_mps2)
             {
                 commands[i] = Some(*u);
                 meant[i] = Some(*p);
@@ -255,6 +258,31 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         let written = self.io.clock().now();
         self.io.publish_commands();
         Ok(Some(written))
+    }
+
+    /// The positions and velocities to steer the active vehicles by: their own, except a
+    /// rejoining vehicle's, seen against its target gliding to its slot (a finished glide is
+    /// dropped here).
+    fn steer(
+        &mut self,
+        t_s: f64,
+        active: &[usize],
+        positions: &[Vector2<f64>],
+        velocities: &[Vector2<f64>],
+    ) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+        let mut p = positions.to_vec();
+        let mut v = velocities.to_vec();
+        for (j, &i) in active.iter().enumerate() {
+            let member = &mut self.fleet.members[i];
+            if let Some(g) = member.glide {
+                if g.done(t_s) {
+                    member.glide = None;
+                } else {
+                    (p[j], v[j]) = g.seen(t_s, p[j], v[j]);
+                }
+            }
+        }
+        (p, v)
     }
 
     /// Tells the launcher of every report point reached by tick k; in lockstep (`pause`)

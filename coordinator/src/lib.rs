@@ -30,6 +30,7 @@ use anyhow::{Context, Result};
 use coordinator::Coordinator;
 use io::ProcessIo;
 use shoal_core::bounds::StateBounds;
+use shoal_core::law::Laws;
 use shoal_core::scenario::Scenario;
 use shoal_ipc::control::{announce, Control, FromChild, MisbehaveKind, StartError, Timing};
 use shoal_ipc::protocol::{CoordinatorPorts, IpcNamespace};
@@ -53,9 +54,11 @@ fn room(ticks: u64, bytes: usize) -> usize {
         .saturating_mul(bytes)
 }
 
-/// Runs the coordinator to the end of the scenario (or a stop).
-pub fn run(args: &Args) -> Result<Stats> {
+/// Runs the coordinator to the end of the scenario (or a stop), flying the scenario's law
+/// from `laws`.
+pub fn run(args: &Args, laws: &Laws) -> Result<Stats> {
     let sc = Scenario::load(&args.run.scenario)?;
+    let law = laws.build(&sc)?;
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
         return Err(BadArgs(format!("--time-scale {}: must be > 0", args.run.time_scale)).into());
     }
@@ -132,7 +135,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         pidfds: (0..sc.n()).map(|_| None).collect(),
         misbehave: args.misbehave.map(|m| (m, Vec::new())),
     };
-    let mut c = Coordinator::new(&sc, io, args.run.incarnation, hang);
+    let mut c = Coordinator::new(&sc, law, io, args.run.incarnation, hang);
     c.report_at = args.report_at.clone();
     c.report_at.sort_by(f64::total_cmp);
     c.rejoin_at = rejoin_at;

@@ -277,7 +277,13 @@ mod tests {
     #[test]
     fn a_full_fleet_is_stepped_every_tick_and_every_vehicle_gets_its_command() {
         let sc = scenario(20, 1, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 0),
+            0,
+            HANG,
+        );
         c.lockstep().unwrap();
         assert_eq!(c.stats.ticks, 21);
         assert_eq!(c.io.records, 21);
@@ -296,7 +302,13 @@ mod tests {
     #[test]
     fn a_formation_loop_every_5_steps_exchanges_at_control_steps_only() {
         let sc = scenario(20, 5, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 0),
+            0,
+            HANG,
+        );
         c.lockstep().unwrap();
         let seqs: Vec<u64> = c.io.written.iter().map(|w| w.seq).collect();
         assert_eq!(seqs, [0, 5, 10, 15, 20]);
@@ -308,7 +320,7 @@ mod tests {
         let sc = scenario(20, 1, 3);
         let mut fleet = FakeFleet::at_tick(&sc, 0);
         fleet.vehicles[1].dies_after = Some(5);
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         assert_eq!(c.io.event_kinds(), ["fault_detected", "reconfigured"]);
         let lost = &c.io.events[0];
@@ -339,7 +351,7 @@ mod tests {
         let sc = scenario(60, 1, 3);
         let mut fleet = FakeFleet::at_tick(&sc, 0);
         fleet.vehicles[2].silent = 5..40;
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         assert_eq!(
             c.io.event_kinds(),
@@ -377,7 +389,13 @@ mod tests {
     fn a_fleet_gone_ahead_of_the_coordinator_is_followed_with_a_sync() {
         let sc = scenario(30, 1, 3);
         // The coordinator was stopped: every vehicle is at tick 12 already.
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 12), 0, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 12),
+            0,
+            HANG,
+        );
         c.lockstep().unwrap();
         assert_eq!(c.io.written[0].seq, 12);
         assert!(c.io.written[0].sync);
@@ -389,7 +407,13 @@ mod tests {
     #[test]
     fn a_restarted_coordinator_meets_the_fleet_at_a_rendezvous_ahead_of_every_vehicle() {
         let sc = scenario(100, 1, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 30), 1, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 30),
+            1,
+            HANG,
+        );
         assert!(
             c.fleet.active_ids().is_empty(),
             "a restarted coordinator counts no one in"
@@ -414,7 +438,13 @@ mod tests {
     #[test]
     fn report_points_pause_the_lockstep_for_the_launchers_go() {
         let sc = scenario(20, 1, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 0),
+            0,
+            HANG,
+        );
         c.report_at = vec![0.05, 0.05 + 1e-12, 0.15];
         c.lockstep().unwrap();
         assert_eq!(c.io.reports, [0.05, 0.05 + 1e-12, 0.15]);
@@ -429,7 +459,7 @@ mod tests {
             v.dies_after = Some(3);
         }
         fleet.stop_after_waits = Some(40);
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         assert!(c.stats.stopped_early);
         assert_eq!(c.stats.vehicles_lost, 3);
@@ -465,7 +495,7 @@ mod tests {
         let sc = scenario(30, 1, 3);
         let mut fleet = FakeFleet::at_tick(&sc, 0);
         fleet.vehicles[2].garbage_from = Some(10);
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         let lost = lost_with(&c);
         assert_eq!(lost.len(), 1, "{lost:?}");
@@ -501,7 +531,7 @@ mod tests {
         let mut fleet = FakeFleet::at_tick(&sc, 0);
         fleet.vehicles[0].impostor_from = Some(8);
         fleet.vehicles[1].stale_at = Some(12);
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         let lost = lost_with(&c);
         let impostor = lost
@@ -536,7 +566,7 @@ mod tests {
         for v in &mut fleet.vehicles {
             v.dies_after = Some(3);
         }
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.alone_deadline = Duration::from_secs(2);
         let e = c.lockstep().unwrap_err().to_string();
         assert!(e.contains("no vehicle left in the formation"), "{e}");
@@ -557,7 +587,7 @@ mod tests {
             // Their state of tick 25 never comes: their done message took its place.
             v.leaves_at = Some(25);
         }
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.lockstep().unwrap();
         assert_eq!(c.stats.ticks, 31);
         assert!(c.io.events.is_empty(), "{:?}", c.io.events);
@@ -571,7 +601,7 @@ mod tests {
         // Frozen from tick 1 until 1 s of wall time has passed: the fleet is at tick 40 long
         // before that, and the fault plan says it is back at t = 0.40 s.
         fleet.vehicles[2].thaws_at = Some(Duration::from_secs(1));
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.rejoin_at = vec![(2, sc.time_s(40))];
         c.lockstep().unwrap();
         let rejoined: Vec<_> =
@@ -607,7 +637,7 @@ mod tests {
         let sc = scenario(60, 1, 3);
         let mut fleet = FakeFleet::at_tick(&sc, 0);
         fleet.vehicles[2].thaws_at = Some(Duration::from_secs(3600));
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.rejoin_at = vec![(2, sc.time_s(40))];
         c.rejoin_deadline = Duration::from_secs(2);
         c.lockstep().unwrap();
@@ -642,7 +672,7 @@ mod tests {
             v.dies_after = Some(3);
             v.restarts_at = Some(30);
         }
-        let mut c = Coordinator::new(&sc, fleet, 0, HANG);
+        let mut c = Coordinator::new(&sc, crate::testing::paper(), fleet, 0, HANG);
         c.rejoin_at = (0..3).map(|i| (i, sc.time_s(30))).collect();
         c.lockstep().unwrap();
         assert_eq!(c.stats.ticks, 61, "every tick stepped");
@@ -675,7 +705,13 @@ mod tests {
     #[test]
     fn a_coordinator_frozen_in_its_stop_window_meets_the_fleet_at_the_windows_end() {
         let sc = scenario(60, 1, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 0), 0, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 0),
+            0,
+            HANG,
+        );
         c.report_at = vec![0.2, 0.45];
         c.pauses = vec![(0.2, 0.45)];
         c.lockstep().unwrap();
@@ -698,7 +734,13 @@ mod tests {
     #[test]
     fn a_coordinator_restarted_by_a_fault_meets_the_fleet_at_the_faults_tick() {
         let sc = scenario(100, 1, 3);
-        let mut c = Coordinator::new(&sc, FakeFleet::at_tick(&sc, 30), 1, HANG);
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            FakeFleet::at_tick(&sc, 30),
+            1,
+            HANG,
+        );
         c.rendezvous_at = Some(0.7);
         c.lockstep().unwrap();
         assert_eq!(c.io.written[0].seq, 70);

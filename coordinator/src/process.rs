@@ -9,8 +9,9 @@ use shoal_ipc::stats::ProcessStats;
 use std::ffi::OsString;
 use std::process::ExitCode;
 
-/// Runs the coordinator process with `args` (its arguments, without the program name).
-pub fn process_main(args: &[OsString]) -> ExitCode {
+/// Runs the coordinator process with `args` (its arguments, without the program name),
+/// flying the scenario's law from `laws` (the program's).
+pub fn process_main(args: &[OsString], laws: &shoal_core::law::Laws) -> ExitCode {
     let args = match Args::from_args(args) {
         Ok(a) => a,
         Err(e) => {
@@ -21,7 +22,7 @@ pub fn process_main(args: &[OsString]) -> ExitCode {
     shoal_ipc::logging::init("coordinator", args.run.log_json);
     let span = tracing::info_span!("coordinator", incarnation = args.run.incarnation);
     let _enter = span.enter();
-    match run(&args) {
+    match run(&args, laws) {
         Ok(stats) => {
             announce(&FromChild::Stats(Box::new(ProcessStats::Coordinator(
                 stats,

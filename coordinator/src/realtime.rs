@@ -134,7 +134,13 @@ mod tests {
     #[test]
     fn a_realtime_coordinator_ticks_half_a_period_after_the_vehicles_on_their_latest_states() {
         let sc = scenario(30, 1, 3);
-        let mut c = Coordinator::new(&sc, fleet(&sc), 0, Duration::from_millis(50));
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            fleet(&sc),
+            0,
+            Duration::from_millis(50),
+        );
         c.realtime(T0_NS).unwrap();
         assert_eq!(c.stats.ticks, 31);
         assert_eq!(c.stats.wake_ups.missed_deadlines, 0);
@@ -150,7 +156,13 @@ mod tests {
         let mut f = fleet(&sc);
         f.vehicles[0].dies_after = Some(10);
         f.vehicles[1].silent = 20..41;
-        let mut c = Coordinator::new(&sc, f, 0, Duration::from_millis(50));
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            f,
+            0,
+            Duration::from_millis(50),
+        );
         c.realtime(T0_NS).unwrap();
         let lost: Vec<_> =
             c.io.events
@@ -177,7 +189,13 @@ mod tests {
         // Silent (frozen) over ticks 10..20, then its states lag 5 ticks behind.
         f.vehicles[2].silent = 10..20;
         f.vehicles[2].lags_from = Some((20, 5));
-        let mut c = Coordinator::new(&sc, f, 0, Duration::from_millis(50));
+        let mut c = Coordinator::new(
+            &sc,
+            crate::testing::paper(),
+            f,
+            0,
+            Duration::from_millis(50),
+        );
         c.realtime(T0_NS).unwrap();
         assert_eq!(c.io.event_kinds()[..2], ["fault_detected", "reconfigured"]);
         assert!(

@@ -110,11 +110,12 @@ impl CoordinatorIo for ReplayIo {
     }
 }
 
-/// Replays coordinator incarnation `incarnation` of `sc` from its tick records; `sample(i,
-/// step, incarnation)` is vehicle i's state of that step from that incarnation, as its replay
-/// made it.
+/// Replays coordinator incarnation `incarnation` of `sc` under `law` (built afresh, as the
+/// incarnation built it) from its tick records; `sample(i, step, incarnation)` is vehicle i's
+/// state of that step from that incarnation, as its replay made it.
 pub fn replay_coordinator(
     sc: &Scenario,
+    law: Box<dyn shoal_core::law::FormationLaw>,
     incarnation: u32,
     ticks: &[TickRecord],
     sample: impl Fn(usize, u64, u32) -> Option<VehicleStateMsg>,
@@ -125,7 +126,7 @@ pub fn replay_coordinator(
         tick: 0,
     };
     let process = format!("the coordinator (incarnation {incarnation})");
-    let mut c = Coordinator::new(sc, io, incarnation, Duration::from_secs(1));
+    let mut c = Coordinator::new(sc, law, io, incarnation, Duration::from_secs(1));
     let now = c.io.clock.0;
     for r in ticks {
         let t_s = sc.time_s(r.k);
@@ -213,7 +214,7 @@ mod tests {
         let mut f = FakeFleet::at_tick(sc, 0);
         f.schedule = Some((T0_NS, 10_000_000.0));
         f.vehicles[1].silent = 20..30;
-        let mut c = Coordinator::new(sc, f, 0, Duration::from_millis(50));
+        let mut c = Coordinator::new(sc, crate::testing::paper(), f, 0, Duration::from_millis(50));
         c.realtime(T0_NS).unwrap();
         let layout = TickLayout { n: sc.n() };
         let ticks = layout.read_all(&c.io.ticks).collect();
@@ -239,7 +240,8 @@ mod tests {
         assert!(ticks.iter().any(|t| t.members[1].change.lost.is_some()));
         assert!(ticks.iter().any(|t| t.members[1].change.rejoined));
         let sent = fleet.sent.clone();
-        let r = replay_coordinator(&sc, 0, &ticks, sample_of(&sent)).unwrap();
+        let r =
+            replay_coordinator(&sc, crate::testing::paper(), 0, &ticks, sample_of(&sent)).unwrap();
         assert_eq!(r.records, fleet.rows);
         let written: Vec<_> = fleet
             .written
@@ -259,11 +261,13 @@ mod tests {
         let sent = fleet.sent.clone();
         // The record says tick 40 did not step although every vehicle had a state.
         ticks[40].stepped = false;
-        let e = replay_coordinator(&sc, 0, &ticks, sample_of(&sent)).unwrap_err();
+        let e = replay_coordinator(&sc, crate::testing::paper(), 0, &ticks, sample_of(&sent))
+            .unwrap_err();
         assert_eq!(e.process, "the coordinator (incarnation 0)");
         assert!(e.at.starts_with("tick 40 "), "{e}");
         // A sample no vehicle sent.
-        let e = replay_coordinator(&sc, 0, &ticks, |_, _, _| None).unwrap_err();
+        let e = replay_coordinator(&sc, crate::testing::paper(), 0, &ticks, |_, _, _| None)
+            .unwrap_err();
         assert!(e.what.contains("did not send"), "{e}");
     }
 }

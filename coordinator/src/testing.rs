@@ -366,3 +366,8 @@ impl CoordinatorIo for FakeFleet {
         self.stop_after_waits.is_some_and(|n| self.waits >= n)
     }
 }
+
+/// The paper's law, which the fake fleets fly.
+pub(crate) fn paper() -> Box<dyn shoal_core::law::FormationLaw> {
+    Box::new(shoal_core::law::paper::PaperLaw::default())
+}

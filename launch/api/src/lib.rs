@@ -8,7 +8,9 @@
 //! returns its [`Summary`]. [`sweep`] runs a scenario over a grid of its fields and seeds;
 //! [`replay`] re-runs a realtime run exactly from its record; [`check`] says what a scenario
 //! asks for, or why it cannot run in a mode; [`model`] says what a vehicle model does on its
-//! own (can it run straight, what thrust, how it turns).
+//! own (can it run straight, what thrust, how it turns). A scenario's formation law is chosen
+//! by name (`[control] law`) among [`laws`]: the paper's and those of their own crates
+//! ([`FormationLaw`] is the interface).
 //!
 //! ```
 //! # fn main() -> Result<(), shoal::Error> {
@@ -42,11 +44,13 @@ pub use shoal_base::mode::{LogFormat, Mode};
 pub use shoal_base::placement::Pin;
 pub use shoal_base::programs::{Program, Programs};
 pub use shoal_core::faults::{Fault, Target};
+pub use shoal_core::law::{FormationLaw, Knowledge, LawEntry, LawError, Laws, Orders};
 pub use shoal_core::model::report::{Eigenvalue, ModelReport, Turn};
 pub use shoal_core::model::VehicleParams;
 pub use shoal_core::scenario::{Scenario, ScenarioError};
 pub use shoal_records::summary::{Status, Summary};
 pub use shoal_run::finish::RunOutcome;
+pub use shoal_run::laws::laws;
 pub use shoal_run::options::{parse_misbehave, Misbehaving, RunOptions};
 pub use shoal_run::replay::ReplayOutcome;
 pub use shoal_run::vehicle_model::{

@@ -10,10 +10,12 @@ use shoal_ipc::protocol::MAX_VEHICLES;
 use std::fmt::Write as _;
 
 /// Why a valid scenario cannot run in `mode` (`faults`: it has faults to inject, from the
-/// scenario or the command line): a fleet larger than the protocol addresses or than this
+/// scenario or the command line): a formation law this program does not fly or whose
+/// parameters it refuses ([`crate::laws`]), a fleet larger than the protocol addresses or than this
 /// machine holds (its open files, maps, tasks, `/dev/shm` and memory:
 /// [`shoal_ipc::capacity`]), or faults in one process.
 pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), BadInput> {
+    crate::laws::law_for(sc)?;
     let multi = mode != Mode::InProcess;
     if multi && sc.n() > MAX_VEHICLES {
         return Err(BadInput(format!(
@@ -94,6 +96,7 @@ fn describe_into(s: &mut String, sc: &Scenario) -> std::fmt::Result {
         }
         writeln!(s)?;
     }
+    writeln!(s, "  formation law: {}", sc.config.control.law)?;
     if !sc.config.current.is_none() {
         writeln!(
             s,

@@ -72,7 +72,10 @@ pub fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &RunProgress) ->
         trajectory: out.create("trajectory.csv")?,
         formation: out.create("formation.csv")?,
     };
-    let result = sim::run_in_process(sc, &mut sink, &mut |k, step| progress.step(k, step));
+    let mut law = crate::laws::law_for(sc)?;
+    let result = sim::run_in_process(sc, law.as_mut(), &mut sink, &mut |k, step| {
+        progress.step(k, step)
+    });
     sink.trajectory.commit()?;
     sink.formation.commit()?;
     result.context("in-process run")

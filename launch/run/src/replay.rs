@@ -111,11 +111,17 @@ pub fn replay_record(sc: &Scenario, record: &Path) -> Result<Replayed> {
         let tick_bytes = read_or_empty(&ticks_file)?;
         let ticks: Vec<TickRecord> = tick_layout.read_all(&tick_bytes).collect();
         ticks_replayed += ticks.len();
-        let mut made = replay_coordinator(sc, inc, &ticks, |i, step, vinc| {
-            vehicles
-                .get(i)
-                .and_then(|v| v.samples.get(&(vinc, step)).copied())
-        })?;
+        let mut made = replay_coordinator(
+            sc,
+            crate::laws::law_for(sc)?,
+            inc,
+            &ticks,
+            |i, step, vinc| {
+                vehicles
+                    .get(i)
+                    .and_then(|v| v.samples.get(&(vinc, step)).copied())
+            },
+        )?;
         let recorded = read_or_empty(&part)?;
         check_formation(sc, layout, inc, &ticks, &recorded, &mut made)?;
         coordinators.push(made);

@@ -217,7 +217,13 @@ mod tests {
             let sc = Scenario::load(&path).unwrap();
             let b = StateBounds::of(&sc);
             let mut log = Text::default();
-            crate::sim::run_in_process(&sc, &mut log, &mut |_, _| {}).unwrap();
+            crate::sim::run_in_process(
+                &sc,
+                &mut crate::law::paper::PaperLaw::default(),
+                &mut log,
+                &mut |_, _| {},
+            )
+            .unwrap();
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("trajectory.csv");
             std::fs::write(&path, &log.0).unwrap();

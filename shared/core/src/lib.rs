@@ -1,5 +1,6 @@
 //! Shoal's pure core: the vehicle model (eq. 1-3), its integrator, the Jacobi transform
-//! (eq. 18-20, 53), the formation controllers (eq. 43-44), the orientation loop (eq. 45-52),
+//! (eq. 18-20, 53), the formation controllers (eq. 43-44) and the interface any formation law
+//! implements (`law`), the orientation loop (eq. 45-52),
 //! trajectories, the in-process closed loop, scenario configuration, fault specifications and
 //! the record formats (`trajectory.csv`, `formation.csv`, their binary records, `events.jsonl`).
 //!
@@ -17,6 +18,7 @@ pub mod faults;
 pub mod formation;
 pub mod integrator;
 pub mod jacobi;
+pub mod law;
 pub mod link;
 pub mod metrics;
 pub mod model;

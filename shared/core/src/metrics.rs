@@ -165,9 +165,15 @@ mod tests {
         }
         let sc = Scenario::triangle_cut(3000, 1).unwrap();
         let mut rows = Keep(String::new(), String::new());
-        crate::sim::run_in_process(&sc, &mut rows, &mut |_, _| {}).unwrap();
+        crate::sim::run_in_process(
+            &sc,
+            &mut crate::law::paper::PaperLaw::default(),
+            &mut rows,
+            &mut |_, _| {},
+        )
+        .unwrap();
         let mut m = RunMetrics::new(&sc);
-        crate::sim::simulate(&sc, &mut m).unwrap();
+        crate::sim::simulate(&sc, &mut crate::law::paper::PaperLaw::default(), &mut m).unwrap();
         let f = m.figures();
         let formation: Vec<Vec<f64>> = rows
             .1

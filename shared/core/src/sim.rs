@@ -6,6 +6,7 @@
 
 use crate::exchange::{Exchange, Sample};
 use crate::formation::FormationStep;
+use crate::law::{FormationLaw, Knowledge, LawError, Orders};
 use crate::model::VehicleState;
 use crate::record;
 use crate::scenario::Scenario;
@@ -26,6 +27,9 @@ pub enum SimError {
     /// A row sink failed.
     #[error("writing results: {0}")]
     Sink(#[from] std::io::Error),
+    /// The formation law failed (it raised, or returned what no vehicle can be sent).
+    #[error(transparent)]
+    Law(#[from] LawError),
 }
 
 /// Receives the rows of a run as they are produced.
@@ -50,17 +54,18 @@ pub trait SimObserver {
     }
 }
 
-/// The closed loop of a scenario in one process, tick by tick, shown to `obs`.
-pub fn simulate(sc: &Scenario, obs: &mut dyn SimObserver) -> Result<(), SimError> {
+/// The closed loop of a scenario in one process, tick by tick, shown to `obs`, under the
+/// formation law `law` (the scenario's, built by [`crate::law::Laws::build`]).
+pub fn simulate(
+    sc: &Scenario,
+    law: &mut dyn FormationLaw,
+    obs: &mut dyn SimObserver,
+) -> Result<(), SimError> {
     let mut vehicles: Vec<VehicleCore> = sc.vehicles.iter().map(VehicleCore::new).collect();
     let n = sc.n();
-    let initial: Vec<VehicleState> = sc.vehicles.iter().map(|v| v.initial).collect();
     let mut exchange = Exchange::of(sc);
-    let mut positions: Vec<Vector2<f64>> = Vec::with_capacity(n);
-    let mut velocities: Vec<Vector2<f64>> = Vec::with_capacity(n);
-    let mut states: Vec<VehicleState> = Vec::with_capacity(n);
-    let mut particle = Vec::with_capacity(n);
-    let mut center_integral = Vector2::zeros();
+    let mut known = Known::new(sc);
+    let mut orders = Orders::default();
     // The coordinator runs at the control steps; the vehicles hold what reached them between
     // (`None`: nothing yet, they hold safe inputs).
     let mut held: Vec<Option<Vector2<f64>>> = vec![None; n];
@@ -76,32 +81,18 @@ pub fn simulate(sc: &Scenario, obs: &mut dyn SimObserver) -> Result<(), SimError
                 exchange.uplink(k, i, sample);
             }
             exchange.arrive(t_s);
-            positions.clear();
-            velocities.clear();
-            states.clear();
-            for (i, planned) in initial.iter().enumerate() {
-                // Over the ideal link the state of this tick; else a sample (at worst the plan).
-                let s = exchange.view(i, t_s).unwrap_or(*planned);
-                positions.push(s.position_m());
-                velocities.push(s.world_velocity_mps());
-                states.push(s);
-            }
-            let mut step = sc.formation.step(t_s, &positions, &velocities);
+            known.read(sc, &exchange, t_s);
+            let mut step = sc.formation.step(t_s, &known.positions, &known.velocities);
             if sc.link.is_some() {
-                step.ages_s = (0..n).map(|i| exchange.age_s(i, t_s)).collect();
+                step.ages_s.clone_from(&known.ages_s);
             }
             obs.control(k, t_s, &step)?;
-            let mut commands = step.commands_mps2.clone();
-            sc.formation.correct(
-                &mut commands,
-                &states,
-                step.center_m - step.reference.position_m,
-                sc.control_period_s(),
-                &mut center_integral,
-                &mut particle,
-            );
-            let sent: Vec<_> = commands.iter().map(|&u| Some(u)).collect();
-            let meant: Vec<_> = particle.iter().map(|&u| Some(u)).collect();
+            let know = known.knowledge(sc, t_s, &step);
+            orders.clear();
+            law.step(&know, &mut orders)?;
+            orders.check(&sc.config.control.law, &know)?;
+            let sent: Vec<_> = orders.commands_mps2.iter().map(|&u| Some(u)).collect();
+            let meant: Vec<_> = orders.particle_mps2.iter().map(|&u| Some(u)).collect();
             held = exchange.downlink(k, t_s, &sent, &meant);
         }
         for (v, order) in vehicles.iter_mut().zip(&held) {
@@ -125,6 +116,72 @@ pub fn simulate(sc: &Scenario, obs: &mut dyn SimObserver) -> Result<(), SimError
         obs.end_of_step(k)?;
     }
     Ok(())
+}
+
+/// What the in-process coordinator knows of the whole fleet at a control step (every vehicle
+/// flies: faults need separate processes).
+struct Known {
+    members: Vec<usize>,
+    initial: Vec<VehicleState>,
+    states: Vec<VehicleState>,
+    ages_s: Vec<f64>,
+    positions: Vec<Vector2<f64>>,
+    velocities: Vec<Vector2<f64>>,
+}
+
+impl Known {
+    fn new(sc: &Scenario) -> Self {
+        let n = sc.n();
+        Self {
+            members: (0..n).collect(),
+            initial: sc.vehicles.iter().map(|v| v.initial).collect(),
+            states: Vec::with_capacity(n),
+            ages_s: Vec::with_capacity(n),
+            positions: Vec::with_capacity(n),
+            velocities: Vec::with_capacity(n),
+        }
+    }
+
+    /// Over the ideal link the states of this tick; else a sample each (at worst the plan).
+    fn read(&mut self, sc: &Scenario, exchange: &Exchange, t_s: f64) {
+        self.states.clear();
+        self.positions.clear();
+        self.velocities.clear();
+        self.ages_s.clear();
+        for (i, planned) in self.initial.iter().enumerate() {
+            let s = exchange.view(i, t_s).unwrap_or(*planned);
+            self.positions.push(s.position_m());
+            self.velocities.push(s.world_velocity_mps());
+            self.states.push(s);
+            self.ages_s.push(if sc.link.is_some() {
+                exchange.age_s(i, t_s)
+            } else {
+                0.0
+            });
+        }
+    }
+
+    fn knowledge<'a>(
+        &'a self,
+        sc: &'a Scenario,
+        t_s: f64,
+        step: &'a FormationStep,
+    ) -> Knowledge<'a> {
+        Knowledge {
+            t_s,
+            period_s: sc.control_period_s(),
+            members: &self.members,
+            states: &self.states,
+            ages_s: &self.ages_s,
+            positions_m: &self.positions,
+            velocities_mps: &self.velocities,
+            steer_positions_m: &self.positions,
+            steer_velocities_mps: &self.velocities,
+            formation: &sc.formation,
+            measured: step,
+            slots_m: &sc.slots_m,
+        }
+    }
 }
 
 /// Formats a run's rows into a [`RowSink`].
@@ -167,10 +224,11 @@ impl SimObserver for Formatter<'_> {
     }
 }
 
-/// Runs the scenario in one process, writing its rows to `sink`. `on_step(k, step)` sees
-/// every coordinator step (progress).
+/// Runs the scenario in one process under `law`, writing its rows to `sink`. `on_step(k,
+/// step)` sees every coordinator step (progress).
 pub fn run_in_process(
     sc: &Scenario,
+    law: &mut dyn FormationLaw,
     sink: &mut dyn RowSink,
     on_step: &mut dyn FnMut(u64, &FormationStep),
 ) -> Result<(), SimError> {
@@ -185,7 +243,7 @@ pub fn run_in_process(
         traj: String::with_capacity(1 << 16),
         form: String::with_capacity(1 << 14),
     };
-    let result = simulate(sc, &mut f);
+    let result = simulate(sc, law, &mut f);
     // The rows up to a failure are kept (they say where it went wrong).
     f.flush()?;
     result

@@ -10,6 +10,7 @@ mod faults;
 mod hostile;
 mod hosts;
 mod in_process;
+mod laws;
 mod link;
 mod mcap;
 mod models;

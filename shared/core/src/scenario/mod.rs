@@ -94,7 +94,7 @@ pub struct FormationConfig {
 }
 
 /// The `[control]` table. Defaults are ERRATA item 20.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControlConfig {
     /// Shape gain k_1^p of eq. (43), 1/s^2. Default 0.25.
@@ -137,6 +137,13 @@ pub struct ControlConfig {
     /// [`crate::exchange::Exchange`]); false: it holds the stale sample. Default true (a no-op
     /// when every state is of its tick, as over the ideal link in lockstep).
     pub predict_states: bool,
+    /// The formation law, by name ([`crate::law::Laws`]): `paper` (eq. 43-44, whose gains are
+    /// the fields above) or one the program adds (the `shoal` executable adds
+    /// `consensus`; an unknown name is refused with the list). Default `paper`.
+    pub law: String,
+    /// The law's own parameters, e.g. `{ k_p_per_s2 = 0.2, graph = "ring" }`: the law checks
+    /// them (each law documents its table; `paper` takes none). Default: empty.
+    pub law_params: toml::Table,
 }
 
 impl Default for ControlConfig {
@@ -158,6 +165,8 @@ impl Default for ControlConfig {
             min_water_speed_mps: None,
             compensate_coupling: false,
             predict_states: true,
+            law: crate::law::paper::ENTRY.name.to_owned(),
+            law_params: toml::Table::new(),
         }
     }
 }
