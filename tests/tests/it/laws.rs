@@ -56,10 +56,17 @@ fn the_consensus_law_from_its_own_crate_forms_the_hexagon_and_lockstep_matches_i
         s["final_shape_error_m"].as_f64().unwrap(),
         s["final_center_error_m"].as_f64().unwrap(),
     );
-    assert!(shape < 0.05 && center < 0.05, "shape {shape} m, center {center} m");
+    assert!(
+        shape < 0.05 && center < 0.05,
+        "shape {shape} m, center {center} m"
+    );
     let check = shoal(&["check", file.to_str().unwrap()], DEADLINE);
     check.assert_success();
-    assert!(check.stdout.contains("formation law: consensus"), "{}", check.stdout);
+    assert!(
+        check.stdout.contains("formation law: consensus"),
+        "{}",
+        check.stdout
+    );
 }
 
 #[test]
@@ -81,6 +88,11 @@ fn an_unknown_law_or_parameters_its_law_refuses_are_refused_alike_by_check_and_r
             "graph = \"complete\"",
             "graph = \"complete\", hops = 2",
             "`control.law_params`: consensus: unknown field `hops`",
+        ),
+        (
+            "graph = \"complete\"",
+            "graph = \"star\"",
+            "`control.law_params`: consensus: `graph`: unknown variant `star`, expected `complete` or `ring`",
         ),
     ]
     .into_iter()

@@ -105,11 +105,12 @@ fn bad_parameters_are_refused_naming_the_field() {
             "`k_p_per_s2` = -1: must be finite and >= 0",
         ),
         ("graph = \"star\"", "`graph`: unknown variant `star`"),
-        ("kp = 1.0", "unknown field `kp`"),
+        ("kp = 1.0", "consensus: unknown field `kp`, expected one of"),
     ] {
         let sc = hexagon(params).unwrap();
         let e = laws.build(&sc).err().unwrap().to_string();
         assert!(e.contains("`control.law_params`: consensus: "), "{e}");
         assert!(e.contains(said), "{params}: {e}");
+        assert!(!e.contains('\n'), "one line: {e}");
     }
 }

@@ -220,11 +220,12 @@ pub fn params<T: serde::de::DeserializeOwned>(table: &toml::Table) -> Result<T, 
     let value = toml::Value::Table(table.clone());
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner();
-        if path == "." {
-            inner.to_string()
+        // The message alone: toml's own text adds the key on a line of its own.
+        let message = e.into_inner().message().trim().to_owned();
+        if path == "." || message.contains(&format!("`{path}`")) {
+            message
         } else {
-            format!("`{path}`: {inner}")
+            format!("`{path}`: {message}")
         }
     })
 }

@@ -132,7 +132,8 @@ fn parameters_name_the_field_a_law_refuses() {
     let table: toml::Table = toml::from_str("k_per_s2 = \"x\"").unwrap();
     let e = params::<P>(&table).unwrap_err();
     assert!(e.contains("`k_per_s2`"), "{e}");
+    assert!(!e.contains('\n'), "one line: {e}");
     let table: toml::Table = toml::from_str("kk = 1.0").unwrap();
     let e = params::<P>(&table).unwrap_err();
-    assert!(e.contains("unknown field `kk`"), "{e}");
+    assert!(e.starts_with("unknown field `kk`"), "{e}");
 }
