@@ -283,6 +283,43 @@ pub fn events(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// `summary.json`'s `faults` of a results directory, checked against `events.jsonl` counted
+/// here on its own (the summary and the events say the same; a latency is a number or null,
+/// never NaN).
+pub fn fault_counts(dir: &Path) -> serde_json::Value {
+    let ev = events(dir);
+    let count = |kind: &str| ev.iter().filter(|e| e["kind"] == kind).count() as u64;
+    let faults = summary(dir)["faults"].clone();
+    let expected = [
+        ("injected", count("fault_injected")),
+        ("detected", count("fault_detected")),
+        (
+            "quarantined",
+            ev.iter()
+                .filter(|e| e["kind"] == "fault_detected" && e["cause"] == "invalid")
+                .count() as u64,
+        ),
+        ("reconfigured", count("reconfigured")),
+        ("rejoined", count("rejoined")),
+        ("restarted", count("restarted")),
+        (
+            "safe_mode_entries",
+            ev.iter()
+                .filter(|e| e["kind"] == "safe_mode" && e["on"] == true)
+                .count() as u64,
+        ),
+    ];
+    for (field, n) in expected {
+        assert_eq!(faults[field].as_u64(), Some(n), "faults.{field}: {faults}");
+    }
+    let worst = &faults["worst_detection_ms"];
+    assert!(
+        worst.is_null() || worst.as_f64().is_some_and(f64::is_finite),
+        "{faults}"
+    );
+    faults
+}
+
 /// The parsed `summary.json` of a results directory.
 pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");

@@ -81,6 +81,10 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                         (false, true) => self.sc.next_control_step(seq + 1),
                         (false, false) => k,
                     };
+                    if !sync && seq >= k {
+                        // Excluded or steered: said once, before a replay it makes quiet.
+                        self.heed(o, self.sc.time_s(k));
+                    }
                     if fleet_at > k {
                         // In safe mode already (the coordinator was lost), the replay goes on
                         // in it; safe mode ends where the fleet is.
@@ -324,6 +328,38 @@ mod tests {
             "{:?}",
             v.io.clock_advanced()
         );
+    }
+
+    #[test]
+    fn an_excluded_vehicle_says_so_once_however_often_the_fleet_leaves_it_behind_and_once_when_back(
+    ) {
+        let sc = scenario(40, 1);
+        // Excluded (active = 0) from tick 10 to 19, the fleet two ticks ahead at every other
+        // one of them (it no longer waits for this vehicle); steered again from tick 20.
+        let io = FakeIo::answering(|state| {
+            let k = state.seq;
+            let mut m = command(k, 1.0, 0.0);
+            if (10..20).contains(&k) {
+                m.active = 0;
+                if k % 2 == 1 {
+                    m.seq = k + 2;
+                }
+            }
+            Some(m)
+        });
+        let mut v = vehicle(&sc, io);
+        v.lockstep().unwrap();
+        let changes = v.io.safe_mode_changes();
+        assert_eq!(changes.len(), 2, "{changes:?}");
+        assert!(changes[0].0 && changes[0].2.starts_with("excluded from the formation"));
+        assert_eq!(changes[0].1, sc.time_s(10));
+        assert!(!changes[1].0 && changes[1].2 == "back in the formation");
+        assert!(v.stats.replayed_steps > 0, "it was left behind");
+        // Every step logged once; held while excluded, followed otherwise.
+        let times: Vec<f64> = v.io.rows.iter().map(|r| r.t_s).collect();
+        assert_eq!(times, sc_times(&sc));
+        assert!(v.io.rows[10..20].iter().all(|r| r.u1_mps2 == 0.0));
+        assert!(v.io.rows[22..].iter().all(|r| r.u1_mps2 == 1.0));
     }
 
     #[test]

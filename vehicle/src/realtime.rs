@@ -48,6 +48,8 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             let finished = latest.is_some_and(|l| self.last_command(l.0));
             if exited && !finished {
                 self.set_safe(true, self.sc.time_s(k), "coordinator process exited");
+                // A dead coordinator's last command does not bring the vehicle back.
+                latest = None;
             }
             if exited {
                 self.io.forget_coordinator();
@@ -96,7 +98,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             self.following = None;
             let order = match latest {
                 Some((seq, inc, t_cmd, o, _)) if (t_s - t_cmd).abs() <= deadline_sim_s => {
-                    self.set_safe(false, t_s, "coordinator present");
+                    self.heed(o, t_s);
                     if t_s - t_cmd > stale_after_s {
                         self.stats.stale_commands += 1;
                     }

@@ -34,6 +34,10 @@ impl Order {
     }
 }
 
+/// What an excluded vehicle says it does (`safety.safe_mode` says how it holds).
+pub(crate) const EXCLUDED: &str =
+    "excluded from the formation by the coordinator: safe inputs until it is back";
+
 /// One vehicle's loop: its world (`io`), its core and what it decided so far.
 pub struct Vehicle<'a, Io> {
     /// The scenario.
@@ -46,6 +50,9 @@ pub struct Vehicle<'a, Io> {
     pub incarnation: u32,
     /// In safe mode (coordinator lost): zero surge force, hold heading.
     pub safe: bool,
+    /// Excluded from the formation by the coordinator (it lost or quarantined this vehicle and
+    /// orders it to hold): announced once when it starts and once when it ends.
+    pub excluded: bool,
     /// The coordinator is lost when silent this long (wall time).
     pub deadline: Duration,
     /// Wall time of one step (realtime schedule; pace of a vehicle on its own).
@@ -72,6 +79,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             core,
             incarnation,
             safe: false,
+            excluded: false,
             deadline: Duration::from_millis(750),
             period: Duration::from_secs_f64(sc.dt_s),
             resumed_at: None,
@@ -101,15 +109,43 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
         self.sc.ends_at(seq, 2)
     }
 
-    /// Enters or leaves safe mode at simulation time `t_s` (a change is logged and announced;
-    /// entering it stops following the coordinator).
+    /// True while the vehicle applies safe inputs: in safe mode, or excluded.
+    pub(crate) fn holding(&self) -> bool {
+        self.safe || self.excluded
+    }
+
+    /// Enters or leaves safe mode at simulation time `t_s` (entering it stops following the
+    /// coordinator). A change of whether the vehicle holds is logged and announced, once: a
+    /// vehicle excluded and in safe mode holds through either ending.
     pub(crate) fn set_safe(&mut self, safe: bool, t_s: f64, why: &str) {
         if self.safe != safe {
+            let was = self.holding();
             self.safe = safe;
-            self.announce_safe(safe, t_s, why);
+            if self.holding() != was {
+                self.announce_safe(safe, t_s, why);
+            }
             if safe {
                 self.io.forget_coordinator();
             }
+        }
+    }
+
+    /// A present coordinator's order for one of this vehicle's ticks, at `t_s`: it ends safe
+    /// mode; a hold (the coordinator excluded this vehicle: lost or quarantined) starts an
+    /// exclusion, a command to follow ends one. Whether the vehicle holds is announced when it
+    /// changes, once, however many ticks it lasts; the steps an excluded vehicle falls behind
+    /// the fleet (which no longer waits for it) are replayed without a word.
+    pub(crate) fn heed(&mut self, order: Order, t_s: f64) {
+        let (was, was_excluded) = (self.holding(), self.excluded);
+        self.safe = false;
+        self.excluded = order == Order::Hold;
+        if self.excluded != was {
+            let why = match (self.excluded, was_excluded) {
+                (true, _) => EXCLUDED,
+                (false, true) => "back in the formation",
+                (false, false) => "coordinator present",
+            };
+            self.announce_safe(self.excluded, t_s, why);
         }
     }
 
@@ -140,7 +176,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             return Ok(());
         }
         let (t_from, t_to) = (self.sc.time_s(from), self.sc.time_s(to));
-        let quiet = self.safe;
+        let quiet = self.holding();
         if !quiet {
             let why = format!("missed t = {t_from} s to {t_to} s (frozen or down): replayed");
             self.announce_safe(true, t_from, &why);

@@ -325,6 +325,7 @@ mod tests {
             },
             vehicles: Vec::new(),
             events: Vec::new(),
+            faults: Default::default(),
             time_scale: Some(1.0),
             processes,
             children_cpu_s: Some(0.0255),

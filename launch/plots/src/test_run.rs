@@ -12,6 +12,7 @@ use shoal_core::record::{formation_header, TRAJECTORY_HEADER};
 
 use shoal_base::mode::Mode;
 use shoal_base::placement::Pin;
+use shoal_records::fault_counts::FaultCounts;
 use shoal_records::summary::{FormationSpec, FormationSummary, Limits, Status, Summary};
 
 static DIR_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -101,6 +102,7 @@ pub(crate) fn summary_json(
             max_yaw_moment_nm,
         },
         vehicles: Vec::new(),
+        faults: FaultCounts::of(&events),
         events,
         time_scale: None,
         processes: Vec::new(),

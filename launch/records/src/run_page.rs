@@ -68,6 +68,9 @@ pub fn write_run_report(dir: &Path) -> Result<PathBuf> {
     body.push_str("<h2>Vehicles</h2>\n");
     body.push_str(&vehicle_table(&summary));
     body.push_str("<h2>Events</h2>\n");
+    if !summary.events.is_empty() {
+        writeln!(body, "<p>{}.</p>", escape(&summary.faults.line()))?;
+    }
     body.push_str(&events_section(&summary.events, summary.duration_s));
     body.push_str("<h2>Figures</h2>\n");
     let mut drawn = 0;

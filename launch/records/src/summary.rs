@@ -4,13 +4,14 @@
 //! summarised by one code path from exactly what the user gets. Also the table printed at the
 //! end of a run ([`Summary::table`]).
 
+use crate::fault_counts::FaultCounts;
 use anyhow::{bail, Context, Result};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use shoal_base::choice::Choice as _;
 use shoal_base::mode::Mode;
 use shoal_base::placement::{Pin, Placement};
-use shoal_core::event::{Event, EventKind};
+use shoal_core::event::Event;
 use shoal_core::faults::Target;
 use shoal_core::metrics::RunMetrics;
 use shoal_core::record::{FormationRow, TrajectoryRow};
@@ -89,6 +90,9 @@ pub struct Summary {
     pub vehicles: Vec<VehicleSummary>,
     /// Fault and reconfiguration events (as in `events.jsonl`).
     pub events: Vec<Event>,
+    /// What those events add up to.
+    #[serde(default)]
+    pub faults: FaultCounts,
     /// Realtime: simulated seconds per wall second.
     pub time_scale: Option<f64>,
     /// Each process's final counters (multi-process modes), in spawn order: the coordinator
@@ -363,23 +367,7 @@ impl Summary {
             )?;
             }
             if !self.events.is_empty() {
-                let count = |k: &str| self.events.iter().filter(|e| e.kind_name() == k).count();
-                let worst = self
-                    .events
-                    .iter()
-                    .filter(|e| matches!(e.kind, EventKind::FaultDetected { .. }))
-                    .filter_map(|e| e.detection_latency_ms)
-                    .fold(f64::NAN, f64::max);
-                writeln!(
-                t,
-                "  faults: {} injected, {} detected (worst detection {:.2} ms), {} rejoined, {} restarted, {} safe-mode switches (events.jsonl)",
-                count("fault_injected"),
-                count("fault_detected"),
-                worst,
-                count("rejoined"),
-                count("restarted"),
-                count("safe_mode")
-            )?;
+                writeln!(t, "  faults: {} (events.jsonl)", self.faults.line())?;
             }
             writeln!(t, "  results in {}", results.display())
         })

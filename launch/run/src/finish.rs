@@ -9,6 +9,7 @@ use shoal_base::mode::Mode;
 use shoal_base::output::OutputDir;
 use shoal_core::event::Event;
 use shoal_core::scenario::Scenario;
+use shoal_records::fault_counts::FaultCounts;
 use shoal_records::summary::{
     self, FleetMemory, FormationSpec, Limits, ProcessEntry, Status, Summary,
 };
@@ -136,6 +137,7 @@ pub fn write_summary(
         limits: Limits::of(sc),
         vehicles,
         events: end.events.clone(),
+        faults: FaultCounts::of(&end.events),
         time_scale: (mode == Mode::Realtime).then_some(how.time_scale),
         processes: end.processes.clone(),
         children_cpu_s: end.children_cpu_s,

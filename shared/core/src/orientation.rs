@@ -124,6 +124,20 @@ impl ObserverState {
     }
 }
 
+/// What a vehicle applies when no formation command steers it (safe mode: the coordinator is
+/// lost, or excluded this vehicle from the formation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SafeInputs {
+    /// No surge force; the yaw moment damps the yaw rate (the vehicle coasts to a stop on the
+    /// heading it had).
+    #[default]
+    HoldHeading,
+    /// No surge force, no yaw moment: the vehicle drifts with the water, as one whose
+    /// actuators are off.
+    Drift,
+}
+
 /// What the heading law (50) cancels of the vehicle's yaw dynamics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -184,6 +198,8 @@ pub struct OrientationConfig {
     /// `Some(u_min)`: the surge force never lets the speed through the water fall below
     /// u_min, m/s ([`speed_floor_n`]): a fin-steered vehicle keeps way on to steer.
     pub min_water_speed_mps: Option<f64>,
+    /// What it applies in safe mode.
+    pub safe_inputs: SafeInputs,
 }
 
 /// The orientation loop's explicit state between steps.
@@ -487,6 +503,7 @@ mod tests {
             compensation: HeadingCompensation::Munk,
             reference: None,
             min_water_speed_mps: None,
+            safe_inputs: SafeInputs::HoldHeading,
         };
         let p = VehicleParams::odin();
         let x = VehicleState {
@@ -527,6 +544,7 @@ mod tests {
                 compensation: HeadingCompensation::Munk,
                 reference: None,
                 min_water_speed_mps: None,
+                safe_inputs: SafeInputs::HoldHeading,
             };
             let mut p = VehicleParams::odin();
             p.i_z_kg_m2 = 1.0;
@@ -551,6 +569,7 @@ mod tests {
             compensation: HeadingCompensation::Model,
             reference,
             min_water_speed_mps: None,
+            safe_inputs: SafeInputs::HoldHeading,
         }
     }
 

@@ -3,7 +3,9 @@
 //! both call exactly this, which is what makes their outputs byte-identical.
 
 use crate::model::{self, Inputs, VehicleParams, VehicleState};
-use crate::orientation::{self, OrientationConfig, OrientationOutput, OrientationState};
+use crate::orientation::{
+    self, OrientationConfig, OrientationOutput, OrientationState, SafeInputs,
+};
 use crate::record::TrajectoryRecord;
 use crate::scenario::{Scenario, VehicleSpec};
 use nalgebra::Vector2;
@@ -148,15 +150,21 @@ impl VehicleCore {
         u_r.hypot(v_r)
     }
 
-    /// Safe mode (no command to follow): zero surge force and hold the heading (the yaw rate is
-    /// damped to zero by the rate term of eq. (50)). The observer is reset, so the next real
+    /// Safe mode (no command to follow), as `safe_inputs` says: zero surge force, and either
+    /// hold the heading (the yaw rate is damped to zero by the rate term of eq. 50) or no yaw
+    /// moment at all (drift). The observer is reset, so the next real
     /// command starts it afresh instead of producing a jump in psi_d and a spike in its
     /// derivatives.
     pub fn hold(&mut self) -> OrientationOutput {
         self.orientation = OrientationState::default();
         let k = self.config.heading;
         let p = &self.params;
-        let yaw = p.yaw_inertia_kg_m2() * (-k.k2_per_s * self.measured.r_radps);
+        let yaw = match self.config.safe_inputs {
+            SafeInputs::HoldHeading => {
+                p.yaw_inertia_kg_m2() * (-k.k2_per_s * self.measured.r_radps)
+            }
+            SafeInputs::Drift => 0.0,
+        };
         let yaw_moment_nm = p
             .yaw_moment_limit_nm(self.water_speed_mps())
             .map_or(yaw, |l| yaw.clamp(-l, l));
@@ -201,5 +209,40 @@ mod tests {
         resumed.resume_after(&last.unwrap(), &sc);
         assert_eq!(resumed.state, v.state, "bit for bit");
         assert_ne!(resumed.state, sc.vehicles[0].initial);
+    }
+
+    /// The yaw rate after 2 s of safe inputs from a turn at 0.3 rad/s, 1 m/s.
+    fn yaw_rate_after_safe_inputs(safe_inputs: SafeInputs) -> (f64, f64) {
+        let sc = Scenario::triangle_cut(40, 1).unwrap();
+        let mut v = VehicleCore::new(&sc.vehicles[0]);
+        v.config.safe_inputs = safe_inputs;
+        v.state.u_mps = 1.0;
+        v.state.r_radps = 0.3;
+        let mut worst_surge_n = 0.0f64;
+        for k in 0..200 {
+            v.sense_current(k);
+            let out = v.hold();
+            worst_surge_n = worst_surge_n.max(out.inputs.surge_force_n.abs());
+            v.advance(&out.inputs, sc.dt_s);
+        }
+        (v.state.r_radps, worst_surge_n)
+    }
+
+    #[test]
+    fn holding_the_heading_damps_a_turn_and_drifting_leaves_it_to_the_hull_with_no_thrust_either_way(
+    ) {
+        let (held, held_surge) = yaw_rate_after_safe_inputs(SafeInputs::HoldHeading);
+        let (drifted, drift_surge) = yaw_rate_after_safe_inputs(SafeInputs::Drift);
+        assert_eq!((held_surge, drift_surge), (0.0, 0.0));
+        // k2 = 2.25 1/s on top of the hull's damping: the held turn dies out far faster.
+        assert!(held.abs() < 0.01 * 0.3, "held: {held}");
+        assert!(
+            drifted.abs() > 10.0 * held.abs(),
+            "drifted {drifted}, held {held}"
+        );
+        assert!(
+            drifted > 0.0,
+            "the turn decays, it does not reverse: {drifted}"
+        );
     }
 }

@@ -133,6 +133,25 @@ fn kill_a_vehicle(mode: &str) {
         .cloned()
         .unwrap();
     assert_eq!(last["n_active"], 5);
+    // One kill, one detection, one reconfiguration; nobody else had to hold.
+    let faults = fault_counts(&out);
+    for (field, n) in [
+        ("injected", 1),
+        ("detected", 1),
+        ("quarantined", 0),
+        ("reconfigured", 1),
+        ("rejoined", 0),
+    ] {
+        assert_eq!(faults[field], n, "{field}: {faults}");
+    }
+    if mode == "lockstep" {
+        // (Realtime: a host stall may put a vehicle in safe mode by deadline.)
+        assert_eq!(faults["safe_mode_entries"], 0, "{faults}");
+    }
+    assert!(
+        faults["worst_detection_ms"].as_f64().unwrap() < 5.0,
+        "{faults}"
+    );
     let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
     assert_geometry(&out, &[0, 1, 3, 4, 5], tol);
     // Every row: the killed vehicle's up to its death, the others' to the end.
@@ -192,6 +211,32 @@ fn stop_and_continue(mode: &str) {
         "{ev:?}"
     );
     assert_eq!(of_kind(&ev, "reconfigured").last().unwrap()["n_active"], 6);
+    // The frozen vehicle holds once, from its freeze until it is back in the formation
+    // (realtime: a host stall may put others in safe mode by deadline, as in
+    // `coordinator_loss`; vehicle 2's first entry is still its freeze's).
+    let safe: Vec<_> = of_kind(&ev, "safe_mode");
+    let own: Vec<_> = safe.iter().filter(|e| e["vehicle_id"] == 2).collect();
+    assert_eq!(
+        own.first().map(|e| &e["on"]),
+        Some(&Value::Bool(true)),
+        "{own:?}"
+    );
+    assert!(own
+        .iter()
+        .any(|e| e["on"] == false && e["t_s"].as_f64().unwrap() >= 45.0));
+    let faults = fault_counts(&out);
+    for (field, n) in [
+        ("injected", 2),
+        ("detected", 1),
+        ("reconfigured", 2),
+        ("rejoined", 1),
+    ] {
+        assert_eq!(faults[field], n, "{field}: {faults}");
+    }
+    if mode == "lockstep" {
+        assert_eq!(safe.len(), 2, "{safe:?}");
+        assert_eq!(faults["safe_mode_entries"], 1, "{faults}");
+    }
     let tol = if mode == "lockstep" { 1e-3 } else { 0.1 };
     assert_geometry(&out, &[0, 1, 2, 3, 4, 5], tol);
     assert_clean(&out);
@@ -242,6 +287,23 @@ fn coordinator_loss(mode: &str) {
         assert!(latency < 5.0, "safe mode after {latency} ms: {first}");
     }
     assert_eq!(of_kind(&ev, "restarted").len(), 1);
+    // Each vehicle holds once from the kill until the new coordinator steers it (realtime: a
+    // host stall may add one by deadline, as above).
+    let faults = fault_counts(&out);
+    let entries = faults["safe_mode_entries"].as_u64().unwrap();
+    if mode == "lockstep" {
+        assert_eq!(entries, 6, "{faults}");
+    } else {
+        assert!((6..=12).contains(&entries), "{faults}");
+    }
+    assert_eq!(
+        (&faults["detected"], &faults["rejoined"]),
+        (&Value::from(0), &Value::from(6))
+    );
+    assert!(
+        faults["worst_detection_ms"].as_f64().unwrap() < 5.0,
+        "{faults}"
+    );
     assert!(
         of_kind(&ev, "safe_mode")
             .iter()

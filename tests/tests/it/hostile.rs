@@ -62,6 +62,28 @@ fn a_vehicle_sending_nan_is_quarantined_and_the_other_five_finish_in_formation()
         .unwrap()
         .contains("vehicle 3 sent `x_m` = NaN is not finite"));
     assert_eq!(lost[0]["t_s"], 50.0);
+    // One quarantine, one answer: the five re-form, and vehicle 3 says once that it holds
+    // (not a safe-mode switch per tick the fleet no longer waits for it).
+    let safe: Vec<&Value> = ev.iter().filter(|e| e["kind"] == "safe_mode").collect();
+    assert_eq!(safe.len(), 1, "{safe:?}");
+    assert_eq!(
+        (safe[0]["vehicle_id"].as_u64(), safe[0]["on"].as_bool()),
+        (Some(3), Some(true))
+    );
+    assert!(safe[0]["detail"]
+        .as_str()
+        .unwrap()
+        .starts_with("excluded from the formation"));
+    let faults = fault_counts(&out);
+    assert_eq!(
+        (faults["detected"].as_u64(), faults["quarantined"].as_u64()),
+        (Some(1), Some(1))
+    );
+    assert_eq!(faults["reconfigured"], 1);
+    assert!(
+        faults["worst_detection_ms"].is_null(),
+        "a message has no moment of death: {faults}"
+    );
     every_row_is_finite(&out);
     // The five others fly on in formation: at the end, the shape of the five is held.
     let rows = formation_rows(&out.join("formation.csv"));

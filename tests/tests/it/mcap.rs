@@ -287,6 +287,24 @@ fn a_fault_runs_events_are_log_messages_and_export_writes_the_same_bytes_again()
     for (i, (_, m)) in logs.iter().enumerate() {
         validate(&channels["/events"].schema_json, m, &format!("/events#{i}"));
     }
+    // The run's metadata counts them as summary.json does.
+    let bytes = std::fs::read(out.join("run.mcap")).unwrap();
+    let file = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let meta = file
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "shoal.run")
+        .expect("shoal.run metadata");
+    let meta = mcap::read::metadata(&bytes, meta).unwrap();
+    let faults = fault_counts(&out);
+    assert!(
+        meta.metadata["faults"].starts_with(&format!(
+            "{} injected, {} detected (0 quarantined; worst detection ",
+            faults["injected"], faults["detected"]
+        )),
+        "{}",
+        meta.metadata["faults"]
+    );
     // After the kill the actual polygon has the two survivors.
     let polygons = &channels["/formation/polygons"].messages;
     let last = &polygons.last().unwrap().1;

@@ -71,6 +71,11 @@ fn a_fault_runs_report_renders_in_chromium_with_every_figure_and_its_events() {
         );
     }
     assert!(html.contains("process_exited") && html.contains("fault_injected"));
+    assert!(
+        html.contains("1 injected, 1 detected (0 quarantined; worst detection ")
+            && !html.contains("NaN"),
+        "the page counts the events as the summary does"
+    );
 
     let seen = visit(&page, "run-report.png");
     assert_eq!(seen["scripts"], 0, "no script");

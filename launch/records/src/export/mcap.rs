@@ -510,6 +510,7 @@ fn write_metadata<W: Write + std::io::Seek>(
         ("duration_s", sc.duration_s.to_string()),
         ("control_period_s", sc.control_period_s().to_string()),
         ("status", status),
+        ("faults", summary.faults.line()),
         ("shoal_version", env!("CARGO_PKG_VERSION").to_owned()),
     ]
     .into_iter()

@@ -676,10 +676,13 @@ mod tests {
             let mut e = kinetic_energy_j(&p, &s);
             prop_assert!(e >= 0.0);
             for _ in 0..200 {
-                s = step(&p, &s, &Inputs::default(), 0.01);
+                // A short step: the claim is the model's (its Coriolis terms do no work), and
+                // an undamped light vehicle turning fast gains RK4's local truncation error,
+                // which at 0.01 s reached 4e-7 of e per step (the regression file's case) and
+                // at 0.002 s is 3000 times smaller.
+                s = step(&p, &s, &Inputs::default(), 0.002);
                 let e_next = kinetic_energy_j(&p, &s);
-                // Undamped, RK4 may gain its local truncation error (~1e-9 of e per step).
-                prop_assert!(e_next <= e * (1.0 + 1e-7) + 1e-12, "energy grew {e} -> {e_next}");
+                prop_assert!(e_next <= e * (1.0 + 1e-8) + 1e-12, "energy grew {e} -> {e_next}");
                 e = e_next;
             }
         }

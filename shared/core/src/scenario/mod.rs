@@ -7,7 +7,9 @@
 
 use crate::formation::{FormationController, FormationGains};
 use crate::model::{VehicleParams, VehicleState};
-use crate::orientation::{HeadingCompensation, HeadingGains, HeadingReference, OrientationConfig};
+use crate::orientation::{
+    HeadingCompensation, HeadingGains, HeadingReference, OrientationConfig, SafeInputs,
+};
 use crate::trajectory::Trajectory;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -128,6 +130,11 @@ pub struct ControlConfig {
     /// that the formation asks to stop would lose its rudder and never turn round
     /// ([`crate::orientation::speed_floor_n`]). Default: none.
     pub min_water_speed_mps: Option<f64>,
+    /// What a vehicle applies in safe mode (the coordinator lost, or this vehicle excluded
+    /// from the formation: lost, quarantined, back from a freeze): `hold_heading` (no surge
+    /// force, the yaw rate damped: it coasts to a stop on its heading) or `drift` (no force,
+    /// no moment: it drifts with the water). Default `hold_heading`.
+    pub safe_inputs: SafeInputs,
     /// The coordinator cancels each vehicle's unforced dynamics (the G(psi, r) p_dot coupling
     /// of eq. 17) and replaces them with the fleet's drag rate, so that every vehicle is the
     /// ideal particle of eq. (30) ([`FormationController::compensate`]). Default false.
@@ -163,6 +170,7 @@ impl Default for ControlConfig {
             heading_compensation: HeadingCompensation::Munk,
             heading_reference: None,
             min_water_speed_mps: None,
+            safe_inputs: SafeInputs::HoldHeading,
             compensate_coupling: false,
             predict_states: true,
             law: crate::law::paper::ENTRY.name.to_owned(),

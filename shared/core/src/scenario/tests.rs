@@ -108,6 +108,7 @@ fn bad_torpedo_settings_are_refused_naming_the_field() {
             "bandwidth_radps",
         ),
         ("[control]\nheading_compensation = \"full\"", "heading_compensation"),
+        ("[control]\nsafe_inputs = \"surface\"", "safe_inputs"),
     ] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
         let text = std::fs::read_to_string(&path)
@@ -117,6 +118,26 @@ fn bad_torpedo_settings_are_refused_naming_the_field() {
         let e = Scenario::from_toml_str(&text, &path).unwrap_err().to_string();
         assert!(e.contains(field), "{extra}: {e}");
         assert!(!e.contains('\n'), "{e}");
+    }
+}
+
+#[test]
+fn safe_inputs_hold_the_heading_unless_the_scenario_says_drift_for_every_vehicle() {
+    let held = triangle_with("").unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("[control]\n", "[control]\nsafe_inputs = \"drift\"\n");
+    let drift = Scenario::from_toml_str(&text, &path).unwrap();
+    for (h, d) in held.vehicles.iter().zip(&drift.vehicles) {
+        assert_eq!(
+            h.orientation.safe_inputs,
+            crate::orientation::SafeInputs::HoldHeading
+        );
+        assert_eq!(
+            d.orientation.safe_inputs,
+            crate::orientation::SafeInputs::Drift
+        );
     }
 }
 

@@ -175,6 +175,7 @@ fn control(
         compensation: c.heading_compensation,
         reference: c.heading_reference,
         min_water_speed_mps: c.min_water_speed_mps,
+        safe_inputs: c.safe_inputs,
     })
 }
 
