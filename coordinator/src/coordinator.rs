@@ -239,6 +239,10 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             self.orders.clear();
             self.law.step(&know, &mut self.orders)?;
             self.orders.check(&self.sc.config.control.law, &know)?;
+            if let Some(cfg) = &self.sc.barrier {
+                let obstacles = self.obstacles(t_s);
+                shoal_core::barrier::filter_orders(cfg, &know, &obstacles, &mut self.orders);
+            }
             let mut meant: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
             for ((&i, u), p) in active
                 .iter()
@@ -258,6 +262,25 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         let written = self.io.clock().now();
         self.io.publish_commands();
         Ok(Some(written))
+    }
+
+    /// The vehicles out of the formation (lost, quarantined, away) as last known from a valid
+    /// state: the safety filter keeps the formation off their hulls.
+    fn obstacles(&self, t_s: f64) -> Vec<shoal_core::barrier::Obstacle> {
+        self.fleet
+            .members
+            .iter()
+            .filter(|m| !m.active)
+            .filter_map(|m| m.latest)
+            .map(|m| {
+                let s = m.state();
+                shoal_core::barrier::Obstacle {
+                    position_m: s.position_m(),
+                    velocity_mps: s.world_velocity_mps(),
+                    age_s: t_s - m.t_s,
+                }
+            })
+            .collect()
     }
 
     /// The positions and velocities to steer the active vehicles by: their own, except a

@@ -10,6 +10,7 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod barrier;
 pub mod bounds;
 pub mod current;
 pub mod event;

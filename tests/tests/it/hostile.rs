@@ -96,6 +96,14 @@ fn a_vehicle_sending_nan_is_quarantined_and_the_other_five_finish_in_formation()
     );
     let s = summary(&out);
     assert_eq!(s["status"], "ok");
+    // The safety filter keeps the five off the quarantined hull (1.5 m: two radii and the
+    // margin, plus what its age adds); the raw law passes through it.
+    assert_eq!(s["collisions"], 0, "{}", s["min_distance_m"]);
+    assert!(
+        s["min_distance_m"].as_f64().unwrap() >= 1.5,
+        "{}",
+        s["min_distance_m"]
+    );
     let c = s["processes"]
         .as_array()
         .unwrap()
@@ -103,6 +111,24 @@ fn a_vehicle_sending_nan_is_quarantined_and_the_other_five_finish_in_formation()
         .find(|p| p["process"] == "coordinator")
         .unwrap();
     assert!(c["stats"]["rejected_samples"].as_u64().unwrap() > 1000);
+}
+
+#[test]
+fn without_the_safety_filter_the_paper_law_drives_a_vehicle_into_the_quarantined_one() {
+    let dir = TempDir::new("nan-raw");
+    let raw = dir.join("hexagon-raw.toml");
+    let text = std::fs::read_to_string(scenario("hexagon.toml")).unwrap();
+    std::fs::write(&raw, format!("{text}\n[safety]\nfilter = false\n")).unwrap();
+    let out = dir.join("out");
+    run(raw.to_str().unwrap(), &out, &["--misbehave", "3:nan@50"]).assert_success();
+    let s = summary(&out);
+    assert!(s["collisions"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["min_distance_ids"], serde_json::json!([1, 3]));
+    assert!(
+        s["min_distance_m"].as_f64().unwrap() < 1.0,
+        "{}",
+        s["min_distance_m"]
+    );
 }
 
 #[test]

@@ -716,8 +716,13 @@ mod tests {
             // absolute velocity tends to the water's.
             let current = nalgebra::Vector2::new(speed * direction.cos(), speed * direction.sin());
             let mut s = VehicleState { psi_rad: psi, u_mps: 0.5, ..Default::default() };
+            // Damped at every speed: a linear damping that fades with speed (Fossen's form) is
+            // taken over by a quadratic one; without it, a faded hull at 1.5 m/s through the
+            // water has time constants of hours (the regression file's case).
             let q = VehicleParams { x_u_kg_per_s: p.x_u_kg_per_s.min(-30.0), y_v_kg_per_s: p.y_v_kg_per_s.min(-30.0),
-                n_r_kg_m2_per_s: p.n_r_kg_m2_per_s.min(-5.0), ..p };
+                n_r_kg_m2_per_s: p.n_r_kg_m2_per_s.min(-5.0),
+                x_uu_kg_per_m: p.x_uu_kg_per_m.min(-20.0), y_vv_kg_per_m: p.y_vv_kg_per_m.min(-40.0),
+                n_rr_kg_m2: p.n_rr_kg_m2.min(-5.0), ..p };
             for _ in 0..20_000 {
                 s = step_in_current(&q, &s, &Inputs::default(), current, 0.01);
             }

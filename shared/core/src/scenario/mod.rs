@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 mod read;
+mod scatter;
 mod validate;
 mod vehicle_config;
 
@@ -251,10 +252,20 @@ pub struct ScenarioConfig {
     /// The ocean current ([`crate::current::CurrentConfig`]). Default: none (still water).
     #[serde(default)]
     pub current: crate::current::CurrentConfig,
+    /// Random starts: each vehicle starts at its `x_m`, `y_m` moved by a uniform draw in a box
+    /// of these sides (m, centred there) from the seed, redrawn while it would start closer
+    /// than the safety filter's separation to a vehicle of lower id. Default: none (as
+    /// written).
+    #[serde(default)]
+    pub start_box_m: Option<[f64; 2]>,
     /// Each vehicle's radius for the safety figures, m: two vehicles closer than twice it
     /// collide (an ODIN is 0.63 m across; a REMUS 100's 1.33 m length needs 0.67). Default 0.5.
     #[serde(default = "default_safety_radius_m")]
     pub safety_radius_m: f64,
+    /// The safety filter between the formation law and the vehicles
+    /// ([`crate::barrier::SafetyConfig`]). Default: on, two radii plus 0.5 m apart.
+    #[serde(default)]
+    pub safety: crate::barrier::SafetyConfig,
     /// What the vehicles know of their own state ([`crate::sensing::SensingConfig`]). Default:
     /// exactly.
     #[serde(default)]
@@ -318,6 +329,8 @@ pub struct Scenario {
     pub faults: Vec<crate::faults::Fault>,
     /// The link's figures (`None`: ideal).
     pub link: Option<crate::link::LinkParams>,
+    /// The safety filter's figures (`None`: off).
+    pub barrier: Option<crate::barrier::BarrierConfig>,
 }
 
 impl Scenario {

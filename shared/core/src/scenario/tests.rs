@@ -122,6 +122,44 @@ fn bad_torpedo_settings_are_refused_naming_the_field() {
 }
 
 #[test]
+fn the_safety_filter_is_on_by_default_off_when_asked_and_its_bad_figures_are_refused_naming_them() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let with =
+        |extra: &str| Scenario::from_toml_str(&format!("{text}\n[safety]\n{extra}\n"), &path);
+    let on = triangle_with("").unwrap().barrier.expect("on by default");
+    // Two radii of 0.5 m and the margin; the drag rate is the formation's.
+    assert_eq!(on.min_separation_m, 1.5);
+    assert_eq!(
+        on.drag_rate_per_s,
+        triangle_with("").unwrap().formation.drag_rate_per_s
+    );
+    assert_eq!(with("filter = false").unwrap().barrier, None);
+    assert_eq!(
+        with("min_separation_m = 3.0")
+            .unwrap()
+            .barrier
+            .unwrap()
+            .min_separation_m,
+        3.0
+    );
+    for (extra, field) in [
+        ("max_accel_mps2 = 0.0", "safety.max_accel_mps2"),
+        ("barrier_gain = -1.0", "safety.barrier_gain"),
+        (
+            "uncertainty_growth_mps = nan",
+            "safety.uncertainty_growth_mps",
+        ),
+        ("min_separation_m = 0.0", "safety.min_separation_m"),
+        ("filters = false", "filters"),
+    ] {
+        let e = with(extra).unwrap_err().to_string();
+        assert!(e.contains(field), "{extra}: {e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+}
+
+#[test]
 fn safe_inputs_hold_the_heading_unless_the_scenario_says_drift_for_every_vehicle() {
     let held = triangle_with("").unwrap();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/triangle.toml");
@@ -218,4 +256,37 @@ proptest::proptest! {
         expected.config.name = Some(sc.name.clone());
         proptest::prop_assert_eq!(back, expected);
     }
+}
+
+#[test]
+fn random_starts_are_drawn_in_their_box_from_the_seed_and_clear_of_each_other() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/hexagon-random-start.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let with_seed =
+        |seed: u64| Scenario::from_toml_str(&format!("seed = {seed}\n{text}"), &path).unwrap();
+    let starts = |sc: &Scenario| -> Vec<(f64, f64)> {
+        sc.vehicles
+            .iter()
+            .map(|v| (v.initial.x_m, v.initial.y_m))
+            .collect()
+    };
+    let a = with_seed(1);
+    assert_eq!(starts(&a), starts(&with_seed(1)), "one seed, one draw");
+    assert_ne!(starts(&a), starts(&with_seed(2)));
+    for seed in 0..50 {
+        let p = starts(&with_seed(seed));
+        for (i, &(x, y)) in p.iter().enumerate() {
+            // Written at (0, 0), in a 40 m box about it.
+            assert!(x.abs() <= 20.0 && y.abs() <= 20.0, "{seed}: {x}, {y}");
+            for &(u, v) in &p[i + 1..] {
+                assert!((x - u).hypot(y - v) >= 1.5, "seed {seed}: too close");
+            }
+        }
+    }
+    let crowded = text.replace("start_box_m = [40.0, 40.0]", "start_box_m = [0.5, 0.5]");
+    let e = Scenario::from_toml_str(&crowded, &path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("start_box_m") && e.contains("too small"), "{e}");
 }

@@ -16,12 +16,12 @@ use nalgebra::Vector2;
 use std::path::Path;
 
 /// The checks of one scenario file: every error names the file and the field.
-struct Fields<'a> {
+pub(super) struct Fields<'a> {
     path: &'a Path,
 }
 
 impl Fields<'_> {
-    fn invalid(&self, field: &str, message: String) -> ScenarioError {
+    pub(super) fn invalid(&self, field: &str, message: String) -> ScenarioError {
         ScenarioError::Invalid {
             path: self.path.to_owned(),
             field: field.to_owned(),
@@ -500,6 +500,11 @@ impl Scenario {
         let fleet_orientation = control(&f, &config, t.dt_s)?;
         safety_and_sea(&f, &config, t.dt_s)?;
         let mut vehicles = vehicles(&f, &config, fleet_orientation, t.dt_s)?;
+        let gap_m = config
+            .safety
+            .min_separation_m
+            .unwrap_or(2.0 * config.safety_radius_m + crate::barrier::DEFAULT_MARGIN_M);
+        crate::scenario::scatter::scatter(&f, &config, gap_m, &mut vehicles)?;
         let (formation, slots_m) = formation(&f, &config, &vehicles)?;
         let faults = faults(&f, &config, vehicles.len(), t.duration_s)?;
         let ids: Vec<u32> = vehicles.iter().map(|v| v.vehicle_id).collect();
@@ -508,6 +513,10 @@ impl Scenario {
             .resolve(&ids, t.dt_s, t.control_steps, config.seed)
             .map_err(|(field, message)| f.invalid(&format!("link.{field}"), message))?;
         usbl_over_link(&f, &config, link.as_ref(), &mut vehicles)?;
+        let barrier = config
+            .safety
+            .barrier(config.safety_radius_m, formation.drag_rate_per_s)
+            .map_err(|(field, message)| f.invalid(&format!("safety.{field}"), message))?;
         let name = config.name.clone().unwrap_or_else(|| {
             path.file_stem().map_or_else(
                 || "scenario".to_owned(),
@@ -527,6 +536,7 @@ impl Scenario {
             slots_m,
             faults,
             link,
+            barrier,
         })
     }
 }
