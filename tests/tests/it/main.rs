@@ -20,6 +20,7 @@ mod plots;
 mod replay;
 mod report;
 mod resources;
+mod safety;
 mod scale;
 mod sea;
 mod soak;
