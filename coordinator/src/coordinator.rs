@@ -241,7 +241,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             self.orders.check(&self.sc.config.control.law, &know)?;
             if let Some(cfg) = &self.sc.barrier {
                 let obstacles = self.obstacles(t_s);
-                shoal_core::barrier::filter_orders(cfg, &know, &obstacles, &mut self.orders);
+                self.orders.keep_clear(cfg, &know, &obstacles);
             }
             let mut meant: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
             for ((&i, u), p) in active

@@ -19,7 +19,6 @@
 //! kept from it grows by `uncertainty_growth_mps` per second of age. Where the filter runs
 //! follows the law: on the coordinator, from what it knows.
 
-use crate::law::{Knowledge, Orders};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -225,36 +224,6 @@ fn pair_constraint(
     HalfPlane { a: -dp, b }
 }
 
-/// Filters a law's `orders` for the members of `know` (their states as known) against the
-/// `obstacles`: the commands as [`filter`] makes them, and what each member is meant to
-/// realise moved by the same amount.
-pub fn filter_orders(
-    cfg: &BarrierConfig,
-    know: &Knowledge<'_>,
-    obstacles: &[Obstacle],
-    orders: &mut Orders,
-) -> Filtered {
-    let wanted = orders.commands_mps2.clone();
-    let done = filter(
-        cfg,
-        know.positions_m,
-        know.velocities_mps,
-        obstacles,
-        &mut orders.commands_mps2,
-    );
-    if done.changed > 0 {
-        for ((p, u), w) in orders
-            .particle_mps2
-            .iter_mut()
-            .zip(&orders.commands_mps2)
-            .zip(&wanted)
-        {
-            *p += u - w;
-        }
-    }
-    done
-}
-
 /// Sweeps of Hildreth's method at most (each visits every constraint once).
 const MAX_SWEEPS: usize = 5000;
 
@@ -293,8 +262,100 @@ pub fn filter(
     done
 }
 
-/// Moves `commands` to the nearest point every constraint admits (Hildreth's method).
+/// Moves `commands` to the nearest point every constraint admits: Hildreth's method, then the
+/// exact solution on the constraints it found active where that one satisfies the optimality
+/// conditions (Hildreth converges slowly where two constraints are nearly parallel).
 fn project(constraints: &[Constraint], commands: &mut [Vector2<f64>]) {
+    let wanted = commands.to_vec();
+    let lambda = hildreth(constraints, commands);
+    // From the constraints Hildreth holds active: drop the one of the most negative multiplier
+    // or add the most violated one, until the optimality conditions hold (a few rounds: the
+    // active sets of these programmes are small).
+    // Largest multipliers first: a dependent set (more active constraints than the commands
+    // can meet at once) loses its weakest member.
+    let mut active: Vec<usize> = (0..constraints.len())
+        .filter(|&k| lambda[k] > 0.0)
+        .collect();
+    active.sort_by(|&a, &b| lambda[b].total_cmp(&lambda[a]).then(a.cmp(&b)));
+    for _ in 0..2 * constraints.len() + 2 {
+        let set: Vec<&Constraint> = active.iter().map(|&k| &constraints[k]).collect();
+        let (x, mu) = on_active_set(&set, &wanted);
+        let Some(x) = x else {
+            active.pop();
+            continue;
+        };
+        if let Some(worst) = (0..mu.len())
+            .filter(|&k| mu[k] < 0.0)
+            .min_by(|&a, &b| mu[a].total_cmp(&mu[b]))
+        {
+            active.remove(worst);
+            continue;
+        }
+        let violated = (0..constraints.len())
+            .filter(|&k| !constraints[k].admits(&x))
+            .max_by(|&a, &b| {
+                constraints[a]
+                    .excess(&x)
+                    .total_cmp(&constraints[b].excess(&x))
+            });
+        match violated {
+            None => {
+                commands.copy_from_slice(&x);
+                return;
+            }
+            Some(k) if !active.contains(&k) => active.push(k),
+            Some(_) => return,
+        }
+    }
+}
+
+/// The commands nearest `wanted` on the boundary of every `active` constraint (the equality
+/// constrained least squares `x = x0 - A^T mu`, `(A A^T) mu = A x0 - b`) and the multipliers
+/// mu; no commands when A A^T is singular (then no multipliers either).
+fn on_active_set(
+    active: &[&Constraint],
+    wanted: &[Vector2<f64>],
+) -> (Option<Vec<Vector2<f64>>>, Vec<f64>) {
+    let m = active.len();
+    if m == 0 {
+        return (Some(wanted.to_vec()), Vec::new());
+    }
+    // (A A^T)_kl: the overlap of two constraints' rows over the vehicles they share.
+    let row = |c: &Constraint, v: usize| -> Vector2<f64> {
+        if c.i == v {
+            c.plane.a
+        } else if c.j == Some(v) {
+            -c.plane.a
+        } else {
+            Vector2::zeros()
+        }
+    };
+    let gram = nalgebra::DMatrix::from_fn(m, m, |k, l| {
+        let (p, q) = (active[k], active[l]);
+        [Some(p.i), p.j]
+            .into_iter()
+            .flatten()
+            .map(|v| row(p, v).dot(&row(q, v)))
+            .sum::<f64>()
+    });
+    let excess = nalgebra::DVector::from_fn(m, |k, _| active[k].excess(wanted));
+    let Some(mu) = gram
+        .lu()
+        .solve(&excess)
+        .filter(|mu| mu.iter().all(|x| x.is_finite()))
+    else {
+        return (None, Vec::new());
+    };
+    let mut x = wanted.to_vec();
+    for (c, &step) in active.iter().zip(mu.iter()) {
+        c.apply(&mut x, step);
+    }
+    (Some(x), mu.iter().copied().collect())
+}
+
+/// Hildreth's dual coordinate ascent: moves `commands` towards the nearest admissible point
+/// and returns the multipliers it reached.
+fn hildreth(constraints: &[Constraint], commands: &mut [Vector2<f64>]) -> Vec<f64> {
     let mut lambda = vec![0.0; constraints.len()];
     for _ in 0..MAX_SWEEPS {
         // The sweep's largest move of the commands, m/s^2: the first admissible iterate is
@@ -307,9 +368,10 @@ fn project(constraints: &[Constraint], commands: &mut [Vector2<f64>]) {
             *l = next;
         }
         if moved < 1e-10 && constraints.iter().all(|c| c.admits(commands)) {
-            return;
+            break;
         }
     }
+    lambda
 }
 
 /// The barrier's constraints: every pair of steered vehicles within [`RANGE_M`] (found by

@@ -93,7 +93,7 @@ pub fn simulate(
             orders.check(&sc.config.control.law, &know)?;
             if let Some(cfg) = &sc.barrier {
                 // One process flies every vehicle: nobody is out of the law's hands.
-                crate::barrier::filter_orders(cfg, &know, &[], &mut orders);
+                orders.keep_clear(cfg, &know, &[]);
             }
             let sent: Vec<_> = orders.commands_mps2.iter().map(|&u| Some(u)).collect();
             let meant: Vec<_> = orders.particle_mps2.iter().map(|&u| Some(u)).collect();

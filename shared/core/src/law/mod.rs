@@ -73,6 +73,36 @@ impl Orders {
         self.particle_mps2.clear();
     }
 
+    /// Passes the commands through the safety filter for the members of `know` (their states
+    /// as known) and the `obstacles` ([`crate::barrier::filter`]); what each member is meant
+    /// to realise moves by the same amount.
+    pub fn keep_clear(
+        &mut self,
+        cfg: &crate::barrier::BarrierConfig,
+        know: &Knowledge<'_>,
+        obstacles: &[crate::barrier::Obstacle],
+    ) -> crate::barrier::Filtered {
+        let wanted = self.commands_mps2.clone();
+        let done = crate::barrier::filter(
+            cfg,
+            know.positions_m,
+            know.velocities_mps,
+            obstacles,
+            &mut self.commands_mps2,
+        );
+        if done.changed > 0 {
+            for ((p, u), w) in self
+                .particle_mps2
+                .iter_mut()
+                .zip(&self.commands_mps2)
+                .zip(&wanted)
+            {
+                *p += u - w;
+            }
+        }
+        done
+    }
+
     /// Refuses what no vehicle can be sent: a count that is not the members', a NaN or an
     /// infinite command. An empty `particle_mps2` means "the commands".
     pub fn check(&mut self, law: &str, know: &Knowledge<'_>) -> Result<(), LawError> {

@@ -12,7 +12,7 @@ use nalgebra::Vector2;
 
 /// The registry's entry: `paper`, the default.
 pub const ENTRY: LawEntry = LawEntry {
-    name: "paper",
+    name: crate::scenario::DEFAULT_LAW,
     summary: "the paper's centralized law: shape (43) and center (44) in Jacobi coordinates, U = Phi^-1 F",
     build,
 };

@@ -96,6 +96,10 @@ pub struct FormationConfig {
     pub slots_m: Option<Vec<[f64; 2]>>,
 }
 
+/// The law a scenario flies when `[control] law` is not given: the paper's
+/// ([`crate::law::paper::ENTRY`] is registered under this name).
+pub const DEFAULT_LAW: &str = "paper";
+
 /// The `[control]` table. Defaults are ERRATA item 20.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -174,7 +178,7 @@ impl Default for ControlConfig {
             safe_inputs: SafeInputs::HoldHeading,
             compensate_coupling: false,
             predict_states: true,
-            law: crate::law::paper::ENTRY.name.to_owned(),
+            law: DEFAULT_LAW.to_owned(),
             law_params: toml::Table::new(),
         }
     }

@@ -2,8 +2,7 @@
 //! draw in a box, from the scenario's seed, and redrawn while it would start too close to a
 //! vehicle placed before it; a sweep over seeds then flies the fleet from many starts.
 
-use super::validate::Fields;
-use super::{ScenarioConfig, ScenarioError, VehicleSpec};
+use super::{ScenarioConfig, VehicleSpec};
 use crate::current::uniform;
 
 /// The random stream of the starts ("strt").
@@ -13,19 +12,19 @@ const START_STREAM: u64 = 0x7374_7274;
 const TRIES: u64 = 1000;
 
 /// Moves every vehicle (in id order) by a uniform draw in the `start_box_m` box centred on its
-/// written position, at least `min_gap_m` from those placed before it.
+/// written position, at least `min_gap_m` from those placed before it; or the field that is
+/// wrong and why.
 pub(super) fn scatter(
-    f: &Fields,
     config: &ScenarioConfig,
     min_gap_m: f64,
     vehicles: &mut [VehicleSpec],
-) -> Result<(), ScenarioError> {
+) -> Result<(), (&'static str, String)> {
     let Some([w, h]) = config.start_box_m else {
         return Ok(());
     };
     for (field, x) in [("start_box_m[0]", w), ("start_box_m[1]", h)] {
         if !(x.is_finite() && x >= 0.0) {
-            return Err(f.invalid(field, format!("must be finite and >= 0, got {x}")));
+            return Err((field, format!("must be finite and >= 0, got {x}")));
         }
     }
     for i in 0..vehicles.len() {
@@ -44,7 +43,7 @@ pub(super) fn scatter(
             }
         }
         let Some((x, y)) = placed else {
-            return Err(f.invalid(
+            return Err((
                 "start_box_m",
                 format!(
                     "vehicle {} found no start {min_gap_m} m clear of the others in {TRIES} draws: the box is too small for the fleet",

@@ -16,12 +16,12 @@ use nalgebra::Vector2;
 use std::path::Path;
 
 /// The checks of one scenario file: every error names the file and the field.
-pub(super) struct Fields<'a> {
+struct Fields<'a> {
     path: &'a Path,
 }
 
 impl Fields<'_> {
-    pub(super) fn invalid(&self, field: &str, message: String) -> ScenarioError {
+    fn invalid(&self, field: &str, message: String) -> ScenarioError {
         ScenarioError::Invalid {
             path: self.path.to_owned(),
             field: field.to_owned(),
@@ -504,7 +504,8 @@ impl Scenario {
             .safety
             .min_separation_m
             .unwrap_or(2.0 * config.safety_radius_m + crate::barrier::DEFAULT_MARGIN_M);
-        crate::scenario::scatter::scatter(&f, &config, gap_m, &mut vehicles)?;
+        super::scatter::scatter(&config, gap_m, &mut vehicles)
+            .map_err(|(field, message)| f.invalid(field, message))?;
         let (formation, slots_m) = formation(&f, &config, &vehicles)?;
         let faults = faults(&f, &config, vehicles.len(), t.duration_s)?;
         let ids: Vec<u32> = vehicles.iter().map(|v| v.vehicle_id).collect();
