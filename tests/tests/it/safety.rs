@@ -13,11 +13,15 @@ const DEADLINE: Duration = Duration::from_secs(240);
 fn random_start(dir: &TempDir, filter: bool) -> PathBuf {
     let text = std::fs::read_to_string(scenario("hexagon-random-start.toml")).unwrap();
     let path = dir.join(&format!("hexagon-seed1-{filter}.toml"));
-    std::fs::write(
-        &path,
-        format!("seed = 1\n{text}\n[safety]\nfilter = {filter}\n"),
-    )
-    .unwrap();
+    let text = text.replace(
+        "[safety]\nfilter = true\n",
+        &format!("[safety]\nfilter = {filter}\n"),
+    );
+    assert!(
+        text.contains(&format!("filter = {filter}")),
+        "the scenario writes [safety]"
+    );
+    std::fs::write(&path, format!("seed = 1\n{text}")).unwrap();
     path
 }
 
