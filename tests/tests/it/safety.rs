@@ -26,21 +26,12 @@ fn random_start(dir: &TempDir, filter: bool) -> PathBuf {
 }
 
 fn run(file: &Path, out: &Path, mode: &str) {
-    shoal(
-        &[
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mode",
-            mode,
-            "--quiet",
-            "--no-plots",
-            "--force",
-        ],
+    run_scenario(
+        file,
+        out,
+        &["--mode", mode, "--no-plots", "--force"],
         DEADLINE,
-    )
-    .assert_success();
+    );
 }
 
 #[test]
