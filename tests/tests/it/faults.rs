@@ -119,6 +119,15 @@ fn assert_exit_detected_fast(ev: &[Value], vehicle: u64, t_fault: f64, realtime:
     );
 }
 
+/// `summary.json`'s `faults` of `out` (checked against its events), with these counts.
+fn assert_fault_counts(out: &Path, expected: &[(&str, u64)]) -> Value {
+    let faults = fault_counts(out);
+    for &(field, n) in expected {
+        assert_eq!(faults[field], n, "{field}: {faults}");
+    }
+    faults
+}
+
 fn kill_a_vehicle(mode: &str) {
     let _heavy = heavy();
     let dir = TempDir::new("kill");
@@ -134,16 +143,16 @@ fn kill_a_vehicle(mode: &str) {
         .unwrap();
     assert_eq!(last["n_active"], 5);
     // One kill, one detection, one reconfiguration; nobody else had to hold.
-    let faults = fault_counts(&out);
-    for (field, n) in [
-        ("injected", 1),
-        ("detected", 1),
-        ("quarantined", 0),
-        ("reconfigured", 1),
-        ("rejoined", 0),
-    ] {
-        assert_eq!(faults[field], n, "{field}: {faults}");
-    }
+    let faults = assert_fault_counts(
+        &out,
+        &[
+            ("injected", 1),
+            ("detected", 1),
+            ("quarantined", 0),
+            ("reconfigured", 1),
+            ("rejoined", 0),
+        ],
+    );
     if mode == "lockstep" {
         // (Realtime: a host stall may put a vehicle in safe mode by deadline.)
         assert_eq!(faults["safe_mode_entries"], 0, "{faults}");
@@ -224,15 +233,15 @@ fn stop_and_continue(mode: &str) {
     assert!(own
         .iter()
         .any(|e| e["on"] == false && e["t_s"].as_f64().unwrap() >= 45.0));
-    let faults = fault_counts(&out);
-    for (field, n) in [
-        ("injected", 2),
-        ("detected", 1),
-        ("reconfigured", 2),
-        ("rejoined", 1),
-    ] {
-        assert_eq!(faults[field], n, "{field}: {faults}");
-    }
+    let faults = assert_fault_counts(
+        &out,
+        &[
+            ("injected", 2),
+            ("detected", 1),
+            ("reconfigured", 2),
+            ("rejoined", 1),
+        ],
+    );
     if mode == "lockstep" {
         assert_eq!(safe.len(), 2, "{safe:?}");
         assert_eq!(faults["safe_mode_entries"], 1, "{faults}");
