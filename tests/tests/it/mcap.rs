@@ -46,6 +46,20 @@ fn read_mcap(dir: &Path) -> BTreeMap<String, Channel> {
     channels
 }
 
+/// The `shoal.run` metadata record of a results directory's `run.mcap`.
+fn run_metadata(dir: &Path) -> BTreeMap<String, String> {
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    let index = summary
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "shoal.run")
+        .expect("shoal.run metadata");
+    mcap::read::metadata(&bytes, index).unwrap().metadata
+}
+
 /// Checks `value` against the subset of JSON Schema the file uses (object properties and
 /// required, array items, number/integer/boolean/string, const alternatives); `at` names the
 /// place for the message.
@@ -251,14 +265,9 @@ fn the_triangles_mcap_holds_every_row_on_foxglove_schemas_with_the_csvs_values()
         att.data.as_ref(),
         std::fs::read(out.join("scenario.toml")).unwrap().as_slice()
     );
-    let meta = summary
-        .metadata_indexes
-        .iter()
-        .find(|m| m.name == "shoal.run")
-        .expect("shoal.run metadata");
-    let meta = mcap::read::metadata(&bytes, meta).unwrap();
-    assert_eq!(meta.metadata["vehicles"], "3");
-    assert_eq!(meta.metadata["status"], "ok");
+    let meta = run_metadata(&out);
+    assert_eq!(meta["vehicles"], "3");
+    assert_eq!(meta["status"], "ok");
 }
 
 #[test]
@@ -288,22 +297,15 @@ fn a_fault_runs_events_are_log_messages_and_export_writes_the_same_bytes_again()
         validate(&channels["/events"].schema_json, m, &format!("/events#{i}"));
     }
     // The run's metadata counts them as summary.json does.
-    let bytes = std::fs::read(out.join("run.mcap")).unwrap();
-    let file = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let meta = file
-        .metadata_indexes
-        .iter()
-        .find(|m| m.name == "shoal.run")
-        .expect("shoal.run metadata");
-    let meta = mcap::read::metadata(&bytes, meta).unwrap();
+    let meta = run_metadata(&out);
     let faults = fault_counts(&out);
     assert!(
-        meta.metadata["faults"].starts_with(&format!(
+        meta["faults"].starts_with(&format!(
             "{} injected, {} detected (0 quarantined; worst detection ",
             faults["injected"], faults["detected"]
         )),
         "{}",
-        meta.metadata["faults"]
+        meta["faults"]
     );
     // After the kill the actual polygon has the two survivors.
     let polygons = &channels["/formation/polygons"].messages;
