@@ -331,8 +331,8 @@ fn in_process(n: usize, steps: u64, scenario: &Path) -> Result<CaseRecord> {
     let mut first: Option<Instant> = None;
     let mut last = Instant::now();
     let cpu_before_s = shoal_ipc::process::thread_cpu_s();
-    let mut law = shoal_run::laws::law_for(&sc)?;
-    shoal_core::sim::run_in_process(&sc, law.as_mut(), &mut Discard, &mut |_, _| {
+    let mut laws = shoal_run::laws::laws_for(&sc)?;
+    shoal_core::sim::run_in_process(&sc, &mut laws, &mut Discard, &mut |_, _| {
         let now = Instant::now();
         match first {
             None => first = Some(now),

@@ -15,7 +15,7 @@ use std::fmt::Write as _;
 /// machine holds (its open files, maps, tasks, `/dev/shm` and memory:
 /// [`shoal_ipc::capacity`]), or faults in one process.
 pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), BadInput> {
-    crate::laws::law_for(sc)?;
+    crate::laws::laws_for(sc)?;
     let multi = mode != Mode::InProcess;
     if multi && sc.n() > MAX_VEHICLES {
         return Err(BadInput(format!(
@@ -36,6 +36,15 @@ pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), Ba
                     mode.name()
                 ))
             })?;
+    }
+    let onboard = sc.config.control.placement == shoal_core::scenario::ControlPlacement::Vehicle;
+    if onboard && multi {
+        return Err(BadInput(format!(
+            "{}: `control.placement`: a law on the vehicles runs in --mode in-process only so far \
+             (--mode {} flies the law on the coordinator)",
+            sc.source.display(),
+            mode.name()
+        )));
     }
     if faults && !multi {
         return Err(BadInput(

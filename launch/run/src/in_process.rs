@@ -72,8 +72,8 @@ pub fn run_in_process(sc: &Scenario, out: &OutputDir, progress: &RunProgress) ->
         trajectory: out.create("trajectory.csv")?,
         formation: out.create("formation.csv")?,
     };
-    let mut law = crate::laws::law_for(sc)?;
-    let result = sim::run_in_process(sc, law.as_mut(), &mut sink, &mut |k, step| {
+    let mut laws = crate::laws::laws_for(sc)?;
+    let result = sim::run_in_process(sc, &mut laws, &mut sink, &mut |k, step| {
         progress.step(k, step)
     });
     sink.trajectory.commit()?;

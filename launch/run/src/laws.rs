@@ -18,3 +18,9 @@ pub fn laws() -> Laws {
 pub fn law_for(sc: &Scenario) -> Result<Box<dyn FormationLaw>, BadInput> {
     laws().build(sc).map_err(|e| BadInput(e.to_string()))
 }
+
+/// Every instance of the scenario's law a run in one process flies (one, or one per vehicle
+/// with `[control] placement = "vehicle"`); errors as [`law_for`].
+pub fn laws_for(sc: &Scenario) -> Result<Vec<Box<dyn FormationLaw>>, BadInput> {
+    laws().build_all(sc).map_err(|e| BadInput(e.to_string()))
+}

@@ -38,9 +38,9 @@ pub fn run_one(sweep: &Sweep, run: &RunSpec, keep: Option<&Path>) -> SweepRow {
 fn run_figures(sweep: &Sweep, run: &RunSpec, keep: Option<&Path>) -> Result<RunFigures, String> {
     sweep.text_of(run).and_then(|text| {
         let sc = Scenario::from_toml_str(&text, &sweep.base_path).map_err(|e| e.to_string())?;
-        let mut law = shoal_run::laws::law_for(&sc).map_err(|e| e.to_string())?;
+        let mut laws = shoal_run::laws::laws_for(&sc).map_err(|e| e.to_string())?;
         let mut m = RunMetrics::new(&sc);
-        shoal_core::sim::simulate(&sc, law.as_mut(), &mut m).map_err(|e| e.to_string())?;
+        shoal_core::sim::simulate(&sc, &mut laws, &mut m).map_err(|e| e.to_string())?;
         if let Some(dir) = keep {
             let dir = dir.join(format!("run-{:04}", run.index));
             shoal_run::in_process::in_process_into(

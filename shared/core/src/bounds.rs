@@ -219,7 +219,8 @@ mod tests {
             let mut log = Text::default();
             crate::sim::run_in_process(
                 &sc,
-                &mut crate::law::paper::PaperLaw::default(),
+                &mut [Box::new(crate::law::paper::PaperLaw::default())
+                    as Box<dyn crate::law::FormationLaw>],
                 &mut log,
                 &mut |_, _| {},
             )

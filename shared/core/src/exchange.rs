@@ -221,40 +221,7 @@ impl Exchange {
     }
 
     fn predict_from(&self, i: usize, s: Sample, t_s: f64) -> VehicleState {
-        let a = self.drag_rate_per_s;
-        let mut p = s.state.position_m();
-        let v0 = s.state.world_velocity_mps();
-        let mut v = v0;
-        let plan = &self.schedule[i];
-        // The command in effect at the sample, then each change up to now.
-        let mut at = s.t_s;
-        let mut u = plan
-            .iter()
-            .take_while(|(from, _)| *from <= at)
-            .last()
-            .map_or(Vector2::zeros(), |(_, u)| *u);
-        let t_m = s.t_s;
-        let changes = plan.iter().filter(|(from, _)| *from > t_m && *from < t_s);
-        for &(from, next) in changes.chain(std::iter::once(&(t_s, Vector2::zeros()))) {
-            (p, v) = particle(p, v, u, a, from - at);
-            at = from;
-            u = next;
-        }
-        // The heading turns with the velocity (the sideslip kept), the body speeds follow.
-        let mut psi = s.state.psi_rad;
-        if v0.norm() > 1e-3 && v.norm() > 1e-3 {
-            let turn = v0.x * v.y - v0.y * v.x;
-            psi += turn.atan2(v0.dot(&v));
-        }
-        let (sn, cs) = psi.sin_cos();
-        VehicleState {
-            x_m: p.x,
-            y_m: p.y,
-            psi_rad: psi,
-            u_mps: cs * v.x + sn * v.y,
-            v_mps: -sn * v.x + cs * v.y,
-            r_radps: s.state.r_radps,
-        }
+        predict(s, &self.schedule[i], self.drag_rate_per_s, t_s)
     }
 
     /// The commands of step k (time `t_s`): `commands[i]` what goes to vehicle i (`None`:
@@ -329,6 +296,32 @@ impl Exchange {
 }
 
 impl Exchange {
+    /// The fate at each vehicle of the coordinator's broadcast of step k (time `t_s`): the
+    /// interval over which it hears it whole, or `None` (lost: the draw, half duplex, another
+    /// vehicle's report heard at once). A vehicle on board hears it at once; over the ideal
+    /// link every vehicle does.
+    pub fn broadcast_fates(&self, k: u64, t_s: f64) -> Vec<Option<(f64, f64)>> {
+        let n = self.heard.len();
+        let Some(link) = &self.link else {
+            return vec![Some((t_s, t_s)); n];
+        };
+        let here = self.coordinator_m(link);
+        (0..n)
+            .map(|i| {
+                if link.on_board(i) {
+                    return Some((t_s, t_s));
+                }
+                let at = self.heard[i].map(|h| h.medium_m);
+                let range = at.map_or(0.0, |p| {
+                    link.slant_m((p - here).norm(), link.host().is_none())
+                });
+                let clear = at.is_none_or(|p| !self.hears_a_report(link, i, p, t_s, range));
+                let travel = link.downlink(i, k, self.dt_s, range)?;
+                clear.then_some((t_s + range / link.sound_speed_mps, t_s + travel))
+            })
+            .collect()
+    }
+
     /// True if vehicle `i` at `p_m`, hearing the broadcast of `t_s` over `range_m`, hears
     /// another vehicle's report at the same time (both signals at its modem: the broadcast is
     /// lost there).
@@ -349,9 +342,75 @@ impl Exchange {
     }
 }
 
+/// A vehicle's state at `t_s` predicted from its sample `s` as the particle of eq. (30) with
+/// drag rate `a` under `plan` ((from s, particle command), ascending): solved exactly over each
+/// interval of constant command. Its heading turns with its velocity; its yaw rate is the
+/// sample's.
+pub(crate) fn predict(s: Sample, plan: &[(f64, Vector2<f64>)], a: f64, t_s: f64) -> VehicleState {
+    let (p, v) = predict_particle(s, plan, a, t_s);
+    turned(&s.state, p, v)
+}
+
+/// The particle's position and velocity of [`predict`].
+pub(crate) fn predict_particle(
+    s: Sample,
+    plan: &[(f64, Vector2<f64>)],
+    a: f64,
+    t_s: f64,
+) -> (Vector2<f64>, Vector2<f64>) {
+    let mut p = s.state.position_m();
+    let mut v = s.state.world_velocity_mps();
+    // The command in effect at the sample, then each change up to now.
+    let mut at = s.t_s;
+    let mut u = command_at(plan, at);
+    let t_m = s.t_s;
+    let changes = plan.iter().filter(|(from, _)| *from > t_m && *from < t_s);
+    for &(from, next) in changes.chain(std::iter::once(&(t_s, Vector2::zeros()))) {
+        (p, v) = particle(p, v, u, a, from - at);
+        at = from;
+        u = next;
+    }
+    (p, v)
+}
+
+/// The command of `plan` in effect at `t_s` (zero before its first).
+pub(crate) fn command_at(plan: &[(f64, Vector2<f64>)], t_s: f64) -> Vector2<f64> {
+    // The plan is sorted by time.
+    match plan.partition_point(|(from, _)| *from <= t_s) {
+        0 => Vector2::zeros(),
+        i => plan[i - 1].1,
+    }
+}
+
+/// The state of a vehicle sampled at `s` that is now at `p` with velocity `v`: the heading
+/// turns with the velocity (the sideslip kept), the body speeds follow; the yaw rate is the
+/// sample's.
+pub(crate) fn turned(s: &VehicleState, p: Vector2<f64>, v: Vector2<f64>) -> VehicleState {
+    let v0 = s.world_velocity_mps();
+    let mut psi = s.psi_rad;
+    if v0.norm() > 1e-3 && v.norm() > 1e-3 {
+        let turn = v0.x * v.y - v0.y * v.x;
+        psi += turn.atan2(v0.dot(&v));
+    }
+    let (sn, cs) = psi.sin_cos();
+    VehicleState {
+        x_m: p.x,
+        y_m: p.y,
+        psi_rad: psi,
+        u_mps: cs * v.x + sn * v.y,
+        v_mps: -sn * v.x + cs * v.y,
+        r_radps: s.r_radps,
+    }
+}
+
 /// Appends "from `from_s` on, `u`" to a vehicle's plan, dropping what its newest sample no
 /// longer needs (every entry before the one in effect at the sample).
-fn plan(plan: &mut Vec<(f64, Vector2<f64>)>, from_s: f64, u: Vector2<f64>, seen: Option<Sample>) {
+pub(crate) fn plan(
+    plan: &mut Vec<(f64, Vector2<f64>)>,
+    from_s: f64,
+    u: Vector2<f64>,
+    seen: Option<Sample>,
+) {
     // Entries arrive in time order except when a nearer vehicle's broadcast lands sooner;
     // keep the plan sorted.
     let at = plan.partition_point(|(f, _)| *f <= from_s);
@@ -365,7 +424,7 @@ fn plan(plan: &mut Vec<(f64, Vector2<f64>)>, from_s: f64, u: Vector2<f64>, seen:
 }
 
 /// The exact solution of `p_ddot = a p_dot + u` over `h` seconds from (p, v).
-fn particle(
+pub(crate) fn particle(
     p: Vector2<f64>,
     v: Vector2<f64>,
     u: Vector2<f64>,

@@ -23,6 +23,7 @@ pub mod law;
 pub mod link;
 pub mod metrics;
 pub mod model;
+pub mod onboard;
 pub mod orientation;
 pub mod record;
 pub mod rejoin;

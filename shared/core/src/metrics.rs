@@ -167,13 +167,19 @@ mod tests {
         let mut rows = Keep(String::new(), String::new());
         crate::sim::run_in_process(
             &sc,
-            &mut crate::law::paper::PaperLaw::default(),
+            &mut [Box::new(crate::law::paper::PaperLaw::default())
+                as Box<dyn crate::law::FormationLaw>],
             &mut rows,
             &mut |_, _| {},
         )
         .unwrap();
         let mut m = RunMetrics::new(&sc);
-        crate::sim::simulate(&sc, &mut crate::law::paper::PaperLaw::default(), &mut m).unwrap();
+        crate::sim::simulate(
+            &sc,
+            &mut crate::law::Laws::builtin().build_all(&sc).unwrap(),
+            &mut m,
+        )
+        .unwrap();
         let f = m.figures();
         let formation: Vec<Vec<f64>> = rows
             .1

@@ -9,7 +9,7 @@ use crate::formation::FormationStep;
 use crate::law::{FormationLaw, Knowledge, LawError, Orders};
 use crate::model::VehicleState;
 use crate::record;
-use crate::scenario::Scenario;
+use crate::scenario::{ControlPlacement, Scenario};
 use crate::vehicle::VehicleCore;
 use nalgebra::Vector2;
 
@@ -55,8 +55,26 @@ pub trait SimObserver {
 }
 
 /// The closed loop of a scenario in one process, tick by tick, shown to `obs`, under the
-/// formation law `law` (the scenario's, built by [`crate::law::Laws::build`]).
+/// scenario's formation law: `laws` holds its instances, as [`crate::law::Laws::build_all`]
+/// builds them (one on the coordinator, or one per vehicle with `placement = "vehicle"`,
+/// [`crate::onboard`]).
 pub fn simulate(
+    sc: &Scenario,
+    laws: &mut [Box<dyn FormationLaw>],
+    obs: &mut dyn SimObserver,
+) -> Result<(), SimError> {
+    match (sc.config.control.placement, laws) {
+        (ControlPlacement::Vehicle, laws) => crate::onboard::simulate_onboard(sc, laws, obs),
+        (ControlPlacement::Coordinator, [law]) => simulate_central(sc, law.as_mut(), obs),
+        (ControlPlacement::Coordinator, laws) => Err(SimError::Law(LawError::new(
+            &sc.config.control.law,
+            0.0,
+            format!("{} law instances for the coordinator's one", laws.len()),
+        ))),
+    }
+}
+
+fn simulate_central(
     sc: &Scenario,
     law: &mut dyn FormationLaw,
     obs: &mut dyn SimObserver,
@@ -99,27 +117,40 @@ pub fn simulate(
             let meant: Vec<_> = orders.particle_mps2.iter().map(|&u| Some(u)).collect();
             held = exchange.downlink(k, t_s, &sent, &meant);
         }
-        for (v, order) in vehicles.iter_mut().zip(&held) {
-            v.sense_current(k);
-            let (out, command) = match *order {
-                Some(u) => (v.control(u), u),
-                None => (v.hold(), Vector2::zeros()),
-            };
-            obs.row(k, &v.record(t_s, &out, command))?;
-            if k < sc.steps {
-                v.advance(&out.inputs, sc.dt_s);
-                if !v.state.is_finite() {
-                    obs.end_of_step(k)?;
-                    return Err(SimError::NonFinite {
-                        vehicle_id: v.vehicle_id,
-                        t_s: sc.time_s(k + 1),
-                    });
-                }
-            }
-        }
-        obs.end_of_step(k)?;
+        step_vehicles(sc, &mut vehicles, &held, k, obs)?;
     }
     Ok(())
+}
+
+/// Step k of every vehicle: each turns what it holds into inputs (`None`: nothing yet, it
+/// holds safe inputs), logs its row, and integrates to step k + 1.
+pub(crate) fn step_vehicles(
+    sc: &Scenario,
+    vehicles: &mut [VehicleCore],
+    held: &[Option<Vector2<f64>>],
+    k: u64,
+    obs: &mut dyn SimObserver,
+) -> Result<(), SimError> {
+    let t_s = sc.time_s(k);
+    for (v, order) in vehicles.iter_mut().zip(held) {
+        v.sense_current(k);
+        let (out, command) = match *order {
+            Some(u) => (v.control(u), u),
+            None => (v.hold(), Vector2::zeros()),
+        };
+        obs.row(k, &v.record(t_s, &out, command))?;
+        if k < sc.steps {
+            v.advance(&out.inputs, sc.dt_s);
+            if !v.state.is_finite() {
+                obs.end_of_step(k)?;
+                return Err(SimError::NonFinite {
+                    vehicle_id: v.vehicle_id,
+                    t_s: sc.time_s(k + 1),
+                });
+            }
+        }
+    }
+    obs.end_of_step(k).map_err(SimError::from)
 }
 
 /// What the in-process coordinator knows of the whole fleet at a control step (every vehicle
@@ -228,11 +259,11 @@ impl SimObserver for Formatter<'_> {
     }
 }
 
-/// Runs the scenario in one process under `law`, writing its rows to `sink`. `on_step(k,
-/// step)` sees every coordinator step (progress).
+/// Runs the scenario in one process under its law's instances `laws` (see [`simulate`]),
+/// writing its rows to `sink`. `on_step(k, step)` sees every control step (progress).
 pub fn run_in_process(
     sc: &Scenario,
-    law: &mut dyn FormationLaw,
+    laws: &mut [Box<dyn FormationLaw>],
     sink: &mut dyn RowSink,
     on_step: &mut dyn FnMut(u64, &FormationStep),
 ) -> Result<(), SimError> {
@@ -247,7 +278,7 @@ pub fn run_in_process(
         traj: String::with_capacity(1 << 16),
         form: String::with_capacity(1 << 14),
     };
-    let result = simulate(sc, law, &mut f);
+    let result = simulate(sc, laws, &mut f);
     // The rows up to a failure are kept (they say where it went wrong).
     f.flush()?;
     result

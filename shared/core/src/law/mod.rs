@@ -219,6 +219,16 @@ impl Laws {
         &self.entries
     }
 
+    /// Every instance of the scenario's law a run flies: one on the coordinator, or one per
+    /// vehicle (`[control] placement = "vehicle"`), each with its own state.
+    pub fn build_all(&self, sc: &Scenario) -> Result<Vec<Box<dyn FormationLaw>>, ScenarioError> {
+        let count = match sc.config.control.placement {
+            crate::scenario::ControlPlacement::Coordinator => 1,
+            crate::scenario::ControlPlacement::Vehicle => sc.n(),
+        };
+        (0..count).map(|_| self.build(sc)).collect()
+    }
+
     /// The scenario's law (`[control] law`), built from its parameters; an unknown name or
     /// parameters the law refuses are the scenario's error, naming the field.
     pub fn build(&self, sc: &Scenario) -> Result<Box<dyn FormationLaw>, ScenarioError> {

@@ -81,7 +81,7 @@ fn a_law_that_raises_returns_nan_or_too_few_commands_ends_the_run_with_its_rows_
         ("nan", "non-finite command [NaN, NaN]"),
         ("short", "returned 2 commands for 3 vehicles"),
     ] {
-        let mut law = Faulty { t_fail_s: 1.0, how };
+        let mut law = [Box::new(Faulty { t_fail_s: 1.0, how }) as Box<dyn FormationLaw>];
         let mut rows = Rows::default();
         let e = run_in_process(&sc, &mut law, &mut rows, &mut |_, _| {}).unwrap_err();
         let text = e.to_string();
@@ -115,9 +115,9 @@ fn laws_are_open_a_program_adds_and_replaces_them_by_name() {
     let names: Vec<_> = laws.entries().iter().map(|e| e.name).collect();
     assert_eq!(names, ["paper", "mine"]);
     let sc = triangle("law = \"mine\"\n").unwrap();
-    let mut law = laws.build(&sc).unwrap();
+    let mut law = laws.build_all(&sc).unwrap();
     let mut rows = Rows::default();
-    run_in_process(&sc, law.as_mut(), &mut rows, &mut |_, _| {}).unwrap();
+    run_in_process(&sc, &mut law, &mut rows, &mut |_, _| {}).unwrap();
     assert_eq!(rows.formation_lines, 1 + 501);
 }
 

@@ -122,6 +122,7 @@ impl LinkConfig {
             ("modulation", self.modulation.is_some()),
             ("burst", self.burst.is_some()),
             ("vehicle_depth_m", self.vehicle_depth_m.is_some()),
+            ("topology", self.topology != super::Topology::Star),
         ];
         match overridden.iter().find(|(_, set)| *set) {
             Some((field, _)) => Err((
@@ -281,7 +282,12 @@ impl Figures {
         broadcast_bits: f64,
     ) -> Result<(), (&'static str, String)> {
         let rate = self.channel.bit_rate_bps;
-        for (what, bits) in [("a report", report_bits), ("the broadcast", broadcast_bits)] {
+        let broadcast = if broadcast_bits > 0.0 {
+            "the broadcast"
+        } else {
+            "a report"
+        };
+        for (what, bits) in [("a report", report_bits), (broadcast, broadcast_bits)] {
             let need = self.preamble_s + bits / rate;
             if self.packet_s + 1e-12 < need {
                 return Err((

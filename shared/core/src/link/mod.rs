@@ -49,6 +49,23 @@ pub enum LinkPreset {
     ShortRange,
 }
 
+/// Who hears whose packets: what a vehicle-side formation law (`[control] placement =
+/// "vehicle"`) learns of the others, and how.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Topology {
+    /// Reports go to the coordinator, which broadcasts commands in slot 0 (the coordinator
+    /// flies the law). The default.
+    #[default]
+    Star,
+    /// Every vehicle's report in its slot is heard by the other vehicles, each over its own
+    /// range, travel time, loss draw and half duplex; the coordinator's slot is silent.
+    Peer,
+    /// Reports go to the coordinator (the surface node), which rebroadcasts in slot 0 the
+    /// newest state it holds of every vehicle.
+    Relay,
+}
+
 /// Where the coordinator sits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -114,6 +131,11 @@ pub struct LinkConfig {
     pub burst: Option<Burst>,
     /// The vehicles' depth below the surface coordinator, m, for slant ranges (0).
     pub vehicle_depth_m: Option<f64>,
+    /// `star` (reports to the coordinator, its commands back: the default), `peer` (every
+    /// vehicle hears the others' reports) or `relay` (the coordinator rebroadcasts the fleet's
+    /// states); `peer` and `relay` carry what a vehicle-side law needs (`[control] placement =
+    /// "vehicle"`).
+    pub topology: Topology,
 }
 
 /// A link's figures, resolved and checked.
@@ -157,6 +179,8 @@ pub struct LinkParams {
     pub slots: u64,
     /// The run's seed.
     pub seed: u64,
+    /// Who hears whose packets.
+    pub topology: Topology,
 }
 
 /// The random stream of link losses (see [`crate::current::uniform`]).
@@ -177,6 +201,13 @@ const FIX_STREAM: u64 = 0x6669_7865_0000_0000; // "fixe"
 pub const REPORT_BITS: f64 = 7.0 * 32.0;
 /// Bits of the broadcast's header (a 64-bit tick); each command adds two 32-bit floats.
 pub const BROADCAST_HEADER_BITS: f64 = 64.0;
+/// Bits of one vehicle's entry in a relay broadcast: x, y, psi, u, v, r as 32-bit floats and
+/// the sample's age as a 16-bit count of control periods.
+pub const RELAY_ENTRY_BITS: f64 = 6.0 * 32.0 + 16.0;
+/// The streams of the loss draws and burst chains between two vehicles (`peer`): one per
+/// (sender, receiver) pair.
+const PEER_STREAM: u64 = 0x7065_6572_0000_0000; // "peer"
+const BURST_PEER_STREAM: u64 = 0x7065_6572_8000_0000;
 
 impl LinkConfig {
     /// True for the ideal link.
@@ -212,7 +243,13 @@ impl LinkConfig {
             })
             .collect();
         let slots = next;
-        let broadcast_bits = BROADCAST_HEADER_BITS + 64.0 * ids.len() as f64;
+        let n = ids.len() as f64;
+        let broadcast_bits = match self.topology {
+            Topology::Star => BROADCAST_HEADER_BITS + 64.0 * n,
+            Topology::Relay => BROADCAST_HEADER_BITS + RELAY_ENTRY_BITS * n,
+            // The coordinator's slot is silent.
+            Topology::Peer => 0.0,
+        };
         f.refuse_short_packets(REPORT_BITS, broadcast_bits)?;
         let frame_s = slots as f64 * f.slot_s;
         let timeout = self.command_timeout_s.unwrap_or(3.0 * frame_s);
@@ -246,6 +283,7 @@ impl LinkConfig {
             slot_of,
             slots,
             seed,
+            topology: self.topology,
         }))
     }
 }
@@ -401,6 +439,33 @@ impl LinkParams {
         Some(travel)
     }
 
+    /// The fate at vehicle `to` of vehicle `from`'s report sent at step k over `range_m`
+    /// (`peer`): its arrival (s after t_k), or `None` if the pair's draw loses it. Half duplex
+    /// and overlaps at the receiver are the medium's to check (it knows what else is sent).
+    pub fn peer(&self, from: usize, to: usize, k: u64, range_m: f64) -> Option<f64> {
+        let pair = ((from as u64) << 20) | to as u64;
+        self.survives(
+            PEER_STREAM + pair,
+            BURST_PEER_STREAM + pair,
+            k,
+            range_m,
+            self.report_bits,
+        )
+        .then(|| self.travel_s(range_m))
+    }
+
+    /// The intervals over which vehicle `i` sends in the frames around `t_s` (half duplex:
+    /// it hears nothing then); none for a vehicle on board the coordinator's.
+    pub fn sending_s(&self, i: usize, t_s: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let frame = self.frame_s();
+        let first = (t_s / frame).floor() - 1.0;
+        let slot = self.slot_of[i];
+        (0..3).filter_map(move |f| {
+            let s = (first + f as f64) * frame + slot? as f64 * self.slot_s;
+            Some((s, s + self.packet_s))
+        })
+    }
+
     /// The fate of vehicle `i`'s position fix measured at step k over `range_m` (it rides the
     /// broadcast of step k): its arrival (s after t_k), or `None` if lost, by the loss law for
     /// its bits and the vehicle's downlink burst chain (a bad channel loses both).
@@ -421,7 +486,7 @@ impl LinkParams {
 }
 
 /// True if the open intervals (a0, a1) and (b0, b1) share time.
-fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
+pub(crate) fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
     a.0 < b.1 && b.0 < a.1
 }
 

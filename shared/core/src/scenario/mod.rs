@@ -156,6 +156,22 @@ pub struct ControlConfig {
     /// The law's own parameters, e.g. `{ k_p_per_s2 = 0.2, graph = "ring" }`: the law checks
     /// them (each law documents its table; `paper` takes none). Default: empty.
     pub law_params: toml::Table,
+    /// Where the law runs: `coordinator` (one law for the fleet, from what reaches the
+    /// coordinator) or `vehicle` (each vehicle runs it from its own state and its picture of
+    /// the others, heard over `[link] topology = "peer" | "relay"`; [`crate::onboard`]).
+    /// Default `coordinator`.
+    pub placement: ControlPlacement,
+}
+
+/// Where the formation law runs (`[control] placement`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlPlacement {
+    /// On the coordinator, for the whole fleet.
+    #[default]
+    Coordinator,
+    /// On every vehicle, each from its own picture of the fleet.
+    Vehicle,
 }
 
 impl Default for ControlConfig {
@@ -180,6 +196,7 @@ impl Default for ControlConfig {
             predict_states: true,
             law: DEFAULT_LAW.to_owned(),
             law_params: toml::Table::new(),
+            placement: ControlPlacement::Coordinator,
         }
     }
 }

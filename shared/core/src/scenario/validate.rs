@@ -492,6 +492,38 @@ fn usbl_over_link(
     Ok(())
 }
 
+/// Where the law runs against what the link carries: a vehicle-side law needs the others'
+/// states (`peer` or `relay`, or the ideal link), and only it has a use for them.
+fn placement(
+    f: &Fields<'_>,
+    config: &ScenarioConfig,
+    link: Option<&crate::link::LinkParams>,
+) -> Result<(), ScenarioError> {
+    use super::ControlPlacement;
+    use crate::link::Topology;
+    let topology = link.map(|l| l.topology);
+    match (config.control.placement, topology) {
+        (ControlPlacement::Vehicle, Some(Topology::Star)) => Err(f.invalid(
+            "control.placement",
+            "a law on the vehicles hears the others over [link] topology = \"peer\" or \"relay\"; \
+             this link only carries reports to the coordinator and its commands back (topology = \"star\")"
+                .to_owned(),
+        )),
+        (ControlPlacement::Coordinator, Some(Topology::Peer | Topology::Relay)) => Err(f.invalid(
+            "link.topology",
+            "peer and relay carry the vehicles' states to each other, for a law on the vehicles: \
+             set [control] placement = \"vehicle\""
+                .to_owned(),
+        )),
+        (_, Some(Topology::Peer)) if link.and_then(|l| l.host()).is_some() => Err(f.invalid(
+            "link.coordinator",
+            "with topology = \"peer\" every vehicle needs its own slot: the coordinator cannot sit on one"
+                .to_owned(),
+        )),
+        _ => Ok(()),
+    }
+}
+
 impl Scenario {
     /// Validates an already-parsed configuration.
     pub fn from_config(config: ScenarioConfig, path: &Path) -> Result<Self, ScenarioError> {
@@ -514,6 +546,7 @@ impl Scenario {
             .resolve(&ids, t.dt_s, t.control_steps, config.seed)
             .map_err(|(field, message)| f.invalid(&format!("link.{field}"), message))?;
         usbl_over_link(&f, &config, link.as_ref(), &mut vehicles)?;
+        placement(&f, &config, link.as_ref())?;
         let barrier = config
             .safety
             .barrier(config.safety_radius_m, formation.drag_rate_per_s)
