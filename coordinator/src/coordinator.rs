@@ -10,8 +10,9 @@ use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, LossCause, Source};
 use shoal_core::exchange::{Exchange, Sample};
 use shoal_core::law::{FormationLaw, Knowledge, Orders};
+use shoal_core::onboard::medium::{Heard, Medium};
 use shoal_core::record::{FormationRecord, MemberChange, TickLayout, TickMember, TickRecord};
-use shoal_core::scenario::Scenario;
+use shoal_core::scenario::{ControlPlacement, Scenario};
 use shoal_ipc::clock::{Clock, LazyInstant};
 use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::stats::CoordinatorStats;
@@ -65,6 +66,9 @@ pub struct Coordinator<'a, Io> {
     orders: Orders,
     /// Between the vehicles and the controller: what it has of each and what each holds.
     pub(crate) exchange: Exchange,
+    /// With the law on the vehicles: the water between them, which this process simulates
+    /// (it alone sees every true position).
+    medium: Option<Medium>,
     /// What the present tick changed of each vehicle's membership, and whether it re-derived
     /// the controller (the replay record, [`TickRecord`]).
     pub(crate) tick_changes: Vec<MemberChange>,
@@ -113,6 +117,8 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             law,
             orders: Orders::default(),
             exchange,
+            medium: (sc.config.control.placement == ControlPlacement::Vehicle)
+                .then(|| Medium::of(sc)),
             tick_changes: vec![MemberChange::default(); sc.n()],
             tick_reconfigured: false,
             tick_layout,
@@ -176,7 +182,14 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         let t_s = self.sc.time_s(k);
         let active = self.fleet.active_ids();
         let mut commands: Vec<Option<Vector2<f64>>> = vec![None; self.sc.n()];
-        if !active.is_empty() {
+        let mut heard = Vec::new();
+        if self.medium.is_some() {
+            heard = self.carry(k, t_s)?;
+            for &i in &active {
+                // The vehicle computes its own command; this one says it is in the formation.
+                commands[i] = Some(Vector2::zeros());
+            }
+        } else if !active.is_empty() {
             // What the medium carries of each active vehicle reaches the exchange, which says
             // what the coordinator has of it at this tick (and predicts it to now).
             for &i in &active {
@@ -255,13 +268,48 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             commands = self.exchange.downlink(k, t_s, &commands, &meant);
         }
         self.io
-            .write_commands(k, t_s, self.incarnation, &commands, 0, wake)?;
+            .write_commands(k, t_s, self.incarnation, &commands, &heard, 0, wake)?;
         if !wake {
             return Ok(None);
         }
         let written = self.io.clock().now();
         self.io.publish_commands();
         Ok(Some(written))
+    }
+
+    /// With the law on the vehicles, tick k: the medium carries every vehicle's state
+    /// ([`Medium::step`]), its copies go on the medium board, and the record holds the true
+    /// figures ([`shoal_core::onboard::true_figures`]); returns what reached each vehicle.
+    fn carry(&mut self, k: u64, t_s: f64) -> Result<Vec<Heard>> {
+        let samples = self
+            .fleet
+            .members
+            .iter()
+            .map(|m| {
+                m.latest.map(|l| Sample {
+                    state: l.state(),
+                    t_s: l.t_s,
+                    medium_m: l.medium_position_m(),
+                })
+            })
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| anyhow::anyhow!("tick {k}: a vehicle has no state"))?;
+        let Some(medium) = self.medium.as_mut() else {
+            return Ok(Vec::new());
+        };
+        let heard = medium.step(k, t_s, &samples);
+        let positions: Vec<Vector2<f64>> = samples.iter().map(|s| s.medium_m).collect();
+        let mut step = shoal_core::onboard::true_figures(self.sc, t_s, &positions);
+        let n = self.sc.n();
+        if self.sc.link.is_some() {
+            step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();
+        }
+        let copies: Vec<_> = (0..n).map(|j| medium.posted(j)).collect();
+        self.record.clear();
+        self.layout.push(&mut self.record, t_s, &step);
+        self.io.log(&self.record)?;
+        self.io.write_medium(&copies);
+        Ok(heard)
     }
 
     /// The vehicles out of the formation (lost, quarantined, away) as last known from a valid
@@ -354,6 +402,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             self.sc.time_s(k),
             self.incarnation,
             &none,
+            &[],
             COMMAND_FLAG_SYNC,
             true,
         )?;

@@ -7,6 +7,7 @@
 use anyhow::{Context, Result};
 use nalgebra::Vector2;
 use shoal_core::event::Event;
+use shoal_core::onboard::medium::{Heard, PostedCopies};
 use shoal_ipc::clock::{monotonic_ns, Clock, SystemClock};
 use shoal_ipc::control::{announce, Control, FromChild, Misbehave};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
@@ -41,9 +42,13 @@ pub trait CoordinatorIo {
         t_s: f64,
         incarnation: u32,
         commands: &[Option<Vector2<f64>>],
+        heard: &[Heard],
         flags: u32,
         arm: bool,
     ) -> Result<()>;
+    /// Writes what the medium carries of each vehicle (`copies[i]`: vehicle i's copies of its
+    /// state on the water) for the vehicles that fly the law themselves.
+    fn write_medium(&mut self, copies: &[PostedCopies]);
     /// Wakes every vehicle waiting for the commands just written.
     fn publish_commands(&mut self);
     /// Watches vehicle `i`'s process `pid`; false if it cannot be watched (already gone).
@@ -115,6 +120,7 @@ impl CoordinatorIo for ProcessIo<'_> {
         t_s: f64,
         incarnation: u32,
         commands: &[Option<Vector2<f64>>],
+        heard: &[Heard],
         flags: u32,
         arm: bool,
     ) -> Result<()> {
@@ -128,7 +134,11 @@ impl CoordinatorIo for ProcessIo<'_> {
         };
         Ok(self
             .ports
-            .write_commands(seq, t_s, incarnation, commands, flags, arm)?)
+            .write_commands(seq, t_s, incarnation, commands, heard, flags, arm)?)
+    }
+
+    fn write_medium(&mut self, copies: &[PostedCopies]) {
+        self.ports.write_medium(|i| copies[i]);
     }
 
     fn publish_commands(&mut self) {

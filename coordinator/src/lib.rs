@@ -87,8 +87,14 @@ pub fn run(args: &Args, laws: &Laws) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = CoordinatorPorts::open(&ns, sc.n(), args.run.incarnation, StateBounds::of(&sc))
-        .context("opening the coordinator's iceoryx2 ports")?;
+    let ports = CoordinatorPorts::open(
+        &ns,
+        sc.n(),
+        args.run.incarnation,
+        StateBounds::of(&sc),
+        sc.config.control.placement,
+    )
+    .context("opening the coordinator's iceoryx2 ports")?;
     // The values, not their text: the launcher formats them when it merges the parts.
     let layout = sc.formation_layout();
     let mut rows = RowFile::append_formation_records_to(&args.run.rows, layout)

@@ -70,12 +70,14 @@ impl CoordinatorIo for ReplayIo {
         _t_s: f64,
         _incarnation: u32,
         commands: &[Option<Vector2<f64>>],
+        _heard: &[shoal_core::onboard::medium::Heard],
         _flags: u32,
         _arm: bool,
     ) -> Result<()> {
         self.out.commands.insert(seq, commands.to_vec());
         Ok(())
     }
+    fn write_medium(&mut self, _copies: &[shoal_core::onboard::medium::PostedCopies]) {}
     fn publish_commands(&mut self) {}
     fn watch(&mut self, _i: usize, _pid: u32) -> bool {
         true

@@ -273,6 +273,7 @@ impl CoordinatorIo for FakeFleet {
         _t_s: f64,
         _incarnation: u32,
         commands: &[Option<Vector2<f64>>],
+        _heard: &[shoal_core::onboard::medium::Heard],
         flags: u32,
         _arm: bool,
     ) -> Result<()> {
@@ -283,6 +284,8 @@ impl CoordinatorIo for FakeFleet {
         });
         Ok(())
     }
+
+    fn write_medium(&mut self, _copies: &[shoal_core::onboard::medium::PostedCopies]) {}
 
     fn publish_commands(&mut self) {
         let Some(w) = self.written.last().cloned() else {

@@ -5,6 +5,7 @@
 
 use anyhow::{Context, Result};
 use shoal_core::event::Event;
+use shoal_core::onboard::medium::PostedCopies;
 use shoal_core::record::TrajectoryRecord;
 use shoal_ipc::clock::{monotonic_ns, sleep_until_ns, Clock};
 use shoal_ipc::control::{announce, Control, FromChild, Misbehave};
@@ -49,6 +50,9 @@ pub trait VehicleIo: Clock {
     fn stop_requested(&self) -> bool;
     /// True once the launcher said no coordinator is coming back (lockstep).
     fn alone(&self) -> bool;
+    /// The copies of vehicle `vehicle_id`'s state on the water (the medium board, read when
+    /// this vehicle flies the law itself), checked: a refused entry is never used.
+    fn posted(&mut self, vehicle_id: u32) -> Result<PostedCopies, ProtocolError>;
 }
 
 /// The real process's world.
@@ -142,5 +146,9 @@ impl VehicleIo for ProcessIo<'_> {
 
     fn alone(&self) -> bool {
         self.control.alone()
+    }
+
+    fn posted(&mut self, vehicle_id: u32) -> Result<PostedCopies, ProtocolError> {
+        self.ports.posted(vehicle_id)
     }
 }

@@ -20,7 +20,10 @@ pub mod vehicle;
 use anyhow::{Context, Result};
 use io::ProcessIo;
 use shoal_core::bounds::StateBounds;
+use shoal_core::law::{Laws, Orders};
+use shoal_core::onboard::picture::Picture;
 use shoal_core::record;
+use shoal_core::scenario::ControlPlacement;
 use shoal_core::scenario::Scenario;
 use shoal_core::vehicle::VehicleCore;
 use shoal_ipc::control::{announce, Control, FromChild, StartError, Timing};
@@ -28,7 +31,7 @@ use shoal_ipc::protocol::{IpcNamespace, VehiclePorts};
 use shoal_ipc::rowfile::{last_trajectory_row, RowFile};
 use shoal_ipc::sched;
 use std::time::Duration;
-use vehicle::Vehicle;
+use vehicle::{Onboard, Vehicle};
 
 pub use process::process_main;
 pub use shoal_ipc::control::VehicleArgs as Args;
@@ -39,8 +42,9 @@ pub use shoal_ipc::stats::VehicleStats as Stats;
 #[error("{0}")]
 pub struct BadArgs(pub String);
 
-/// Runs the vehicle process to the end of the scenario (or a stop).
-pub fn run(args: &Args) -> Result<Stats> {
+/// Runs the vehicle process to the end of the scenario (or a stop); a vehicle that flies the
+/// law itself (`placement = "vehicle"`) builds the scenario's from `laws`.
+pub fn run(args: &Args, laws: &Laws) -> Result<Stats> {
     let mut sc = Scenario::load(&args.run.scenario)?;
     let n = sc.n();
     let spec = sc
@@ -53,8 +57,17 @@ pub fn run(args: &Args) -> Result<Stats> {
             ))
         })?;
     let mut core = VehicleCore::new(spec);
-    // Fleet-wide bounds first, then this process keeps its own vehicle only.
+    // Fleet-wide bounds and the picture of the fleet first, then this process keeps its own
+    // vehicle only.
     let bounds = StateBounds::of(&sc);
+    let onboard = match sc.config.control.placement {
+        ControlPlacement::Coordinator => None,
+        ControlPlacement::Vehicle => Some(Onboard {
+            picture: Picture::new(&sc, args.id as usize - 1),
+            law: laws.build(&sc)?,
+            orders: Orders::default(),
+        }),
+    };
     sc.keep_only_vehicle(args.id);
     let sc = sc;
     if !(args.run.time_scale.is_finite() && args.run.time_scale > 0.0) {
@@ -65,8 +78,11 @@ pub fn run(args: &Args) -> Result<Stats> {
         prefix: args.run.prefix.clone(),
         root: args.run.root.clone(),
     };
-    let ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, bounds)
+    let mut ports = VehiclePorts::open(&ns, n, args.id, args.run.incarnation, bounds)
         .context("opening the vehicle's iceoryx2 ports")?;
+    if onboard.is_some() {
+        ports.hear_medium();
+    }
     // A restarted vehicle continues its own file from where its last logged row took it (its
     // state integrated over that row's step with that row's inputs, as its predecessor did).
     let resumed = if args.run.incarnation > 0 {
@@ -108,6 +124,7 @@ pub fn run(args: &Args) -> Result<Stats> {
         misbehave: args.misbehave.map(|m| (m, n)),
     };
     let mut v = Vehicle::new(&sc, io, core, args.run.incarnation);
+    v.onboard = onboard;
     v.period = Duration::from_secs_f64(sc.dt_s / args.run.time_scale);
     v.deadline = Duration::from_secs_f64(match (args.coordinator_deadline_ms, args.run.timing) {
         (Some(ms), _) => ms / 1e3,

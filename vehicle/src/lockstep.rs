@@ -10,7 +10,7 @@ use crate::io::VehicleIo;
 use crate::vehicle::{Order, Vehicle};
 use anyhow::Result;
 use shoal_ipc::clock::LazyInstant;
-use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
+use shoal_ipc::protocol::{VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::sched::idle_timeout;
 use std::time::Duration;
 
@@ -18,8 +18,9 @@ use std::time::Duration;
 /// goes on alone after this long.
 const HOLD_ALONE: Duration = Duration::from_secs(60);
 
-/// The newest command a drain found: (seq, coordinator incarnation, order, SYNC, pid).
-type Newest = (u64, u32, Order, bool, u32);
+/// The newest command a drain found: (seq, coordinator incarnation, order, SYNC, pid), and
+/// the message.
+type Newest = (u64, u32, Order, bool, u32, VehicleCommandMsg);
 
 impl<Io: VehicleIo> Vehicle<'_, Io> {
     /// Runs the lockstep loop to the end of the scenario (or a stop).
@@ -65,7 +66,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             let mut check_liveness = false;
             let mut woken = false;
             let order = loop {
-                if let Some((seq, inc, o, sync, pid)) = self.newest_command(k)? {
+                if let Some((seq, inc, o, sync, pid, msg)) = self.newest_command(k)? {
                     let new = last_cmd_seen != Some((inc, seq));
                     last_cmd_seen = Some((inc, seq));
                     if new {
@@ -108,7 +109,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
                         let m = self.state_msg(k);
                         self.io.send_state(&m, true)?;
                     } else if !sync && seq == k {
-                        break o;
+                        break self.fly(k, o, &msg)?;
                     }
                 }
                 if self.safe && lost_coordinator {
@@ -176,7 +177,7 @@ impl<Io: VehicleIo> Vehicle<'_, Io> {
             Ok(()) => {
                 let sync = m.flags & COMMAND_FLAG_SYNC != 0;
                 if got.is_none_or(|g| m.seq >= g.0) {
-                    got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid));
+                    got = Some((m.seq, m.incarnation, Order::of(m), sync, m.pid, *m));
                 }
             }
             Err(e) => refused = Some(e),

@@ -9,8 +9,9 @@ use shoal_ipc::stats::ProcessStats;
 use std::ffi::OsString;
 use std::process::ExitCode;
 
-/// Runs a vehicle process with `args` (its arguments, without the program name).
-pub fn process_main(args: &[OsString]) -> ExitCode {
+/// Runs a vehicle process with `args` (its arguments, without the program name), flying the
+/// scenario's law from `laws` when it runs on the vehicles.
+pub fn process_main(args: &[OsString], laws: &shoal_core::law::Laws) -> ExitCode {
     let args = match Args::from_args(args) {
         Ok(a) => a,
         Err(e) => {
@@ -21,7 +22,7 @@ pub fn process_main(args: &[OsString]) -> ExitCode {
     shoal_ipc::logging::init("vehicle", args.run.log_json);
     let span = tracing::info_span!("vehicle", vehicle_id = args.id);
     let _enter = span.enter();
-    match run(&args) {
+    match run(&args, laws) {
         Ok(stats) => {
             announce(&FromChild::Stats(Box::new(ProcessStats::Vehicle(stats))));
             ExitCode::SUCCESS

@@ -78,6 +78,13 @@ impl VehicleIo for ReplayIo {
     fn stop_requested(&self) -> bool {
         false
     }
+    fn posted(
+        &mut self,
+        _vehicle_id: u32,
+    ) -> Result<shoal_core::onboard::medium::PostedCopies, ProtocolError> {
+        // A replay re-integrates the logged inputs: it hears nothing.
+        Ok([None; shoal_core::onboard::medium::POSTED_KEPT])
+    }
     fn alone(&self) -> bool {
         false
     }

@@ -11,7 +11,7 @@ use shoal_core::scenario::Scenario;
 use shoal_ipc::clock::Clock;
 use shoal_ipc::protocol::{
     check_command, ProtocolError, VehicleCommandMsg, VehicleStateMsg, COMMAND_FLAG_SYNC,
-    PROTOCOL_VERSION,
+    HEARD_NONE, HEARD_PER_TICK, PROTOCOL_VERSION,
 };
 use std::cell::Cell;
 use std::time::{Duration, Instant};
@@ -36,6 +36,8 @@ pub fn command(seq: u64, u1_mps2: f64, u2_mps2: f64) -> VehicleCommandMsg {
         active: 1,
         u1_mps2,
         u2_mps2,
+        heard_by: [HEARD_NONE; HEARD_PER_TICK],
+        heard_seq: [0; HEARD_PER_TICK],
     }
 }
 
@@ -268,6 +270,13 @@ impl VehicleIo for FakeIo {
 
     fn stop_requested(&self) -> bool {
         self.stop_after_waits.is_some_and(|n| self.waits >= n)
+    }
+
+    fn posted(
+        &mut self,
+        _vehicle_id: u32,
+    ) -> Result<shoal_core::onboard::medium::PostedCopies, ProtocolError> {
+        Ok([None; shoal_core::onboard::medium::POSTED_KEPT])
     }
 
     fn alone(&self) -> bool {

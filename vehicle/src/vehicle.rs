@@ -6,6 +6,9 @@ use crate::io::VehicleIo;
 use anyhow::{bail, Result};
 use nalgebra::Vector2;
 use shoal_core::event::{Event, EventKind, Source};
+use shoal_core::law::{FormationLaw, Orders};
+use shoal_core::onboard::medium::{PostedCopies, Sender, POSTED_KEPT};
+use shoal_core::onboard::picture::Picture;
 use shoal_core::scenario::Scenario;
 use shoal_core::vehicle::VehicleCore;
 use shoal_ipc::protocol::{
@@ -38,6 +41,17 @@ impl Order {
 pub(crate) const EXCLUDED: &str =
     "excluded from the formation by the coordinator: safe inputs until it is back";
 
+/// The formation law this vehicle flies itself (`[control] placement = "vehicle"`): its
+/// picture of the fleet and its own instance of the law.
+pub struct Onboard {
+    /// What it knows of the fleet.
+    pub picture: Picture,
+    /// Its law, with what the law keeps between steps.
+    pub law: Box<dyn FormationLaw>,
+    /// What the law returned at the present step.
+    pub orders: Orders,
+}
+
 /// One vehicle's loop: its world (`io`), its core and what it decided so far.
 pub struct Vehicle<'a, Io> {
     /// The scenario.
@@ -64,6 +78,8 @@ pub struct Vehicle<'a, Io> {
     pub following: Option<(u64, u32)>,
     /// Its counters.
     pub stats: VehicleStats,
+    /// The law it flies itself, if it does.
+    pub onboard: Option<Onboard>,
 }
 
 impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
@@ -85,7 +101,66 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             resumed_at: None,
             following: None,
             stats,
+            onboard: None,
         }
+    }
+
+    /// The order of the command `m` of step k for a vehicle that flies the law itself: it
+    /// takes in the transmissions the command says reached it (their states from the medium
+    /// board), and, in the formation, follows its own law's command from its picture. A
+    /// vehicle that does not fly the law follows `order`. A transmission or a copy that
+    /// fails validation is refused (safe inputs until the next valid command).
+    pub(crate) fn fly(&mut self, k: u64, order: Order, m: &VehicleCommandMsg) -> Result<Order> {
+        let Some(onboard) = self.onboard.as_mut() else {
+            return Ok(order);
+        };
+        let own = self.core.vehicle_id as usize - 1;
+        let n = onboard.picture.n();
+        let heard = match m.heard(own, n) {
+            Ok(h) => h,
+            Err(e) => {
+                self.refuse_command(k, &e);
+                return Ok(Order::Hold);
+            }
+        };
+        let mut copies: Vec<PostedCopies> = vec![[None; POSTED_KEPT]; n];
+        let mut read = vec![false; n];
+        for h in &heard {
+            let whose: Vec<usize> = match h.by {
+                Sender::Vehicle(j) => vec![j],
+                Sender::Relay | Sender::Everyone => (0..n).filter(|&j| j != own).collect(),
+            };
+            for j in whose {
+                if !read[j] {
+                    read[j] = true;
+                    match self.io.posted(j as u32 + 1) {
+                        Ok(c) => copies[j] = c,
+                        Err(e) => {
+                            self.refuse_command(k, &e);
+                            return Ok(Order::Hold);
+                        }
+                    }
+                }
+            }
+        }
+        let Some(onboard) = self.onboard.as_mut() else {
+            return Ok(order);
+        };
+        for h in &heard {
+            onboard.picture.hear_all(h, |j| copies[j]);
+        }
+        if order == Order::Hold {
+            return Ok(order);
+        }
+        let t_s = self.sc.time_s(k);
+        let u = onboard.picture.decide(
+            self.sc,
+            onboard.law.as_mut(),
+            self.core.measured(k),
+            t_s,
+            &mut onboard.orders,
+        )?;
+        Ok(Order::Follow(u))
     }
 
     /// The state message of step k.

@@ -23,7 +23,7 @@ fn main() -> ExitCode {
     let rest: Vec<OsString> = argv.collect();
     match program {
         Program::Shoal => shoal_main(),
-        Program::Vehicle => shoal_vehicle::process_main(&rest),
+        Program::Vehicle => shoal_vehicle::process_main(&rest, &shoal::laws()),
         Program::Coordinator => shoal_coordinator::process_main(&rest, &shoal::laws()),
         Program::Floor => child_main(program, &rest, shoal_supervise::floor::child_main),
         Program::BenchChild => child_main(program, &rest, shoal_bench::bench::child_main),

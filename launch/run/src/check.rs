@@ -38,12 +38,18 @@ pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), Ba
             })?;
     }
     let onboard = sc.config.control.placement == shoal_core::scenario::ControlPlacement::Vehicle;
-    if onboard && multi {
+    if onboard && mode == Mode::Realtime {
         return Err(BadInput(format!(
-            "{}: `control.placement`: a law on the vehicles runs in --mode in-process only so far \
-             (--mode {} flies the law on the coordinator)",
+            "{}: `control.placement`: a law on the vehicles runs in --mode lockstep and \
+             --mode in-process so far, not in --mode realtime",
             sc.source.display(),
-            mode.name()
+        )));
+    }
+    if onboard && faults {
+        return Err(BadInput(format!(
+            "{}: `control.placement`: faults with the law on the vehicles (noticed by their \
+             silence) are not simulated yet: run it without faults",
+            sc.source.display(),
         )));
     }
     if faults && !multi {

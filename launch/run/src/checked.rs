@@ -48,6 +48,14 @@ impl Checked {
                 )
                 .into());
             }
+            if sc.config.control.placement == shoal_core::scenario::ControlPlacement::Vehicle {
+                return Err(BadInput(format!(
+                    "{}: `control.placement`: a law on the vehicles runs on one host so far \
+                     (the bridge does not carry the medium board)",
+                    sc.source.display()
+                ))
+                .into());
+            }
             shoal_bridge::handshake::prepare_remote(remote, sc.n(), &faults, &opts.misbehave)?;
         }
         if opts.mode.is_multi_process() {

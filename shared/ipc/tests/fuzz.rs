@@ -1,5 +1,5 @@
 //! Fuzzing on the stable toolchain (proptest) of what crosses a process boundary: any bytes
-//! as a state or command message, and any line on the control channel, are judged without a
+//! as a state, command or medium message, and any line on the control channel, are judged without a
 //! panic, every refusal is one line, and whatever is accepted is what the checks promise. The
 //! suite runs a short smoke (256 cases per property, from a fixed seed so that CI is
 //! reproducible); for 10^6 inputs per property, from a fresh seed each time:
@@ -9,7 +9,8 @@ use proptest::prelude::*;
 use shoal_core::bounds::StateBounds;
 use shoal_ipc::control::{FromChild, ToChild};
 use shoal_ipc::protocol::{
-    check_command, check_state, VehicleCommandMsg, VehicleStateMsg, PROTOCOL_VERSION,
+    check_command, check_state, from_wire, MediumMsg, VehicleCommandMsg, VehicleStateMsg,
+    HEARD_PER_TICK, PROTOCOL_VERSION,
 };
 
 const BOUNDS: StateBounds = StateBounds {
@@ -67,6 +68,7 @@ proptest! {
             protocol_version: version, vehicle_id: id, seq, t_s: f64::from_bits(t_bits),
             incarnation: 0, pid: 1, flags: 0, active,
             u1_mps2: f64::from_bits(u1), u2_mps2: f64::from_bits(u2),
+            heard_by: [0; HEARD_PER_TICK], heard_seq: [0; HEARD_PER_TICK],
         };
         match check_command(&m, 7, &BOUNDS) {
             Ok(()) => {
@@ -74,6 +76,48 @@ proptest! {
                 prop_assert!(m.t_s.is_finite());
                 if active != 0 {
                     prop_assert!(m.u1_mps2.is_finite() && m.u2_mps2.is_finite());
+                }
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+    }
+
+    #[test]
+    fn any_heard_transmission_is_judged_and_an_accepted_one_is_of_the_fleet_and_not_ahead(
+        seq in any::<u64>(), by in proptest::array::uniform4(any::<u32>()),
+        sent in proptest::array::uniform4(any::<u64>()), few in proptest::array::uniform4(0u32..9),
+    ) {
+        // Small senders too, where most are valid.
+        let heard_by = [0, 1, 2, 3].map(|m| if m % 2 == 0 { few[m] } else { by[m] });
+        let m = VehicleCommandMsg {
+            protocol_version: PROTOCOL_VERSION, vehicle_id: 3, seq, t_s: 0.0,
+            incarnation: 0, pid: 1, flags: 0, active: 1, u1_mps2: 0.0, u2_mps2: 0.0,
+            heard_by, heard_seq: sent,
+        };
+        match m.heard(2, 6) {
+            Ok(heard) => {
+                for h in heard {
+                    prop_assert!(h.sent_k <= seq);
+                    if let shoal_core::onboard::medium::Sender::Vehicle(j) = h.by {
+                        prop_assert!(j < 6 && j != 2);
+                    }
+                }
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
+        }
+    }
+
+    #[test]
+    fn any_medium_entry_is_judged_and_an_accepted_copy_is_within_bounds(
+        bytes in proptest::collection::vec(any::<u8>(), std::mem::size_of::<MediumMsg>()),
+        version in prop_oneof![Just(PROTOCOL_VERSION), Just(0u32), any::<u32>()],
+    ) {
+        let mut m: MediumMsg = from_wire(&bytes, "fuzz").unwrap();
+        m.protocol_version = version;
+        match m.copies(m.vehicle_id, &BOUNDS) {
+            Ok(copies) => {
+                for p in copies.into_iter().flatten() {
+                    prop_assert!(p.sample.state.is_finite() && p.sample.t_s.is_finite());
                 }
             }
             Err(e) => prop_assert!(one_line(&e), "{e}"),

@@ -50,7 +50,7 @@ pub fn simulate_onboard(
                 })
                 .collect();
             for h in medium.step(k, t_s, &samples) {
-                pictures[h.to].hear_all(&h, n, |j| medium.posted(j));
+                pictures[h.to].hear_all(&h, |j| medium.posted(j));
             }
             let positions: Vec<_> = samples.iter().map(|s| s.medium_m).collect();
             let mut step = true_figures(sc, t_s, &positions);

@@ -75,15 +75,19 @@ impl Picture {
         }
     }
 
+    /// The fleet's size.
+    pub fn n(&self) -> usize {
+        self.seen.len()
+    }
+
     /// Takes in the states a transmission that reached this vehicle carries (see
     /// [`super::medium::expand`]).
     pub fn hear_all(
         &mut self,
         heard: &super::medium::Heard,
-        n: usize,
         posted: impl Fn(usize) -> super::medium::PostedCopies,
     ) {
-        for (from, sample) in super::medium::expand(heard, n, posted) {
+        for (from, sample) in super::medium::expand(heard, self.n(), posted) {
             self.hear(from, sample);
         }
     }

@@ -138,6 +138,58 @@ impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> ReadBoard<V> {
     }
 }
 
+/// A peer's board of many entries as this process reads it (the medium board: one entry per
+/// vehicle).
+pub(crate) struct ReadEntries<V: Copy + 'static> {
+    /// Generation of the board (its name's last part).
+    pub(crate) generation: u32,
+    // Field order is drop order: the entries before their reader, the reader before its service.
+    entries: Vec<EntryHandle<ipc::Service, Key, V>>,
+    _reader: Reader<ipc::Service, Key>,
+    _board: Board,
+}
+
+impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> ReadEntries<V> {
+    pub(crate) fn open(
+        node: &Node<ipc::Service>,
+        name: &str,
+        limits: Limits,
+        keys: impl Iterator<Item = Key>,
+        generation: u32,
+    ) -> Result<Self, ProtocolError> {
+        let service = ServiceName::new(name).map_err(ipc(format!("service name {name}")))?;
+        let board = node
+            .service_builder(&service)
+            .blackboard_opener::<Key>()
+            .max_readers(limits.readers)
+            .max_nodes(limits.nodes)
+            .open()
+            .map_err(ipc(format!("opening {name}")))?;
+        let reader = board
+            .reader_builder()
+            .create()
+            .map_err(ipc(format!("reader of {name}")))?;
+        let entries = keys
+            .map(|key| {
+                reader
+                    .entry::<V>(&key)
+                    .map_err(ipc(format!("entry {key} of {name}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            generation,
+            entries,
+            _reader: reader,
+            _board: board,
+        })
+    }
+
+    /// Entry `i`'s value now.
+    pub(crate) fn get(&self, i: usize) -> Option<V> {
+        self.entries.get(i).map(|e| *e.get())
+    }
+}
+
 /// `board` if it is the one `word` (a gate board word: generation + 1, 0 for none) announces,
 /// else the announced one, opened now. A board that cannot be opened is reported once per word
 /// and left closed (its writer died before it was usable; its successor announces a new one).

@@ -5,6 +5,8 @@
 use super::error::ProtocolError;
 use iceoryx2::prelude::*;
 use shoal_core::bounds::StateBounds;
+use shoal_core::exchange::Sample;
+use shoal_core::onboard::medium::{Heard, Posted, PostedCopies, Sender};
 
 pub use super::version::{MAX_VEHICLES, PROTOCOL_VERSION};
 
@@ -18,6 +20,17 @@ pub const STATE_FLAG_DONE: u32 = 2;
 /// the command of tick `seq`. Sent by a coordinator that (re)joins a fleet whose vehicles kept
 /// integrating in safe mode.
 pub const COMMAND_FLAG_SYNC: u32 = 1;
+
+/// `heard_by` entry of [`VehicleCommandMsg`]: nothing.
+pub const HEARD_NONE: u32 = 0;
+/// `heard_by` entry: the surface node's rebroadcast of every vehicle's state (`relay`).
+pub const HEARD_RELAY: u32 = u32::MAX - 1;
+/// `heard_by` entry: every vehicle's state of the tick (the ideal link).
+pub const HEARD_EVERYONE: u32 = u32::MAX;
+/// Transmissions one command can say reached its vehicle.
+pub const HEARD_PER_TICK: usize = shoal_core::onboard::medium::HEARD_PER_STEP;
+/// Copies of a vehicle's state a medium entry holds.
+pub const MEDIUM_COPIES: usize = shoal_core::onboard::medium::POSTED_KEPT;
 
 /// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
 #[repr(C)]
@@ -62,7 +75,7 @@ pub struct VehicleStateMsg {
 /// command board. The coordinator writes every vehicle's entry, then wakes the fleet once.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("ShoalVehicleCommandV2")]
+#[type_name("ShoalVehicleCommandV3")]
 pub struct VehicleCommandMsg {
     /// [`PROTOCOL_VERSION`] of the sender; 0 in an entry nobody has written yet.
     pub protocol_version: u32,
@@ -85,6 +98,13 @@ pub struct VehicleCommandMsg {
     pub u1_mps2: f64,
     /// u_i2, m/s^2.
     pub u2_mps2: f64,
+    /// With the law on the vehicles (`placement = "vehicle"`): who sent each transmission that
+    /// reached this vehicle by this tick ([`HEARD_NONE`], vehicle id j for j's report,
+    /// [`HEARD_RELAY`], [`HEARD_EVERYONE`]); the states they carry are on the medium board
+    /// ([`MediumMsg`]).
+    pub heard_by: [u32; HEARD_PER_TICK],
+    /// The tick each of `heard_by`'s transmissions was sent at.
+    pub heard_seq: [u64; HEARD_PER_TICK],
 }
 
 impl VehicleCommandMsg {
@@ -100,7 +120,61 @@ impl VehicleCommandMsg {
         active: 0,
         u1_mps2: 0.0,
         u2_mps2: 0.0,
+        heard_by: [HEARD_NONE; HEARD_PER_TICK],
+        heard_seq: [0; HEARD_PER_TICK],
     };
+
+    /// The transmissions that reached vehicle index `to` of a fleet of `n`, as this command
+    /// says: a sender outside the fleet or a tick after the command's is refused.
+    pub fn heard(&self, to: usize, n: usize) -> Result<Vec<Heard>, ProtocolError> {
+        let mut out = Vec::new();
+        for (&by, &sent_k) in self.heard_by.iter().zip(&self.heard_seq) {
+            let by = match by {
+                HEARD_NONE => continue,
+                HEARD_RELAY => Sender::Relay,
+                HEARD_EVERYONE => Sender::Everyone,
+                j if (j as usize) <= n && j as usize != to + 1 => Sender::Vehicle(j as usize - 1),
+                j => {
+                    return Err(ProtocolError::Invalid {
+                        peer: "the coordinator".into(),
+                        detail: format!(
+                            "a transmission heard from vehicle {j} by vehicle {}",
+                            to + 1
+                        ),
+                    })
+                }
+            };
+            if sent_k > self.seq {
+                return Err(ProtocolError::Invalid {
+                    peer: "the coordinator".into(),
+                    detail: format!("a transmission of tick {sent_k} heard at tick {}", self.seq),
+                });
+            }
+            out.push(Heard { to, by, sent_k });
+        }
+        Ok(out)
+    }
+
+    /// The `heard_by` and `heard_seq` fields saying that `heard` reached vehicle index `to`
+    /// (its first [`HEARD_PER_TICK`]; the medium hands no more per tick).
+    pub fn hearing(heard: &[Heard], to: usize) -> ([u32; HEARD_PER_TICK], [u64; HEARD_PER_TICK]) {
+        let mut by = [HEARD_NONE; HEARD_PER_TICK];
+        let mut seq = [0; HEARD_PER_TICK];
+        for (m, h) in heard
+            .iter()
+            .filter(|h| h.to == to)
+            .take(HEARD_PER_TICK)
+            .enumerate()
+        {
+            by[m] = match h.by {
+                Sender::Vehicle(j) => j as u32 + 1,
+                Sender::Relay => HEARD_RELAY,
+                Sender::Everyone => HEARD_EVERYONE,
+            };
+            seq[m] = h.sent_k;
+        }
+        (by, seq)
+    }
 
     /// Bit-for-bit equality (a NaN command equals itself): "nothing new on the board".
     pub(crate) fn same_as(&self, o: &Self) -> bool {
@@ -114,6 +188,7 @@ impl VehicleCommandMsg {
                 == (o.incarnation, o.pid, o.flags, o.active)
             && (self.u1_mps2.to_bits(), self.u2_mps2.to_bits())
                 == (o.u1_mps2.to_bits(), o.u2_mps2.to_bits())
+            && (self.heard_by, self.heard_seq) == (o.heard_by, o.heard_seq)
     }
 }
 
@@ -220,6 +295,110 @@ impl VehicleStateMsg {
     }
 }
 
+/// What the medium carries of one vehicle (coordinator -> vehicles, `placement = "vehicle"`):
+/// the newest copies of its state put on the water, newest first, each with the tick it was
+/// sent at: the medium board's entry for that vehicle, written by the coordinator, which
+/// simulates the water (it alone knows every true position).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("ShoalMediumV1")]
+pub struct MediumMsg {
+    /// [`PROTOCOL_VERSION`] of the sender; 0 in an entry nobody has written yet.
+    pub protocol_version: u32,
+    /// Whose state, vehicle id 1..N.
+    pub vehicle_id: u32,
+    /// 1 where a copy is held.
+    pub held: [u32; MEDIUM_COPIES],
+    /// The tick each copy was sent at.
+    pub sent_seq: [u64; MEDIUM_COPIES],
+    /// The time of each copy's state, s.
+    pub t_s: [f64; MEDIUM_COPIES],
+    /// Each copy's state: x, y (m), psi (rad), u, v (m/s), r (rad/s).
+    pub state: [[f64; 6]; MEDIUM_COPIES],
+}
+
+impl MediumMsg {
+    /// The value of an entry before the coordinator's first write.
+    pub(crate) const UNWRITTEN: Self = Self {
+        protocol_version: 0,
+        vehicle_id: 0,
+        held: [0; MEDIUM_COPIES],
+        sent_seq: [0; MEDIUM_COPIES],
+        t_s: [0.0; MEDIUM_COPIES],
+        state: [[0.0; 6]; MEDIUM_COPIES],
+    };
+
+    /// Vehicle `vehicle_id`'s copies on the water.
+    pub fn of(vehicle_id: u32, copies: &PostedCopies) -> Self {
+        let mut m = Self {
+            protocol_version: PROTOCOL_VERSION,
+            vehicle_id,
+            ..Self::UNWRITTEN
+        };
+        for (c, p) in copies.iter().enumerate() {
+            if let Some(p) = p {
+                let s = p.sample.state;
+                m.held[c] = 1;
+                m.sent_seq[c] = p.sent_k;
+                m.t_s[c] = p.sample.t_s;
+                m.state[c] = [s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps];
+            }
+        }
+        m
+    }
+
+    /// The copies it holds, checked: its version, the vehicle it should be of, and each state
+    /// within the scenario's `bounds`.
+    pub fn copies(
+        &self,
+        vehicle_id: u32,
+        bounds: &StateBounds,
+    ) -> Result<PostedCopies, ProtocolError> {
+        let mut out: PostedCopies = [None; MEDIUM_COPIES];
+        if self.protocol_version == 0 {
+            return Ok(out);
+        }
+        let invalid = |detail: String| ProtocolError::Invalid {
+            peer: "the coordinator's medium".into(),
+            detail,
+        };
+        if self.protocol_version != PROTOCOL_VERSION {
+            return Err(ProtocolError::VersionMismatch {
+                peer: "the coordinator's medium".into(),
+                got: self.protocol_version,
+            });
+        }
+        if self.vehicle_id != vehicle_id {
+            return Err(invalid(format!(
+                "vehicle {}'s state on vehicle {vehicle_id}'s entry",
+                self.vehicle_id
+            )));
+        }
+        for c in 0..MEDIUM_COPIES {
+            if self.held[c] == 0 {
+                continue;
+            }
+            let [x_m, y_m, psi_rad, u_mps, v_mps, r_radps] = self.state[c];
+            let state = shoal_core::model::VehicleState {
+                x_m,
+                y_m,
+                psi_rad,
+                u_mps,
+                v_mps,
+                r_radps,
+            };
+            bounds
+                .check_state(self.t_s[c], &state)
+                .map_err(|e| invalid(e.to_string()))?;
+            out[c] = Some(Posted {
+                sent_k: self.sent_seq[c],
+                sample: Sample::exact(state, self.t_s[c]),
+            });
+        }
+        Ok(out)
+    }
+}
+
 /// A wire message read from bytes that crossed a host boundary (the Zenoh bridge): exactly
 /// its size, else refused naming `peer` and what came. The values are still to be checked
 /// ([`check_state`], [`check_command`]) before use.
@@ -317,7 +496,7 @@ mod tests {
     #[test]
     fn the_messages_have_the_sizes_their_docs_and_the_bench_report_give() {
         assert_eq!(std::mem::size_of::<VehicleStateMsg>(), 104);
-        assert_eq!(std::mem::size_of::<VehicleCommandMsg>(), 56);
+        assert_eq!(std::mem::size_of::<VehicleCommandMsg>(), 104);
         let s = VehicleStateMsg::new(3, 7, 0.07, 1, &shoal_core::model::VehicleState::default());
         let back: VehicleStateMsg = bytemuck::pod_read_unaligned(bytemuck::bytes_of(&s));
         assert!(back.same_as(&s));
@@ -350,6 +529,8 @@ mod tests {
             active: 1,
             u1_mps2: 0.5,
             u2_mps2: -0.5,
+            heard_by: [HEARD_NONE; HEARD_PER_TICK],
+            heard_seq: [0; HEARD_PER_TICK],
         }
     }
 

@@ -80,6 +80,11 @@ pub fn command(generation: u32) -> String {
     format!("shoal/coordinator_to_vehicle/command/{generation}")
 }
 
+/// The fleet's medium board of generation `generation` (the command board's).
+pub fn medium(generation: u32) -> String {
+    format!("shoal/coordinator_to_vehicle/medium/{generation}")
+}
+
 /// Blackboard key: the vehicle id on the command board, [`STATE_KEY`] on a state board.
 pub(crate) type Key = u32;
 /// The one key of a state board.

@@ -2,7 +2,7 @@
 //! command board) and [`CoordinatorPorts`] (writes the command board, reads every state
 //! board), both waking their peers through the gate.
 
-use super::board::{follow_board, ReadBoard, WriteBoard};
+use super::board::{follow_board, ReadBoard, ReadEntries, WriteBoard};
 use super::error::ProtocolError;
 use super::gate::Gate;
 use super::messages::own_pid;
@@ -10,6 +10,8 @@ use super::messages::*;
 use super::names::{self, IpcNamespace, Limits, STATE_KEY};
 use iceoryx2::prelude::*;
 use shoal_core::bounds::StateBounds;
+use shoal_core::onboard::medium::{Heard, PostedCopies};
+use shoal_core::scenario::ControlPlacement;
 use std::cell::{Cell, RefCell};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -23,6 +25,10 @@ pub struct VehiclePorts {
     command: RefCell<Option<ReadBoard<VehicleCommandMsg>>>,
     /// Gate word of a command board that could not be opened.
     command_failed: Cell<u32>,
+    /// The medium board of the command board's coordinator, once [`Self::hear_medium`] asked
+    /// for it (the law flies on the vehicles).
+    medium: RefCell<Option<ReadEntries<MediumMsg>>>,
+    wants_medium: bool,
     gate: Gate,
     /// `command` gate word read before the last drain.
     command_seen: Cell<u32>,
@@ -67,6 +73,8 @@ impl VehiclePorts {
             state,
             command: RefCell::new(None),
             command_failed: Cell::new(0),
+            medium: RefCell::new(None),
+            wants_medium: false,
             gate,
             command_seen: Cell::new(0),
             exits_seen: Cell::new(exits_seen),
@@ -94,6 +102,45 @@ impl VehiclePorts {
                 )
             },
         );
+        if !self.wants_medium {
+            return;
+        }
+        let Some(generation) = self.command.borrow().as_ref().map(|b| b.generation) else {
+            return;
+        };
+        let mut medium = self.medium.borrow_mut();
+        if medium.as_ref().is_none_or(|m| m.generation != generation) {
+            // Created with the command board, before it was announced.
+            *medium = ReadEntries::open(
+                &self.node,
+                &names::medium(generation),
+                Limits::command(self.n),
+                1..=self.n as u32,
+                generation,
+            )
+            .map_err(|e| tracing::warn!(error = %e, "the medium board cannot be opened"))
+            .ok();
+        }
+    }
+
+    /// This vehicle flies the law itself: it reads the medium board the coordinator writes
+    /// beside its command board.
+    pub fn hear_medium(&mut self) {
+        self.wants_medium = true;
+    }
+
+    /// The copies of vehicle `vehicle_id`'s state on the water, checked ([`MediumMsg::copies`]);
+    /// none before the medium board is open.
+    pub fn posted(&self, vehicle_id: u32) -> Result<PostedCopies, ProtocolError> {
+        let entry = self
+            .medium
+            .borrow()
+            .as_ref()
+            .and_then(|m| m.get(vehicle_id as usize - 1));
+        match entry {
+            Some(m) => m.copies(vehicle_id, &self.bounds),
+            None => Ok([None; MEDIUM_COPIES]),
+        }
     }
 
     /// Maps the coordinator's command board now, so the first exchange of a realtime run does
@@ -152,6 +199,9 @@ impl VehiclePorts {
 pub struct CoordinatorPorts {
     /// The command board; entry i is vehicle i + 1's command.
     commands: WriteBoard<VehicleCommandMsg>,
+    /// The medium board (the law flies on the vehicles); entry i: vehicle i + 1's state on the
+    /// water.
+    medium: Option<WriteBoard<MediumMsg>>,
     /// Entry i: the state board of vehicle i + 1 the gate announces.
     states: RefCell<Vec<Option<ReadBoard<VehicleStateMsg>>>>,
     /// Per vehicle: gate word of a state board that could not be opened.
@@ -168,14 +218,16 @@ pub struct CoordinatorPorts {
 }
 
 impl CoordinatorPorts {
-    /// Opens the coordinator side (incarnation `incarnation`) for a fleet of `n`: creates the
-    /// command board and announces it. A restarted process reaps its dead predecessor's
+    /// Opens the coordinator side (incarnation `incarnation`) for a fleet of `n` whose law
+    /// flies at `placement`: creates the command board (and with the law on the vehicles the
+    /// medium board) and announces it. A restarted process reaps its dead predecessor's
     /// resources (see [`IpcNamespace::node`]).
     pub fn open(
         ns: &IpcNamespace,
         n: usize,
         incarnation: u32,
         bounds: StateBounds,
+        placement: ControlPlacement,
     ) -> Result<Self, ProtocolError> {
         if n > MAX_VEHICLES {
             return Err(ProtocolError::FleetTooLarge { n });
@@ -191,6 +243,27 @@ impl CoordinatorPorts {
             &Limits::command(n),
             &entries,
         )?;
+        let medium = match placement {
+            ControlPlacement::Coordinator => None,
+            ControlPlacement::Vehicle => {
+                let entries: Vec<_> = (1..=n as u32)
+                    .map(|id| (id, MediumMsg::UNWRITTEN))
+                    .collect();
+                let g = commands.generation;
+                let board =
+                    WriteBoard::create(&node, names::medium, g, &Limits::command(n), &entries)?;
+                if board.generation != g {
+                    return Err(ProtocolError::Invalid {
+                        peer: "this coordinator".into(),
+                        detail: format!(
+                            "medium board {} taken by a dead coordinator",
+                            names::medium(g)
+                        ),
+                    });
+                }
+                Some(board)
+            }
+        };
         let gate = Gate::open(ns, n)?;
         gate.page()
             .command_board
@@ -198,6 +271,7 @@ impl CoordinatorPorts {
         let exits_seen = gate.page().exits.load(Ordering::SeqCst);
         Ok(Self {
             commands,
+            medium,
             states: RefCell::new((0..n).map(|_| None).collect()),
             states_failed: (0..n).map(|_| Cell::new(0)).collect(),
             gate,
@@ -291,6 +365,7 @@ impl CoordinatorPorts {
         t_s: f64,
         incarnation: u32,
         commands: &[Option<nalgebra::Vector2<f64>>],
+        heard: &[Heard],
         flags: u32,
         arm: bool,
     ) -> Result<(), ProtocolError> {
@@ -300,6 +375,7 @@ impl CoordinatorPorts {
         }
         for (i, (entry, u)) in self.commands.entries.iter().zip(commands).enumerate() {
             let (u1_mps2, u2_mps2) = u.map_or((0.0, 0.0), |u| (u.x, u.y));
+            let (heard_by, heard_seq) = VehicleCommandMsg::hearing(heard, i);
             entry.update_with_copy(VehicleCommandMsg {
                 protocol_version: PROTOCOL_VERSION,
                 vehicle_id: i as u32 + 1,
@@ -311,9 +387,21 @@ impl CoordinatorPorts {
                 active: u32::from(u.is_some()),
                 u1_mps2,
                 u2_mps2,
+                heard_by,
+                heard_seq,
             });
         }
         Ok(())
+    }
+
+    /// Writes what the medium carries of each vehicle (`posted[i]`: vehicle i + 1's copies on
+    /// the water) on the medium board, if this coordinator has one.
+    pub fn write_medium(&self, posted: impl Fn(usize) -> PostedCopies) {
+        if let Some(board) = &self.medium {
+            for (i, entry) in board.entries.iter().enumerate() {
+                entry.update_with_copy(MediumMsg::of(i as u32 + 1, &posted(i)));
+            }
+        }
     }
 
     /// Wakes every vehicle waiting for the commands written by [`Self::write_commands`]. On one
@@ -336,7 +424,7 @@ mod tests {
         incarnation: u32,
         commands: &[Option<nalgebra::Vector2<f64>>],
     ) -> Result<(), ProtocolError> {
-        c.write_commands(seq, t_s, incarnation, commands, 0, true)?;
+        c.write_commands(seq, t_s, incarnation, commands, &[], 0, true)?;
         c.publish_commands();
         Ok(())
     }
@@ -377,7 +465,7 @@ mod tests {
     #[test]
     fn each_vehicle_reads_its_own_command_once_per_write() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 2, 0, WIDE).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 2, 0, WIDE, ControlPlacement::Coordinator).unwrap();
         let v1 = VehiclePorts::open(&ns.0, 2, 1, 0, WIDE).unwrap();
         let v2 = VehiclePorts::open(&ns.0, 2, 2, 0, WIDE).unwrap();
         v1.connect().unwrap();
@@ -398,7 +486,7 @@ mod tests {
     #[test]
     fn the_coordinator_reads_every_new_state_once() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 3, 0, WIDE).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 3, 0, WIDE, ControlPlacement::Coordinator).unwrap();
         let vs: Vec<_> = (1..=3)
             .map(|id| VehiclePorts::open(&ns.0, 3, id, 0, WIDE).unwrap())
             .collect();
@@ -419,7 +507,7 @@ mod tests {
     #[test]
     fn a_vehicle_restarted_over_a_dead_writers_board_is_followed_to_a_new_one() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE, ControlPlacement::Coordinator).unwrap();
         let dead = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         dead.send_state(&state(1, 3, 0), true).unwrap();
         assert_eq!(drain_states(&c)[0].seq, 3);
@@ -437,12 +525,14 @@ mod tests {
     #[test]
     fn vehicles_follow_a_restarted_coordinator_to_its_board() {
         let ns = TestNs::new();
-        let first = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
+        let first =
+            CoordinatorPorts::open(&ns.0, 1, 0, WIDE, ControlPlacement::Coordinator).unwrap();
         let v = VehiclePorts::open(&ns.0, 1, 1, 0, WIDE).unwrap();
         send(&first, 1, 0.01, 0, &[Some(Vector2::new(1.0, 0.0))]).unwrap();
         assert_eq!(drain_commands(&v)[0].incarnation, 0);
         std::mem::forget(first);
-        let second = CoordinatorPorts::open(&ns.0, 1, 1, WIDE).unwrap();
+        let second =
+            CoordinatorPorts::open(&ns.0, 1, 1, WIDE, ControlPlacement::Coordinator).unwrap();
         send(&second, 9, 0.09, 1, &[Some(Vector2::new(2.0, 0.0))]).unwrap();
         let got = drain_commands(&v);
         assert_eq!(
@@ -454,7 +544,7 @@ mod tests {
     #[test]
     fn a_bell_ring_ends_a_wait_without_news_even_one_rung_before_it() {
         let ns = TestNs::new();
-        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE).unwrap();
+        let c = CoordinatorPorts::open(&ns.0, 1, 0, WIDE, ControlPlacement::Coordinator).unwrap();
         let bell = super::super::GateBell::open(&ns.0).unwrap();
         let long = Duration::from_secs(30);
         c.drain_states(|_, _, _| {}).unwrap();

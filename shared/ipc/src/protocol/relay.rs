@@ -392,7 +392,14 @@ mod tests {
     #[test]
     fn a_tick_crosses_two_namespaces_through_the_relays_bit_for_bit() {
         let (a, b) = (TestNs::new(), TestNs::new());
-        let coordinator = CoordinatorPorts::open(&a.0, 2, 0, WIDE).unwrap();
+        let coordinator = CoordinatorPorts::open(
+            &a.0,
+            2,
+            0,
+            WIDE,
+            shoal_core::scenario::ControlPlacement::Coordinator,
+        )
+        .unwrap();
         let states_in = StateRelay::open(&a.0, 2, &[2], WIDE).unwrap();
         let mut commands_out = CommandTap::open(&a.0, 2, &[2], WIDE).unwrap();
         let commands_in = CommandRelay::open(&b.0, 2, &[2], WIDE).unwrap();
@@ -407,6 +414,7 @@ mod tests {
                 0.07,
                 0,
                 &[Some(Vector2::new(1.0, 2.0)), Some(Vector2::new(0.25, -0.5))],
+                &[],
                 0,
                 true,
             )
@@ -462,7 +470,14 @@ mod tests {
             t
         }
         let (a, b) = (TestNs::new(), TestNs::new());
-        let coordinator = CoordinatorPorts::open(&a.0, 2, 0, WIDE).unwrap();
+        let coordinator = CoordinatorPorts::open(
+            &a.0,
+            2,
+            0,
+            WIDE,
+            shoal_core::scenario::ControlPlacement::Coordinator,
+        )
+        .unwrap();
         let states_in = send(StateRelay::open(&a.0, 2, &[1], WIDE).unwrap());
         let commands_in = send(CommandRelay::open(&b.0, 2, &[1], WIDE).unwrap());
         let vehicle = VehiclePorts::open(&b.0, 2, 1, 0, WIDE).unwrap();
@@ -479,6 +494,7 @@ mod tests {
             active: 1,
             u1_mps2: 0.5,
             u2_mps2: -0.125,
+            ..VehicleCommandMsg::UNWRITTEN
         };
         std::thread::spawn(move || {
             states_in.relay(&state(1, 3), "host b", true).unwrap();
@@ -522,8 +538,7 @@ mod tests {
             pid: 1,
             flags: 0,
             active: 1,
-            u1_mps2: 0.0,
-            u2_mps2: 0.0,
+            ..VehicleCommandMsg::UNWRITTEN
         };
         let e = commands_in.relay(&c, "host a").unwrap_err();
         assert!(e.to_string().contains("not on this host"), "{e}");

@@ -3,7 +3,7 @@
 
 /// Version of the message layouts (`super::messages`); a peer with another version is
 /// refused.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// Largest fleet the protocol addresses: a bound on what a hostile or mistyped N can make a
 /// process allocate (the gate's words, the command board's entries), far above what a machine
