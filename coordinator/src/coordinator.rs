@@ -117,8 +117,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             law,
             orders: Orders::default(),
             exchange,
-            medium: (sc.config.control.placement == ControlPlacement::Vehicle)
-                .then(|| Medium::of(sc)),
+            medium: (sc.placement == ControlPlacement::Vehicle).then(|| Medium::of(sc)),
             tick_changes: vec![MemberChange::default(); sc.n()],
             tick_reconfigured: false,
             tick_layout,

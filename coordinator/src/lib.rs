@@ -92,7 +92,7 @@ pub fn run(args: &Args, laws: &Laws) -> Result<Stats> {
         sc.n(),
         args.run.incarnation,
         StateBounds::of(&sc),
-        sc.config.control.placement,
+        sc.placement,
     )
     .context("opening the coordinator's iceoryx2 ports")?;
     // The values, not their text: the launcher formats them when it merges the parts.

@@ -60,7 +60,7 @@ pub fn run(args: &Args, laws: &Laws) -> Result<Stats> {
     // Fleet-wide bounds and the picture of the fleet first, then this process keeps its own
     // vehicle only.
     let bounds = StateBounds::of(&sc);
-    let onboard = match sc.config.control.placement {
+    let onboard = match sc.placement {
         ControlPlacement::Coordinator => None,
         ControlPlacement::Vehicle => Some(Onboard {
             picture: Picture::new(&sc, args.id as usize - 1),

@@ -37,8 +37,18 @@ pub(crate) struct SweepFigure {
     y_desc: String,
     /// (the second parameter's value: `None` when there is none, its points).
     series: Vec<(Option<f64>, Points)>,
-    /// The second parameter's name.
+    /// The second parameter's name, and its values' names when it is a choice.
     group: Option<String>,
+    labels: Option<Vec<String>>,
+}
+
+/// The second parameter of a sweep, whose values split the runs into curves.
+#[derive(Debug, Clone, Copy)]
+pub struct Group<'a> {
+    /// Its field.
+    pub field: &'a str,
+    /// The names of its values when it is a choice (`link.topology`), by index.
+    pub labels: Option<&'a [String]>,
 }
 
 impl SweepFigure {
@@ -48,7 +58,7 @@ impl SweepFigure {
         title: String,
         x_desc: &str,
         y_desc: &str,
-        group: Option<&str>,
+        group: Option<Group<'_>>,
         runs: &[(f64, f64, f64)],
     ) -> Self {
         let mut groups: Vec<f64> = runs.iter().map(|r| r.1).collect();
@@ -69,7 +79,8 @@ impl SweepFigure {
             x_desc: x_desc.to_owned(),
             y_desc: y_desc.to_owned(),
             series,
-            group: group.map(str::to_owned),
+            group: group.map(|g| g.field.to_owned()),
+            labels: group.and_then(|g| g.labels).map(<[String]>::to_vec),
         }
     }
 
@@ -96,19 +107,39 @@ impl SweepFigure {
 impl Draw for SweepFigure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let (main, side) = frame(root, &self.title)?;
+        // Runs that span more than three decades (a formation held to 1e-12 m beside one lost
+        // at 1e4 m) are drawn on a logarithmic axis.
+        let all = || self.series.iter().flat_map(|s| &s.1);
+        let least = all().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let most = all().map(|p| p.3).fold(0.0, f64::max);
+        let log = least > 0.0 && most / least > 1e3;
+        let y = |v: f64| if log { v.log10() } else { v };
         let (mut xe, mut ye) = (Extent::new(), Extent::new());
-        for &(x, lo, _, hi) in self.series.iter().flat_map(|s| &s.1) {
+        for &(x, lo, _, hi) in all() {
             xe.add(x);
-            ye.add(lo);
-            ye.add(hi);
+            ye.add(y(lo));
+            ye.add(y(hi));
         }
-        ye.add(0.0);
+        if !log {
+            ye.add(0.0);
+        }
+        let y_desc = if log {
+            format!("{} (log scale)", self.y_desc)
+        } else {
+            self.y_desc.clone()
+        };
         let mut chart = chart_builder(&main)
             .build_cartesian_2d(xe.padded(), ye.padded())
             .plot("building chart")?;
-        mesh(&mut chart, &self.x_desc, &self.y_desc)
+        mesh(&mut chart, &self.x_desc, &y_desc)
             .x_label_formatter(&|v| fmt_num(*v))
-            .y_label_formatter(&|v| fmt_num(*v))
+            .y_label_formatter(&|v| {
+                if log {
+                    format!("1e{}", fmt_num(*v))
+                } else {
+                    fmt_num(*v)
+                }
+            })
             .draw()
             .plot("drawing axes")?;
         // The band's colour, a quarter of the line's over white (also its legend swatch).
@@ -119,19 +150,24 @@ impl Draw for SweepFigure {
             let band_color = RGBColor(light(color.0), light(color.1), light(color.2));
             let band: Vec<(f64, f64)> = points
                 .iter()
-                .map(|p| (p.0, p.3))
-                .chain(points.iter().rev().map(|p| (p.0, p.1)))
+                .map(|p| (p.0, y(p.3)))
+                .chain(points.iter().rev().map(|p| (p.0, y(p.1))))
                 .collect();
             chart
                 .plotting_area()
                 .draw(&Polygon::new(band, band_color.mix(0.6).filled()))
                 .plot("drawing the band")?;
-            let median: Vec<(f64, f64)> = points.iter().map(|p| (p.0, p.2)).collect();
+            let median: Vec<(f64, f64)> = points.iter().map(|p| (p.0, y(p.2))).collect();
             draw_curve(chart.plotting_area(), &Curve::solid(median, color, 3))?;
             let name = match (g, &self.group) {
                 (Some(g), Some(name)) => {
                     let short = name.rsplit('.').next().unwrap_or(name);
-                    format!("median, {short} = {}", fmt_num(*g))
+                    let value = self
+                        .labels
+                        .as_ref()
+                        .and_then(|l| l.get(*g as usize).cloned())
+                        .unwrap_or_else(|| fmt_num(*g));
+                    format!("median, {short} = {value}")
                 }
                 _ => "median over the runs".to_owned(),
             };
@@ -158,7 +194,7 @@ pub type SweepMetric<'a> = (&'a str, &'a str, Vec<(f64, f64, f64)>);
 pub fn render_sweep(
     out: &Path,
     parameter: &str,
-    group: Option<&str>,
+    group: Option<Group<'_>>,
     metrics: &[SweepMetric],
 ) -> Result<Vec<PathBuf>> {
     super::style::ensure_font()?;
@@ -201,7 +237,11 @@ mod tests {
             vec![(0.0, 1.2, 2.0, 2.8), (1.0, 5.0, 5.0, 5.0)]
         );
         // Split by the second parameter: one curve per value.
-        let f = SweepFigure::new("t".into(), "x", "y", Some("g"), &runs);
+        let g = Group {
+            field: "g",
+            labels: None,
+        };
+        let f = SweepFigure::new("t".into(), "x", "y", Some(g), &runs);
         assert_eq!(f.series.len(), 2);
         assert_eq!(f.series[0], (Some(0.0), vec![(0.0, 1.0, 1.0, 1.0)]));
         assert_eq!(

@@ -37,7 +37,7 @@ pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), Ba
                 ))
             })?;
     }
-    let onboard = sc.config.control.placement == shoal_core::scenario::ControlPlacement::Vehicle;
+    let onboard = sc.placement == shoal_core::scenario::ControlPlacement::Vehicle;
     if onboard && mode == Mode::Realtime {
         return Err(BadInput(format!(
             "{}: `control.placement`: a law on the vehicles runs in --mode lockstep and \

@@ -48,7 +48,7 @@ impl Checked {
                 )
                 .into());
             }
-            if sc.config.control.placement == shoal_core::scenario::ControlPlacement::Vehicle {
+            if sc.placement == shoal_core::scenario::ControlPlacement::Vehicle {
                 return Err(BadInput(format!(
                     "{}: `control.placement`: a law on the vehicles runs on one host so far \
                      (the bridge does not carry the medium board)",

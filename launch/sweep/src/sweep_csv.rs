@@ -4,7 +4,7 @@
 
 use crate::selection::Shard;
 use crate::sweep_file::RunSpec;
-use crate::sweep_file::SweepConfig;
+use crate::sweep_file::{Parameter, SweepConfig};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use shoal_core::metrics::RunFigures;
@@ -50,10 +50,17 @@ fn opt(x: Option<f64>) -> String {
     x.map_or_else(String::new, num)
 }
 
-/// The text fields of a row (floats in shortest round-trip form).
-pub fn record(row: &SweepRow) -> Vec<String> {
+/// The text fields of a row of a sweep over `parameters` (floats in shortest round-trip form,
+/// a choice by its name).
+pub fn record(row: &SweepRow, parameters: &[Parameter]) -> Vec<String> {
     let mut r = vec![row.run.index.to_string()];
-    r.extend(row.run.values.iter().map(|&v| num(v)));
+    r.extend(
+        row.run
+            .values
+            .iter()
+            .zip(parameters)
+            .map(|(&v, p)| p.label(v).map_or_else(|| num(v), str::to_owned)),
+    );
     r.push(row.run.seed.map_or_else(String::new, |s| s.to_string()));
     match &row.outcome {
         Ok(f) => r.extend([
@@ -93,7 +100,7 @@ pub(crate) fn write_sweep(
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let header = header(config);
-    let records: Vec<Vec<String>> = rows.iter().map(record).collect();
+    let records: Vec<Vec<String>> = rows.iter().map(|r| record(r, &config.parameters)).collect();
     write_csv(&out.join("sweep.csv"), &header, &records)?;
     let meta = SweepMeta {
         total_runs,

@@ -36,6 +36,17 @@ pub struct Parameter {
     pub values: Option<Vec<f64>>,
     /// A uniform draw [low, high) per Monte Carlo sample.
     pub uniform: Option<[f64; 2]>,
+    /// Named values of a field that takes a name (`link.topology`: `["star", "peer",
+    /// "relay"]`): the run's value is the choice's index, its text the name.
+    pub choices: Option<Vec<String>>,
+}
+
+impl Parameter {
+    /// The text of value `v` of this parameter in a table: a choice's name, or the number.
+    pub fn label(&self, v: f64) -> Option<&str> {
+        let choices = self.choices.as_ref()?;
+        choices.get(v as usize).map(String::as_str)
+    }
 }
 
 /// One run of a sweep: its index, the values of the swept fields, its seed.
@@ -94,7 +105,17 @@ impl Sweep {
         let mut any_uniform = false;
         for (i, p) in config.parameters.iter().enumerate() {
             let at = format!("{}: `parameters[{i}]` ({})", path.display(), p.field);
-            match (&p.values, &p.uniform) {
+            let named: Option<Vec<f64>> = p
+                .choices
+                .as_ref()
+                .map(|c| (0..c.len()).map(|i| i as f64).collect());
+            let values = match (&p.values, &named) {
+                (Some(_), Some(_)) => {
+                    bail!("{at}: give exactly one of `values`, `choices` and `uniform`")
+                }
+                (v, n) => v.as_ref().or(n.as_ref()),
+            };
+            match (values, &p.uniform) {
                 (Some(values), None) => {
                     if values.is_empty() || values.iter().any(|v| !v.is_finite()) {
                         bail!("{at}: `values` must be finite numbers, at least one");
@@ -119,7 +140,7 @@ impl Sweep {
                         g.push(f64::NAN); // drawn per sample below
                     }
                 }
-                _ => bail!("{at}: give exactly one of `values` and `uniform`"),
+                _ => bail!("{at}: give exactly one of `values`, `choices` and `uniform`"),
             }
         }
         if any_uniform != config.samples.is_some() {
@@ -178,7 +199,11 @@ impl Sweep {
     pub fn text_of(&self, run: &RunSpec) -> Result<String, String> {
         let mut t = self.base.clone();
         for (p, &v) in self.config.parameters.iter().zip(&run.values) {
-            set_field(&mut t, &p.field, v).map_err(|e| format!("`{}`: {e}", p.field))?;
+            let set = match p.label(v) {
+                Some(name) => set_value(&mut t, &p.field, toml::Value::String(name.to_owned())),
+                None => set_field(&mut t, &p.field, v),
+            };
+            set.map_err(|e| format!("`{}`: {e}", p.field))?;
         }
         if let Some(seed) = run.seed {
             t.insert("seed".into(), toml::Value::Integer(seed as i64));
@@ -196,6 +221,32 @@ impl Sweep {
 /// Sets `path` (dotted, with `[i]` for array elements) in a TOML table to `v`, creating
 /// missing tables; a whole `v` replaces an integer as an integer, and 0 or 1 a boolean.
 fn set_field(t: &mut toml::Table, path: &str, v: f64) -> Result<(), String> {
+    let (here, name) = walk(t, path)?;
+    let value = match here.get(&name) {
+        Some(toml::Value::Integer(_)) if v.fract() == 0.0 => toml::Value::Integer(v as i64),
+        // A switch swept as 0 and 1 (`control.predict_states`).
+        Some(toml::Value::Boolean(_)) if v == 0.0 || v == 1.0 => toml::Value::Boolean(v == 1.0),
+        Some(toml::Value::Boolean(_)) => {
+            return Err(format!(
+                "`{name}` is a switch: sweep it over 0 and 1, got {v}"
+            ))
+        }
+        _ => toml::Value::Float(v),
+    };
+    here.insert(name, value);
+    Ok(())
+}
+
+/// Sets `path` (as [`set_field`]) to the value `v` as it is.
+fn set_value(t: &mut toml::Table, path: &str, v: toml::Value) -> Result<(), String> {
+    let (here, name) = walk(t, path)?;
+    here.insert(name, v);
+    Ok(())
+}
+
+/// The table holding the last part of `path`, and that part's name (tables on the way
+/// created).
+fn walk<'t>(t: &'t mut toml::Table, path: &str) -> Result<(&'t mut toml::Table, String), String> {
     let mut parts = path.split('.').peekable();
     let mut here: &mut toml::Table = t;
     while let Some(part) = parts.next() {
@@ -209,23 +260,8 @@ fn set_field(t: &mut toml::Table, path: &str, v: f64) -> Result<(), String> {
             }
             None => (part, None),
         };
-        let last = parts.peek().is_none();
-        if last && index.is_none() {
-            let value = match here.get(name) {
-                Some(toml::Value::Integer(_)) if v.fract() == 0.0 => toml::Value::Integer(v as i64),
-                // A switch swept as 0 and 1 (`control.predict_states`).
-                Some(toml::Value::Boolean(_)) if v == 0.0 || v == 1.0 => {
-                    toml::Value::Boolean(v == 1.0)
-                }
-                Some(toml::Value::Boolean(_)) => {
-                    return Err(format!(
-                        "`{name}` is a switch: sweep it over 0 and 1, got {v}"
-                    ))
-                }
-                _ => toml::Value::Float(v),
-            };
-            here.insert(name.to_owned(), value);
-            return Ok(());
+        if parts.peek().is_none() && index.is_none() {
+            return Ok((here, name.to_owned()));
         }
         let entry = here
             .entry(name.to_owned())
@@ -260,5 +296,7 @@ mod tests {
         assert_eq!(t["vehicles"][1]["x_m"], toml::Value::Float(7.5));
         assert!(set_field(&mut t, "vehicles[5].x_m", 1.0).is_err());
         assert!(set_field(&mut t, "a.b", 1.0).is_err());
+        set_value(&mut t, "link.topology", toml::Value::String("peer".into())).unwrap();
+        assert_eq!(t["link"]["topology"], toml::Value::String("peer".into()));
     }
 }

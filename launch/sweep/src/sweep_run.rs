@@ -153,8 +153,9 @@ pub fn sweep(path: &Path, opts: &SweepOptions) -> Result<SweepOutcome> {
             .config
             .parameters
             .get(1)
-            .filter(|g| g.values.is_some())
-            .map(|g| g.field.as_str());
+            .filter(|g| g.values.is_some() || g.choices.is_some());
+        let labels = group.and_then(|g| g.choices.as_deref());
+        let group = group.map(|g| g.field.as_str());
         let of = |f: fn(&RunFigures) -> Option<f64>| -> Vec<(f64, f64, f64)> {
             rows.iter()
                 .filter_map(|r| {
@@ -180,6 +181,7 @@ pub fn sweep(path: &Path, opts: &SweepOptions) -> Result<SweepOutcome> {
             ),
             ("min_distance_m", "m", of(|f| f.safety.min_distance_m)),
         ];
+        let group = group.map(|field| shoal_plots::sweep_plots::Group { field, labels });
         shoal_plots::sweep_plots::render_sweep(out, &p.field, group, &metrics)
             .context("drawing the sweep's plots")?;
     }

@@ -63,7 +63,7 @@ pub fn simulate(
     laws: &mut [Box<dyn FormationLaw>],
     obs: &mut dyn SimObserver,
 ) -> Result<(), SimError> {
-    match (sc.config.control.placement, laws) {
+    match (sc.placement, laws) {
         (ControlPlacement::Vehicle, laws) => crate::onboard::simulate_onboard(sc, laws, obs),
         (ControlPlacement::Coordinator, [law]) => simulate_central(sc, law.as_mut(), obs),
         (ControlPlacement::Coordinator, laws) => Err(SimError::Law(LawError::new(

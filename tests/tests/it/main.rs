@@ -15,6 +15,7 @@ mod link;
 mod mcap;
 mod models;
 mod multi_process;
+mod onboard;
 mod placement;
 mod plots;
 mod replay;

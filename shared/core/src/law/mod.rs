@@ -222,7 +222,7 @@ impl Laws {
     /// Every instance of the scenario's law a run flies: one on the coordinator, or one per
     /// vehicle (`[control] placement = "vehicle"`), each with its own state.
     pub fn build_all(&self, sc: &Scenario) -> Result<Vec<Box<dyn FormationLaw>>, ScenarioError> {
-        let count = match sc.config.control.placement {
+        let count = match sc.placement {
             crate::scenario::ControlPlacement::Coordinator => 1,
             crate::scenario::ControlPlacement::Vehicle => sc.n(),
         };

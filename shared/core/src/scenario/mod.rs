@@ -159,8 +159,9 @@ pub struct ControlConfig {
     /// Where the law runs: `coordinator` (one law for the fleet, from what reaches the
     /// coordinator) or `vehicle` (each vehicle runs it from its own state and its picture of
     /// the others, heard over `[link] topology = "peer" | "relay"`; [`crate::onboard`]).
-    /// Default `coordinator`.
-    pub placement: ControlPlacement,
+    /// Default: `vehicle` over a `peer` or `relay` link, else `coordinator` (resolved in
+    /// [`Scenario::placement`]).
+    pub placement: Option<ControlPlacement>,
 }
 
 /// Where the formation law runs (`[control] placement`).
@@ -196,7 +197,7 @@ impl Default for ControlConfig {
             predict_states: true,
             law: DEFAULT_LAW.to_owned(),
             law_params: toml::Table::new(),
-            placement: ControlPlacement::Coordinator,
+            placement: None,
         }
     }
 }
@@ -352,6 +353,8 @@ pub struct Scenario {
     pub link: Option<crate::link::LinkParams>,
     /// The safety filter's figures (`None`: off).
     pub barrier: Option<crate::barrier::BarrierConfig>,
+    /// Where the formation law runs (`[control] placement`, resolved).
+    pub placement: ControlPlacement,
 }
 
 impl Scenario {

@@ -492,17 +492,22 @@ fn usbl_over_link(
     Ok(())
 }
 
-/// Where the law runs against what the link carries: a vehicle-side law needs the others'
-/// states (`peer` or `relay`, or the ideal link), and only it has a use for them.
+/// Where the law runs (`[control] placement`, by default where the link's topology carries
+/// what it needs), against what the link carries: a vehicle-side law needs the others' states
+/// (`peer` or `relay`, or the ideal link), and only it has a use for them.
 fn placement(
     f: &Fields<'_>,
     config: &ScenarioConfig,
     link: Option<&crate::link::LinkParams>,
-) -> Result<(), ScenarioError> {
+) -> Result<super::ControlPlacement, ScenarioError> {
     use super::ControlPlacement;
     use crate::link::Topology;
     let topology = link.map(|l| l.topology);
-    match (config.control.placement, topology) {
+    let placement = config.control.placement.unwrap_or(match topology {
+        Some(Topology::Peer | Topology::Relay) => ControlPlacement::Vehicle,
+        _ => ControlPlacement::Coordinator,
+    });
+    match (placement, topology) {
         (ControlPlacement::Vehicle, Some(Topology::Star)) => Err(f.invalid(
             "control.placement",
             "a law on the vehicles hears the others over [link] topology = \"peer\" or \"relay\"; \
@@ -520,7 +525,7 @@ fn placement(
             "with topology = \"peer\" every vehicle needs its own slot: the coordinator cannot sit on one"
                 .to_owned(),
         )),
-        _ => Ok(()),
+        _ => Ok(placement),
     }
 }
 
@@ -546,7 +551,7 @@ impl Scenario {
             .resolve(&ids, t.dt_s, t.control_steps, config.seed)
             .map_err(|(field, message)| f.invalid(&format!("link.{field}"), message))?;
         usbl_over_link(&f, &config, link.as_ref(), &mut vehicles)?;
-        placement(&f, &config, link.as_ref())?;
+        let placement = placement(&f, &config, link.as_ref())?;
         let barrier = config
             .safety
             .barrier(config.safety_radius_m, formation.drag_rate_per_s)
@@ -571,6 +576,7 @@ impl Scenario {
             faults,
             link,
             barrier,
+            placement,
         })
     }
 }
