@@ -2,12 +2,16 @@
 //! multi-process lockstep mode is checked byte for byte. At a control step k (t = k dt, every
 //! `control_steps` steps) the coordinator step reads every vehicle's state at t; at every step
 //! each vehicle turns its latest command into inputs, logs its row, and integrates to t + dt.
-//! No clocks, no I/O besides the two row sinks.
+//! With the law on the vehicles (`placement = "vehicle"`) the control step is instead the
+//! medium's ([`crate::onboard::medium`]) and every vehicle's own decision from its picture
+//! ([`crate::onboard::picture`]). No clocks, no I/O besides the two row sinks.
 
 use crate::exchange::{Exchange, Sample};
 use crate::formation::FormationStep;
 use crate::law::{FormationLaw, Knowledge, LawError, Orders};
 use crate::model::VehicleState;
+use crate::onboard::medium::Medium;
+use crate::onboard::picture::Picture;
 use crate::record;
 use crate::scenario::{ControlPlacement, Scenario};
 use crate::vehicle::VehicleCore;
@@ -57,14 +61,14 @@ pub trait SimObserver {
 /// The closed loop of a scenario in one process, tick by tick, shown to `obs`, under the
 /// scenario's formation law: `laws` holds its instances, as [`crate::law::Laws::build_all`]
 /// builds them (one on the coordinator, or one per vehicle with `placement = "vehicle"`,
-/// [`crate::onboard`]).
+/// [`crate::onboard`]: each vehicle decides from its own picture, heard over the medium).
 pub fn simulate(
     sc: &Scenario,
     laws: &mut [Box<dyn FormationLaw>],
     obs: &mut dyn SimObserver,
 ) -> Result<(), SimError> {
     match (sc.placement, laws) {
-        (ControlPlacement::Vehicle, laws) => crate::onboard::simulate_onboard(sc, laws, obs),
+        (ControlPlacement::Vehicle, laws) => simulate_onboard(sc, laws, obs),
         (ControlPlacement::Coordinator, [law]) => simulate_central(sc, law.as_mut(), obs),
         (ControlPlacement::Coordinator, laws) => Err(SimError::Law(LawError::new(
             &sc.config.control.law,
@@ -116,6 +120,56 @@ fn simulate_central(
             let sent: Vec<_> = orders.commands_mps2.iter().map(|&u| Some(u)).collect();
             let meant: Vec<_> = orders.particle_mps2.iter().map(|&u| Some(u)).collect();
             held = exchange.downlink(k, t_s, &sent, &meant);
+        }
+        step_vehicles(sc, &mut vehicles, &held, k, obs)?;
+    }
+    Ok(())
+}
+
+/// The closed loop of a scenario with the law on every vehicle, in one process, shown to
+/// `obs`: `laws[i]` is vehicle i's own instance of the scenario's law.
+fn simulate_onboard(
+    sc: &Scenario,
+    laws: &mut [Box<dyn FormationLaw>],
+    obs: &mut dyn SimObserver,
+) -> Result<(), SimError> {
+    let n = sc.n();
+    if laws.len() != n {
+        return Err(SimError::Law(LawError::new(
+            &sc.config.control.law,
+            0.0,
+            format!("{} law instances for {n} vehicles", laws.len()),
+        )));
+    }
+    let mut vehicles: Vec<VehicleCore> = sc.vehicles.iter().map(VehicleCore::new).collect();
+    let mut medium = Medium::of(sc);
+    let mut pictures: Vec<Picture> = (0..n).map(|i| Picture::new(sc, i)).collect();
+    let mut orders = Orders::default();
+    let mut held: Vec<Option<Vector2<f64>>> = vec![None; n];
+    for k in 0..=sc.steps {
+        let t_s = sc.time_s(k);
+        if sc.is_control_step(k) {
+            let samples: Vec<Sample> = vehicles
+                .iter()
+                .map(|v| Sample {
+                    state: v.measured(k),
+                    t_s,
+                    medium_m: v.state.position_m(),
+                })
+                .collect();
+            for h in medium.step(k, t_s, &samples) {
+                pictures[h.to].hear_all(&h, |j| medium.posted(j));
+            }
+            let positions: Vec<_> = samples.iter().map(|s| s.medium_m).collect();
+            let mut step = crate::onboard::true_figures(sc, t_s, &positions);
+            if sc.link.is_some() {
+                step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();
+            }
+            obs.control(k, t_s, &step)?;
+            for (i, (picture, law)) in pictures.iter_mut().zip(laws.iter_mut()).enumerate() {
+                let u = picture.decide(sc, law.as_mut(), samples[i].state, t_s, &mut orders)?;
+                held[i] = Some(u);
+            }
         }
         step_vehicles(sc, &mut vehicles, &held, k, obs)?;
     }
