@@ -14,7 +14,7 @@ use shoal_core::onboard::medium::{Heard, Medium};
 use shoal_core::record::{FormationRecord, MemberChange, TickLayout, TickMember, TickRecord};
 use shoal_core::scenario::{ControlPlacement, Scenario};
 use shoal_ipc::clock::{Clock, LazyInstant};
-use shoal_ipc::protocol::{VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
+use shoal_ipc::protocol::{CommandTick, VehicleStateMsg, COMMAND_FLAG_SYNC, STATE_FLAG_DONE};
 use shoal_ipc::stats::CoordinatorStats;
 use std::time::{Duration, Instant};
 
@@ -267,7 +267,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
             commands = self.exchange.downlink(k, t_s, &commands, &meant);
         }
         self.io
-            .write_commands(k, t_s, self.incarnation, &commands, &heard, 0, wake)?;
+            .write_commands(self.tick(k), &commands, &heard, 0, wake)?;
         if !wake {
             return Ok(None);
         }
@@ -393,18 +393,20 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         back
     }
 
+    /// Tick k as this coordinator's commands carry it.
+    fn tick(&self, k: u64) -> CommandTick {
+        CommandTick {
+            seq: k,
+            t_s: self.sc.time_s(k),
+            incarnation: self.incarnation,
+        }
+    }
+
     /// Invites the fleet to a rendezvous at tick k (no commands, SYNC).
     pub(crate) fn sync(&mut self, k: u64) -> Result<()> {
         let none = vec![None; self.sc.n()];
-        self.io.write_commands(
-            k,
-            self.sc.time_s(k),
-            self.incarnation,
-            &none,
-            &[],
-            COMMAND_FLAG_SYNC,
-            true,
-        )?;
+        self.io
+            .write_commands(self.tick(k), &none, &[], COMMAND_FLAG_SYNC, true)?;
         self.io.publish_commands();
         Ok(())
     }

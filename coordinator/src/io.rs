@@ -11,6 +11,7 @@ use shoal_core::onboard::medium::{Heard, PostedCopies};
 use shoal_ipc::clock::{monotonic_ns, Clock, SystemClock};
 use shoal_ipc::control::{announce, Control, FromChild, Misbehave};
 use shoal_ipc::pidfd::{wait_exits, Pidfd};
+use shoal_ipc::protocol::CommandTick;
 use shoal_ipc::protocol::{CoordinatorPorts, ProtocolError, VehicleStateMsg};
 use shoal_ipc::rowfile::RowFile;
 use std::time::Duration;
@@ -38,9 +39,7 @@ pub trait CoordinatorIo {
     /// the gate for the states these commands ask for (lockstep).
     fn write_commands(
         &mut self,
-        seq: u64,
-        t_s: f64,
-        incarnation: u32,
+        tick: CommandTick,
         commands: &[Option<Vector2<f64>>],
         heard: &[Heard],
         flags: u32,
@@ -116,9 +115,7 @@ impl CoordinatorIo for ProcessIo<'_> {
 
     fn write_commands(
         &mut self,
-        seq: u64,
-        t_s: f64,
-        incarnation: u32,
+        tick: CommandTick,
         commands: &[Option<Vector2<f64>>],
         heard: &[Heard],
         flags: u32,
@@ -128,13 +125,13 @@ impl CoordinatorIo for ProcessIo<'_> {
             None => commands,
             Some((m, bad)) => {
                 bad.clear();
-                bad.extend(commands.iter().map(|u| u.map(|u| m.command(t_s, u))));
+                bad.extend(commands.iter().map(|u| u.map(|u| m.command(tick.t_s, u))));
                 bad
             }
         };
         Ok(self
             .ports
-            .write_commands(seq, t_s, incarnation, commands, heard, flags, arm)?)
+            .write_commands(tick, commands, heard, flags, arm)?)
     }
 
     fn write_medium(&mut self, copies: &[PostedCopies]) {

@@ -66,15 +66,13 @@ impl CoordinatorIo for ReplayIo {
     }
     fn write_commands(
         &mut self,
-        seq: u64,
-        _t_s: f64,
-        _incarnation: u32,
+        tick: shoal_ipc::protocol::CommandTick,
         commands: &[Option<Vector2<f64>>],
         _heard: &[shoal_core::onboard::medium::Heard],
         _flags: u32,
         _arm: bool,
     ) -> Result<()> {
-        self.out.commands.insert(seq, commands.to_vec());
+        self.out.commands.insert(tick.seq, commands.to_vec());
         Ok(())
     }
     fn write_medium(&mut self, _copies: &[shoal_core::onboard::medium::PostedCopies]) {}

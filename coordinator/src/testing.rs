@@ -269,16 +269,14 @@ impl CoordinatorIo for FakeFleet {
 
     fn write_commands(
         &mut self,
-        seq: u64,
-        _t_s: f64,
-        _incarnation: u32,
+        tick: shoal_ipc::protocol::CommandTick,
         commands: &[Option<Vector2<f64>>],
         _heard: &[shoal_core::onboard::medium::Heard],
         flags: u32,
         _arm: bool,
     ) -> Result<()> {
         self.written.push(Written {
-            seq,
+            seq: tick.seq,
             sync: flags & COMMAND_FLAG_SYNC != 0,
             commands: commands.to_vec(),
         });

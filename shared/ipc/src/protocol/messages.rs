@@ -32,6 +32,18 @@ pub const HEARD_PER_TICK: usize = shoal_core::onboard::medium::HEARD_PER_STEP;
 /// Copies of a vehicle's state a medium entry holds.
 pub const MEDIUM_COPIES: usize = shoal_core::onboard::medium::POSTED_KEPT;
 
+/// The tick a fleet's commands answer: its index, its simulation time and the incarnation of
+/// the coordinator that writes them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandTick {
+    /// Tick k.
+    pub seq: u64,
+    /// Its simulation time, s.
+    pub t_s: f64,
+    /// The coordinator's incarnation.
+    pub incarnation: u32,
+}
+
 /// A vehicle's state at simulation time `t_s` (vehicle -> coordinator).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
@@ -374,7 +386,7 @@ impl MediumMsg {
                 self.vehicle_id
             )));
         }
-        for c in 0..MEDIUM_COPIES {
+        for (c, slot) in out.iter_mut().enumerate() {
             if self.held[c] == 0 {
                 continue;
             }
@@ -390,7 +402,7 @@ impl MediumMsg {
             bounds
                 .check_state(self.t_s[c], &state)
                 .map_err(|e| invalid(e.to_string()))?;
-            out[c] = Some(Posted {
+            *slot = Some(Posted {
                 sent_k: self.sent_seq[c],
                 sample: Sample::exact(state, self.t_s[c]),
             });

@@ -355,15 +355,14 @@ impl CoordinatorPorts {
         ))
     }
 
-    /// Writes every vehicle's command for tick `seq` without waking anyone; with `arm`, first
-    /// arms the gate for the states these commands ask for (a lockstep tick: follow with
+    /// Writes every vehicle's command for `tick` without waking anyone; with `arm`, first arms
+    /// the gate for the states these commands ask for (a lockstep tick: follow with
     /// [`Self::publish_commands`]). `commands[i]` is vehicle i + 1's command, `None` if it is
-    /// excluded from the formation. `flags` are `COMMAND_FLAG_*` bits.
+    /// excluded from the formation; `heard` what reached each vehicle (the law on the
+    /// vehicles); `flags` are `COMMAND_FLAG_*` bits.
     pub fn write_commands(
         &self,
-        seq: u64,
-        t_s: f64,
-        incarnation: u32,
+        tick: CommandTick,
         commands: &[Option<nalgebra::Vector2<f64>>],
         heard: &[Heard],
         flags: u32,
@@ -379,9 +378,9 @@ impl CoordinatorPorts {
             entry.update_with_copy(VehicleCommandMsg {
                 protocol_version: PROTOCOL_VERSION,
                 vehicle_id: i as u32 + 1,
-                seq,
-                t_s,
-                incarnation,
+                seq: tick.seq,
+                t_s: tick.t_s,
+                incarnation: tick.incarnation,
                 pid: own_pid(),
                 flags,
                 active: u32::from(u.is_some()),
@@ -424,7 +423,12 @@ mod tests {
         incarnation: u32,
         commands: &[Option<nalgebra::Vector2<f64>>],
     ) -> Result<(), ProtocolError> {
-        c.write_commands(seq, t_s, incarnation, commands, &[], 0, true)?;
+        let tick = CommandTick {
+            seq,
+            t_s,
+            incarnation,
+        };
+        c.write_commands(tick, commands, &[], 0, true)?;
         c.publish_commands();
         Ok(())
     }

@@ -410,9 +410,11 @@ mod tests {
 
         coordinator
             .write_commands(
-                7,
-                0.07,
-                0,
+                CommandTick {
+                    seq: 7,
+                    t_s: 0.07,
+                    incarnation: 0,
+                },
                 &[Some(Vector2::new(1.0, 2.0)), Some(Vector2::new(0.25, -0.5))],
                 &[],
                 0,
