@@ -30,6 +30,10 @@ pub struct FormationGains {
     /// ([`FormationController::integrate_center`]), which removes the steady offset a current
     /// pushes the formation to. 0: the paper's loop.
     pub center_ki_per_s3: f64,
+    /// Integral gain of the shape loop, 1/s^3: each f_i of eq. (43) gains `-k_i integral
+    /// (rho_i - rho_id) dt` ([`FormationController::integrate_shape`]), which removes the steady
+    /// shape error of vehicles in different water (a shear). 0: the paper's loop.
+    pub shape_ki_per_s3: f64,
 }
 
 impl Default for FormationGains {
@@ -41,6 +45,7 @@ impl Default for FormationGains {
             center_k1_per_s2: 0.25,
             center_k2_per_s: 0.5,
             center_ki_per_s3: 0.0,
+            shape_ki_per_s3: 0.0,
         }
     }
 }
@@ -151,6 +156,25 @@ impl FormationController {
         }
         let shape = vec![Vector2::zeros(); self.rho_d_m.len()];
         let extra = self.jacobi.inverse(&shape, -ki * integral_m_s);
+        for (u, e) in commands_mps2.iter_mut().zip(extra) {
+            *u += e;
+        }
+    }
+
+    /// The shape loop's integral action: adds `Phi^-1 [-k_i integral_1, ..., -k_i
+    /// integral_{N-1}, 0]` to the commands, with `integral_m_s[i]` the integral of rho_i -
+    /// rho_id over time (the caller keeps it). With k_i = 0 it does nothing.
+    pub fn integrate_shape(
+        &self,
+        commands_mps2: &mut [Vector2<f64>],
+        integral_m_s: &[Vector2<f64>],
+    ) {
+        let ki = self.gains.shape_ki_per_s3;
+        if ki == 0.0 || integral_m_s.len() != self.rho_d_m.len() {
+            return;
+        }
+        let shape: Vec<Vector2<f64>> = integral_m_s.iter().map(|i| -ki * i).collect();
+        let extra = self.jacobi.inverse(&shape, Vector2::zeros());
         for (u, e) in commands_mps2.iter_mut().zip(extra) {
             *u += e;
         }

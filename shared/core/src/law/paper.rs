@@ -31,6 +31,9 @@ fn build(_sc: &Scenario, params: &toml::Table) -> Result<Box<dyn FormationLaw>, 
 pub struct PaperLaw {
     /// The integral of q_c - q_cd over time, m s (used when `center_ki_per_s3` is not 0).
     pub center_integral_m_s: Vector2<f64>,
+    /// The integral of each rho_i - rho_id over time, m s (used when `shape_ki_per_s3` is not
+    /// 0; started afresh when the number of members changes).
+    pub shape_integral_m_s: Vec<Vector2<f64>>,
 }
 
 impl FormationLaw for PaperLaw {
@@ -49,6 +52,16 @@ impl FormationLaw for PaperLaw {
         // On the measured (true) center error and states: the integral and the coupling are
         // the fleet's, not a glide's.
         let m = know.measured;
+        if f.gains.shape_ki_per_s3 != 0.0 {
+            let errors = &m.rho_error_m;
+            if self.shape_integral_m_s.len() != errors.len() {
+                self.shape_integral_m_s = vec![Vector2::zeros(); errors.len()];
+            }
+            for (i, e) in self.shape_integral_m_s.iter_mut().zip(errors) {
+                *i += know.period_s * e;
+            }
+            f.integrate_shape(&mut orders.commands_mps2, &self.shape_integral_m_s);
+        }
         f.correct(
             &mut orders.commands_mps2,
             know.states,

@@ -71,3 +71,28 @@ fn over_the_modem_the_vehicles_hold_the_hexagon_where_the_coordinator_loses_it()
     let worst = central.worst_shape_error_m;
     assert!(worst > 1.0, "the coordinator's law held at {worst} m");
 }
+
+const SHEAR: &str =
+    "\n[current]\nkind = \"shear\"\nspeed_mps = 0.2\ndirection_rad = 0.0\ngradient_per_s = 0.005\n";
+
+#[test]
+fn in_a_shear_the_vehicles_keep_the_coordinators_own_steady_error_and_shape_integral_action_cuts_it(
+) {
+    let peer = format!("{MODEM}topology = \"peer\"\n");
+    let integral = "\n[control]\nshape_ki_per_s3 = 0.02\n";
+    let central = figures(&hexagon(SHEAR, 300.0)).worst_shape_error_m;
+    let onboard = figures(&hexagon(&format!("{SHEAR}{peer}"), 300.0)).worst_shape_error_m;
+    assert!(central > 0.5, "the paper's law in the shear: {central} m");
+    assert!(
+        (onboard / central - 1.0).abs() < 0.1,
+        "vehicles {onboard} m against the coordinator's {central} m over the ideal link"
+    );
+    let central_i = figures(&hexagon(&format!("{SHEAR}{integral}"), 300.0)).worst_shape_error_m;
+    let onboard_i =
+        figures(&hexagon(&format!("{SHEAR}{integral}{peer}"), 300.0)).worst_shape_error_m;
+    assert!(central_i < 0.01, "with the shape integral: {central_i} m");
+    assert!(
+        onboard_i < 0.5 * onboard,
+        "on the vehicles with it: {onboard_i} m"
+    );
+}

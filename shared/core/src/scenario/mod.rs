@@ -115,6 +115,10 @@ pub struct ControlConfig {
     /// Center integral gain k_i of [`FormationController::integrate_center`], 1/s^3: 0 is the
     /// paper's loop, which a current pushes off the path by a steady offset. Default 0.
     pub center_ki_per_s3: f64,
+    /// Shape integral gain k_i of [`FormationController::integrate_shape`], 1/s^3: 0 is the
+    /// paper's loop, which keeps a steady shape error where the vehicles' water differs (a
+    /// shear). Stable with the default gains for k_i < (k_2 - a X_u) k_1 (Routh). Default 0.
+    pub shape_ki_per_s3: f64,
     /// Heading gain k_1^psi of eq. (50), 1/s^2. Default 9.
     pub heading_k1_per_s2: f64,
     /// Heading gain k_2^psi of eq. (50), 1/s. Default 2.25.
@@ -185,6 +189,7 @@ impl Default for ControlConfig {
             center_k1_per_s2: f.center_k1_per_s2,
             center_k2_per_s: f.center_k2_per_s,
             center_ki_per_s3: f.center_ki_per_s3,
+            shape_ki_per_s3: f.shape_ki_per_s3,
             heading_k1_per_s2: h.k1_per_s2,
             heading_k2_per_s: h.k2_per_s,
             observer_poles_per_s: [-10.0, -10.0],

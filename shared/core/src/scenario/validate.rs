@@ -146,6 +146,11 @@ fn control(
         c.center_ki_per_s3,
         format!("must be >= 0, got {}", c.center_ki_per_s3),
     )?;
+    f.non_negative(
+        "control.shape_ki_per_s3",
+        c.shape_ki_per_s3,
+        format!("must be >= 0, got {}", c.shape_ki_per_s3),
+    )?;
     for x in c.observer_poles_per_s {
         if f.finite("control.observer_poles_per_s", x)? >= 0.0 {
             return Err(f.invalid(
@@ -428,6 +433,7 @@ fn formation(
             center_k1_per_s2: c.center_k1_per_s2,
             center_k2_per_s: c.center_k2_per_s,
             center_ki_per_s3: c.center_ki_per_s3,
+            shape_ki_per_s3: c.shape_ki_per_s3,
         },
         drag_rate_per_s,
         trajectory,
