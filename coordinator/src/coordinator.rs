@@ -302,6 +302,7 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
         let n = self.sc.n();
         if self.sc.link.is_some() {
             step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();
+            step.packets = medium.counts().to_vec();
         }
         let copies: Vec<_> = (0..n).map(|j| medium.posted(j)).collect();
         self.record.clear();

@@ -326,6 +326,7 @@ mod tests {
             vehicles: Vec::new(),
             events: Vec::new(),
             faults: Default::default(),
+            packets: None,
             time_scale: Some(1.0),
             processes,
             children_cpu_s: Some(0.0255),

@@ -103,6 +103,7 @@ pub(crate) fn summary_json(
         },
         vehicles: Vec::new(),
         faults: FaultCounts::of(&events),
+        packets: None,
         events,
         time_scale: None,
         processes: Vec::new(),

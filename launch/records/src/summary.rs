@@ -93,6 +93,10 @@ pub struct Summary {
     /// What those events add up to.
     #[serde(default)]
     pub faults: FaultCounts,
+    /// With the law on the vehicles over a link: each vehicle's packets over the run (the last
+    /// row of `formation.csv`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packets: Option<Vec<VehiclePackets>>,
     /// Realtime: simulated seconds per wall second.
     pub time_scale: Option<f64>,
     /// Each process's final counters (multi-process modes), in spawn order: the coordinator
@@ -369,6 +373,15 @@ impl Summary {
             if !self.events.is_empty() {
                 writeln!(t, "  faults: {} (events.jsonl)", self.faults.line())?;
             }
+            if let Some(p) = &self.packets {
+                let sum = |f: fn(&VehiclePackets) -> u64| p.iter().map(f).sum::<u64>();
+                let (sent, heard, missed) = (sum(|v| v.sent), sum(|v| v.heard), sum(|v| v.missed));
+                let share = 100.0 * missed as f64 / (heard + missed).max(1) as f64;
+                writeln!(
+                    t,
+                    "  packets: {sent} sent, {heard} heard, {missed} missed ({share:.1} % of those meant for a vehicle)"
+                )?;
+            }
             writeln!(t, "  results in {}", results.display())
         })
     }
@@ -459,6 +472,56 @@ pub fn vehicles_from_csv(
         worst_center_error_m: f.worst_center_error_m,
     };
     Ok((out, f.safety, truth))
+}
+
+/// One vehicle's packets over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VehiclePackets {
+    /// Vehicle id.
+    pub id: u32,
+    /// Reports it sent.
+    pub sent: u64,
+    /// Transmissions that reached it whole.
+    pub heard: u64,
+    /// Transmissions meant for it that did not (loss, half duplex, overlap).
+    pub missed: u64,
+}
+
+/// The packet counts of `formation.csv`'s last row (`sent_i`, `heard_i`, `missed_i`), if the
+/// run logged them (the law on the vehicles over a link).
+pub fn packets_from_csv(path: &Path, n: usize) -> Result<Option<Vec<VehiclePackets>>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let Some(first) = header.iter().position(|h| *h == "sent_1") else {
+        return Ok(None);
+    };
+    let Some(last) = lines.filter(|l| !l.is_empty()).last() else {
+        return Ok(None);
+    };
+    let fields: Vec<&str> = last.split(',').collect();
+    let count = |c: usize| -> Result<u64> {
+        fields.get(c).and_then(|x| x.parse().ok()).with_context(|| {
+            format!(
+                "{}: column {} of the last row is not a count",
+                path.display(),
+                c + 1
+            )
+        })
+    };
+    (0..n)
+        .map(|i| {
+            let at = first + 3 * i;
+            Ok(VehiclePackets {
+                id: i as u32 + 1,
+                sent: count(at)?,
+                heard: count(at + 1)?,
+                missed: count(at + 2)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()
+        .map(Some)
 }
 
 /// Reads `formation.csv` (of a fleet of `n`).

@@ -98,6 +98,7 @@ pub fn write_summary(
         summary::vehicles_from_csv(&out.join("trajectory.csv"), sc, &center_at)?;
     let exact = sc.link.is_none() && sc.config.sensing.is_exact();
     let formation_result = summary::formation_from_csv(&out.join("formation.csv"), sc.n())?;
+    let packets = summary::packets_from_csv(&out.join("formation.csv"), sc.n())?;
     let wall_time_s = wall.as_secs_f64();
     let summary = Summary {
         status: match error {
@@ -138,6 +139,7 @@ pub fn write_summary(
         vehicles,
         events: end.events.clone(),
         faults: FaultCounts::of(&end.events),
+        packets,
         time_scale: (mode == Mode::Realtime).then_some(how.time_scale),
         processes: end.processes.clone(),
         children_cpu_s: end.children_cpu_s,

@@ -126,6 +126,7 @@ mod tests {
             rho_error_m: vec![nalgebra::Vector2::new(5.0, 6.0); 2],
             shape_error_m,
             ages_s: Vec::new(),
+            packets: Vec::new(),
             center_error_m: 0.125,
         };
         // Enough records for the bisection to take several steps.

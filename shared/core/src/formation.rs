@@ -220,6 +220,21 @@ pub struct FormationStep {
     /// How old the coordinator's information of each vehicle was, s, by vehicle index (NaN:
     /// none; empty: not logged). Filled by the coordinator, not by [`FormationController::step`].
     pub ages_s: Vec<f64>,
+    /// With the law on the vehicles over a link: each vehicle's packets so far, by index
+    /// (empty: not logged). Filled by the medium's keeper, not by [`FormationController::step`].
+    pub packets: Vec<PacketCounts>,
+}
+
+/// One vehicle's packets over an acoustic link, from the start of the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct PacketCounts {
+    /// Reports it sent.
+    pub sent: u64,
+    /// Transmissions that reached it whole.
+    pub heard: u64,
+    /// Transmissions meant for it (its peers' reports, the relay's broadcasts) that did not:
+    /// lost to the loss draw, to half duplex or to another packet heard at the same time.
+    pub missed: u64,
 }
 
 impl FormationController {
@@ -290,6 +305,7 @@ impl FormationController {
             shape_error_m,
             center_error_m: (center - reference.position_m).norm(),
             ages_s: Vec::new(),
+            packets: Vec::new(),
         }
     }
 }

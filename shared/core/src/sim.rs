@@ -164,6 +164,7 @@ fn simulate_onboard(
             let mut step = crate::onboard::true_figures(sc, t_s, &positions);
             if sc.link.is_some() {
                 step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();
+                step.packets = medium.counts().to_vec();
             }
             obs.control(k, t_s, &step)?;
             for (i, (picture, law)) in pictures.iter_mut().zip(laws.iter_mut()).enumerate() {

@@ -98,6 +98,28 @@ fn over_the_modem_every_vehicle_process_holds_the_hexagon_in_lockstep_exactly_as
             age > 28.0,
             "{topology}: the oldest picture is only {age} s old"
         );
+        // Every vehicle's packets are counted: what reached it and what was lost on the way.
+        let packets = summary(&ls)["packets"].as_array().unwrap().clone();
+        assert_eq!(packets.len(), 6);
+        let total = |what: &str| {
+            packets
+                .iter()
+                .map(|p| p[what].as_u64().unwrap())
+                .sum::<u64>()
+        };
+        let (sent, heard, missed) = (total("sent"), total("heard"), total("missed"));
+        // A frame of 28 s: each vehicle reports about 200 / 28 times.
+        assert!((36..=48).contains(&sent), "{topology}: {sent} reports sent");
+        assert!(
+            heard > 0 && missed > 0,
+            "{topology}: {heard} heard, {missed} missed"
+        );
+        if topology == "peer" {
+            assert!(
+                heard + missed <= 5 * sent,
+                "{topology}: {heard} + {missed} of {sent} x 5"
+            );
+        }
     }
 }
 

@@ -20,6 +20,7 @@
 //! [`HEARD_PER_STEP`] per vehicle and step (the wire's room: later ones wait a step).
 
 use crate::exchange::{Exchange, Sample};
+use crate::formation::PacketCounts;
 use crate::link::{overlaps, LinkParams, Topology};
 use crate::scenario::Scenario;
 
@@ -104,6 +105,8 @@ pub struct Medium {
     /// `newest_s[to][from]`: the time of the newest state of `from` that reached `to` (0: the
     /// plan, which every vehicle holds from the start).
     newest_s: Vec<Vec<f64>>,
+    /// Each vehicle's packets so far.
+    counts: Vec<PacketCounts>,
 }
 
 impl Medium {
@@ -121,7 +124,13 @@ impl Medium {
             waves: Vec::new(),
             posted: vec![[None; POSTED_KEPT]; n],
             newest_s: vec![vec![0.0; n]; n],
+            counts: vec![PacketCounts::default(); n],
         }
+    }
+
+    /// Each vehicle's packets so far, by index.
+    pub fn counts(&self) -> &[PacketCounts] {
+        &self.counts
     }
 
     /// The newest copies of vehicle j's state on the water.
@@ -166,6 +175,7 @@ impl Medium {
         }
         let heard = self.arrived(t_s);
         for h in &heard {
+            self.counts[h.to].heard += 1;
             for (from, s) in expand(h, samples.len(), |j| self.posted[j]) {
                 let newest = &mut self.newest_s[h.to][from];
                 *newest = newest.max(s.t_s);
@@ -187,17 +197,20 @@ impl Medium {
                 continue;
             }
             self.post(j, k, *sj);
+            self.counts[j].sent += 1;
             for (i, si) in samples.iter().enumerate() {
                 if i == j {
                     continue;
                 }
                 let range = (sj.medium_m - si.medium_m).norm();
                 let Some(travel) = link.peer(j, i, k, range) else {
+                    self.counts[i].missed += 1;
                     continue;
                 };
                 let heard = (t_s + range / c, t_s + travel);
                 // Half duplex: i hears nothing while it sends.
                 if link.half_duplex && link.sending_s(i, heard.0).any(|s| overlaps(s, heard)) {
+                    self.counts[i].missed += 1;
                     continue;
                 }
                 self.add(Wave {
@@ -220,6 +233,9 @@ impl Medium {
             return;
         };
         for (i, s) in samples.iter().enumerate() {
+            if link.uplink_at(i, k) {
+                self.counts[i].sent += 1;
+            }
             relay.uplink(k, i, *s);
         }
         relay.arrive(t_s);
@@ -234,6 +250,9 @@ impl Medium {
             }
         }
         for (to, fate) in fates.into_iter().enumerate() {
+            if fate.is_none() {
+                self.counts[to].missed += 1;
+            }
             if let Some((start_s, end_s)) = fate {
                 let heard = Heard {
                     to,
@@ -257,8 +276,11 @@ impl Medium {
             o.heard.to != wave.heard.to
                 || !overlaps((o.start_s, o.end_s), (wave.start_s, wave.end_s))
         });
-        if self.waves.len() == before {
+        let collided = before - self.waves.len();
+        if collided == 0 {
             self.waves.push(wave);
+        } else {
+            self.counts[wave.heard.to].missed += collided as u64 + 1;
         }
     }
 

@@ -15,18 +15,31 @@ pub fn formation_header(n: usize) -> String {
 /// Header of `formation.csv` for N vehicles, with `age_1..age_N` (how old the coordinator's
 /// information of each vehicle was, s) when `ages`.
 pub fn formation_header_with(n: usize, ages: bool) -> String {
-    let mut h = String::from("t,qc_x,qc_y,qcd_x,qcd_y");
-    for k in 1..n {
-        h.push_str(&format!(",rho{k}_err_x,rho{k}_err_y"));
-    }
-    h.push_str(",shape_error,center_error,n_active");
-    if ages {
-        for i in 1..=n {
-            h.push_str(&format!(",age_{i}"));
+    FormationRecord::with_ages(n, ages).header()
+}
+
+impl FormationRecord {
+    /// The `formation.csv` header of this layout.
+    pub fn header(&self) -> String {
+        let (n, ages) = (self.n, self.ages);
+        let mut h = String::from("t,qc_x,qc_y,qcd_x,qcd_y");
+        for k in 1..n {
+            h.push_str(&format!(",rho{k}_err_x,rho{k}_err_y"));
         }
+        h.push_str(",shape_error,center_error,n_active");
+        if ages {
+            for i in 1..=n {
+                h.push_str(&format!(",age_{i}"));
+            }
+        }
+        if self.packets {
+            for i in 1..=n {
+                h.push_str(&format!(",sent_{i},heard_{i},missed_{i}"));
+            }
+        }
+        h.push('\n');
+        h
     }
-    h.push('\n');
-    h
 }
 
 /// One `formation.csv` row as the coordinator logs it: its values, little-endian, for a fleet
@@ -42,6 +55,9 @@ pub struct FormationRecord {
     pub n: usize,
     /// The record carries every vehicle's information age (n f64 after the rho errors).
     pub ages: bool,
+    /// The record carries every vehicle's packet counts (3 n values after the ages: sent,
+    /// heard, missed, as f64, exact below 2^53).
+    pub packets: bool,
 }
 
 impl FormationRecord {
@@ -52,12 +68,31 @@ impl FormationRecord {
 
     /// The layout of a fleet of `n`.
     pub fn new(n: usize) -> Self {
-        Self { n, ages: false }
+        Self {
+            n,
+            ages: false,
+            packets: false,
+        }
     }
 
     /// The layout of a fleet of `n`, with the information ages when `ages`.
     pub fn with_ages(n: usize, ages: bool) -> Self {
-        Self { n, ages }
+        Self {
+            n,
+            ages,
+            packets: false,
+        }
+    }
+
+    /// This layout with the packet counts when `packets` (the law on the vehicles over a
+    /// link).
+    #[must_use]
+    pub fn with_packets(self, packets: bool) -> Self {
+        Self { packets, ..self }
+    }
+
+    fn packets_at(&self) -> usize {
+        self.ages_at() + if self.ages { self.n } else { 0 }
     }
 
     fn ages_at(&self) -> usize {
@@ -69,7 +104,7 @@ impl FormationRecord {
     }
 
     fn values(&self) -> usize {
-        self.ages_at() + if self.ages { self.n } else { 0 }
+        self.packets_at() + if self.packets { 3 * self.n } else { 0 }
     }
 
     /// Size of one record, bytes (a multiple of 8, so records stay 4-byte aligned in a file).
@@ -104,6 +139,14 @@ impl FormationRecord {
             for i in 0..self.n {
                 let age = f.ages_s.get(i).copied().unwrap_or(f64::NAN);
                 out.extend_from_slice(&age.to_le_bytes());
+            }
+        }
+        if self.packets {
+            for i in 0..self.n {
+                let p = f.packets.get(i).copied().unwrap_or_default();
+                for count in [p.sent, p.heard, p.missed] {
+                    out.extend_from_slice(&(count as f64).to_le_bytes());
+                }
             }
         }
         let commands = u32::try_from(f.commands_mps2.len()).unwrap_or(u32::MAX);
@@ -156,8 +199,11 @@ impl FormationRecord {
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR));
         sep_num(out, Self::value(rec, Self::SHAPE_ERROR + 1));
         sep_int(out, Self::word(rec, 8 * self.values()));
-        for i in self.ages_at()..self.values() {
+        for i in self.ages_at()..self.packets_at() {
             sep_num(out, Self::value(rec, i));
+        }
+        for i in self.packets_at()..self.values() {
+            sep_int(out, Self::value(rec, i) as u64);
         }
         out.push('\n');
     }
@@ -189,6 +235,11 @@ pub fn push_formation_row(out: &mut String, t_s: f64, f: &FormationStep, n: usiz
     sep_int(out, f.commands_mps2.len());
     for &age in &f.ages_s {
         sep_num(out, age);
+    }
+    for p in &f.packets {
+        for count in [p.sent, p.heard, p.missed] {
+            sep_int(out, count);
+        }
     }
     out.push('\n');
 }

@@ -32,6 +32,7 @@ fn a_formation_record_formats_as_the_row_of_its_step() {
                     .collect(),
                 shape_error_m: 0.75,
                 ages_s: Vec::new(),
+                packets: Vec::new(),
                 center_error_m: v,
                 commands_mps2: vec![Vector2::new(v, v); survivors],
             };
@@ -56,6 +57,33 @@ fn a_formation_record_formats_as_the_row_of_its_step() {
         }
     }
     assert_eq!(trajectory_bytes(3), 3 * TrajectoryRecord::BYTES);
+}
+
+#[test]
+fn a_formation_record_with_ages_and_packet_counts_formats_as_its_row_does() {
+    let n = 4;
+    let layout = FormationRecord::with_ages(n, true).with_packets(true);
+    let mut step = self::step(n, n, 0.5);
+    step.ages_s = vec![0.0, 28.0, 13.5, f64::NAN];
+    step.packets = (0..n as u64)
+        .map(|i| crate::formation::PacketCounts {
+            sent: i,
+            heard: 1 << (40 + i),
+            missed: 7 * i,
+        })
+        .collect();
+    let mut text = String::new();
+    push_formation_row(&mut text, 1.0, &step, n);
+    let mut rec = Vec::new();
+    layout.push(&mut rec, 1.0, &step);
+    assert_eq!(rec.len(), layout.bytes());
+    let mut from_rec = String::new();
+    layout.push_row(&mut from_rec, &rec);
+    assert_eq!(from_rec, text);
+    assert!(text.trim_end().ends_with(",3,8796093022208,21"), "{text}");
+    let header = layout.header();
+    assert_eq!(header.split(',').count(), text.split(',').count());
+    assert!(header.trim_end().ends_with(",age_4,sent_1,heard_1,missed_1,sent_2,heard_2,missed_2,sent_3,heard_3,missed_3,sent_4,heard_4,missed_4"));
 }
 
 #[test]
@@ -97,6 +125,7 @@ fn step(n: usize, survivors: usize, v: f64) -> FormationStep {
             .collect(),
         shape_error_m: 0.75 * v,
         ages_s: Vec::new(),
+        packets: Vec::new(),
         center_error_m: v.abs(),
         commands_mps2: vec![Vector2::zeros(); survivors],
     }

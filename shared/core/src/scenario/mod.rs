@@ -380,12 +380,14 @@ impl Scenario {
 
     /// The layout of this run's formation records (the information ages over a link).
     pub fn formation_layout(&self) -> crate::record::FormationRecord {
+        let onboard = self.placement == ControlPlacement::Vehicle;
         crate::record::FormationRecord::with_ages(self.n(), self.link.is_some())
+            .with_packets(onboard && self.link.is_some())
     }
 
     /// The header of this run's `formation.csv`.
     pub fn formation_header(&self) -> String {
-        crate::record::formation_header_with(self.n(), self.link.is_some())
+        self.formation_layout().header()
     }
 
     /// The optional columns of this run's `trajectory.csv`.
