@@ -376,3 +376,34 @@ fn in_a_current_each_control_message_carries_the_current_its_row_logged_on_its_s
         assert_eq!(m["current_mps"]["y"].as_f64(), r.current_y_mps);
     }
 }
+
+#[test]
+fn with_the_law_on_the_vehicles_each_vehicles_packets_are_a_channel_ending_at_the_summarys_counts()
+{
+    let dir = TempDir::new("mcap-packets");
+    let text = std::fs::read_to_string(scenario("hexagon-modem.toml"))
+        .unwrap()
+        .replace("duration_s = 600.0", "duration_s = 120.0");
+    let file = dir.join("modem.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    run_scenario(
+        &file,
+        &out,
+        &["--mode", "in-process", "--no-plots"],
+        DEADLINE,
+    );
+    let channels = read_mcap(&out);
+    let s = summary(&out);
+    for p in s["packets"].as_array().expect("summary.json's packets") {
+        let id = p["id"].as_u64().unwrap();
+        let c = &channels[&format!("/vehicles/{id}/packets")];
+        assert_eq!(c.schema, "shoal.Packets");
+        let (_, last) = c.messages.last().expect("a packets message");
+        for k in ["sent", "heard", "missed"] {
+            assert_eq!(last[k], p[k], "vehicle {id}: {k}");
+        }
+        // A message only when the counts change: far fewer than the ticks.
+        assert!(c.messages.len() < 100, "{} messages", c.messages.len());
+    }
+}

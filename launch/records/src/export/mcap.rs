@@ -15,6 +15,8 @@
 //!   vehicles in formation, one message per coordinator tick;
 //! - `/formation/polygons` (`foxglove.SceneUpdate`): the desired (grey) and the actual (blue)
 //!   formation polygon, at ticks at most [`POLYGON_PERIOD_S`] apart;
+//! - `/vehicles/ID/packets` (`shoal.Packets`): with the law on the vehicles over a link, the
+//!   vehicle's packets sent, heard and missed so far, at each tick they change;
 //! - `/events` (`foxglove.Log`): faults, detections, reconfigurations, recoveries.
 //!
 //! The world frame is the scenario's (x, y) plane seen from above with z up, psi about z; the
@@ -138,6 +140,7 @@ struct VehicleChannels {
     pose: u16,
     control: u16,
     estimate: Option<u16>,
+    packets: Option<u16>,
 }
 
 /// Writes `DIR/run.mcap` from the results in `dir` (see the module's documentation).
@@ -195,6 +198,11 @@ fn write_records<W: Write + std::io::Seek>(
     let formation_schema = add(sink, schemas::formation())?;
     let scene_schema = add(sink, schemas::scene_update())?;
     let log_schema = add(sink, schemas::log())?;
+    let packets_schema = if sc.formation_layout().packets {
+        Some(add(sink, schemas::packets())?)
+    } else {
+        None
+    };
 
     write_metadata(sink, dir, sc, summary)?;
 
@@ -209,6 +217,10 @@ fn write_records<W: Write + std::io::Seek>(
                 Some(sink.channel(pose_schema, &format!("/vehicles/{id}/estimate"))?)
             } else {
                 None
+            },
+            packets: match packets_schema {
+                Some(s) => Some(sink.channel(s, &format!("/vehicles/{id}/packets"))?),
+                None => None,
             },
         };
         vehicles.insert(id, channels);
@@ -290,6 +302,8 @@ fn produce(
     };
     let formation_path = dir.join("formation.csv");
     let polygon_stride = polygon_stride(period_s);
+    let counts = packet_columns(&formation_path, sc)?;
+    let mut last_counts: Vec<Option<[u64; 3]>> = vec![None; sc.n()];
     for (tick, f) in (0u64..).zip(FormationRow::read(&formation_path)?) {
         let f = f?;
         // Half a step of slack: the two files print the same instants.
@@ -319,6 +333,23 @@ fn produce(
         if tick.is_multiple_of(polygon_stride) {
             let scene = polygons_at(sc, f.t_s, ns, &latest, period_s);
             sink.put(polygons, ns, &scene)?;
+        }
+        let row = usize::try_from(tick).ok().and_then(|t| counts.get(t));
+        for (i, c) in row.into_iter().flatten().enumerate() {
+            let Some(ch) = vehicles.get(&(i as u32 + 1)).and_then(|v| v.packets) else {
+                continue;
+            };
+            if last_counts[i] != Some(*c) {
+                last_counts[i] = Some(*c);
+                let [sent, heard, missed] = *c;
+                let m = PacketsMessage {
+                    timestamp: Time::of_ns(ns),
+                    sent,
+                    heard,
+                    missed,
+                };
+                sink.put(ch, ns, &m)?;
+            }
         }
     }
     write_rows_until(sink, &mut latest, f64::INFINITY)?;
@@ -397,6 +428,40 @@ pub fn polygon_stride(period_s: f64) -> u64 {
     } else {
         1
     }
+}
+
+/// Each row's packet counts of `formation.csv` ([sent, heard, missed] per vehicle), when the
+/// run logged them; none otherwise.
+fn packet_columns(path: &Path, sc: &Scenario) -> Result<Vec<Vec<[u64; 3]>>> {
+    if !sc.formation_layout().packets {
+        return Ok(Vec::new());
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let first = header
+        .iter()
+        .position(|h| *h == "sent_1")
+        .with_context(|| format!("{}: no packet columns", path.display()))?;
+    lines
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (0..sc.n())
+                .map(|i| {
+                    let mut c = [0u64; 3];
+                    for (k, v) in c.iter_mut().enumerate() {
+                        *v = f
+                            .get(first + 3 * i + k)
+                            .and_then(|x| x.parse().ok())
+                            .with_context(|| format!("{}: a packet count", path.display()))?;
+                    }
+                    Ok(c)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The desired polygon (the full formation's slots about q_cd(t)) and the actual one (the

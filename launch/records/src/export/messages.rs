@@ -130,6 +130,14 @@ pub(super) struct FormationMessage {
     pub(super) n_active: u32,
 }
 
+#[derive(Serialize)]
+pub(super) struct PacketsMessage {
+    pub(super) timestamp: Time,
+    pub(super) sent: u64,
+    pub(super) heard: u64,
+    pub(super) missed: u64,
+}
+
 #[derive(Serialize, Clone, Copy)]
 pub(super) struct Color {
     pub(super) r: f64,

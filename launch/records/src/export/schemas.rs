@@ -120,6 +120,22 @@ pub fn scene_update() -> Value {
     })
 }
 
+/// `shoal.Packets`: one vehicle's packets so far (the law on the vehicles over a link).
+pub fn packets() -> Value {
+    json!({
+        "title": "shoal.Packets",
+        "description": "A vehicle's packets from the start of the run (formation.csv's sent_i, heard_i, missed_i)",
+        "type": "object",
+        "properties": {
+            "timestamp": time(),
+            "sent": {"type": "integer", "description": "reports it sent"},
+            "heard": {"type": "integer", "description": "transmissions that reached it whole"},
+            "missed": {"type": "integer", "description": "transmissions meant for it that did not (loss, half duplex, overlap)"}
+        },
+        "required": ["timestamp", "sent", "heard", "missed"]
+    })
+}
+
 /// `foxglove.Log`: one event of `events.jsonl`.
 pub fn log() -> Value {
     json!({
