@@ -497,7 +497,7 @@ pub fn packets_from_csv(path: &Path, n: usize) -> Result<Option<Vec<VehiclePacke
     let Some(first) = header.iter().position(|h| *h == "sent_1") else {
         return Ok(None);
     };
-    let Some(last) = lines.filter(|l| !l.is_empty()).last() else {
+    let Some(last) = lines.rfind(|l| !l.is_empty()) else {
         return Ok(None);
     };
     let fields: Vec<&str> = last.split(',').collect();

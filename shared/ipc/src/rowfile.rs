@@ -362,6 +362,7 @@ mod tests {
                 rho_error_m: Vec::new(),
                 shape_error_m: t_s,
                 ages_s: Vec::new(),
+                packets: Vec::new(),
                 center_error_m: 0.0,
             };
             let mut b = Vec::new();
