@@ -280,25 +280,30 @@ impl<'a, Io: CoordinatorIo> Coordinator<'a, Io> {
     /// ([`Medium::step`]), its copies go on the medium board, and the record holds the true
     /// figures ([`shoal_core::onboard::true_figures`]); returns what reached each vehicle.
     fn carry(&mut self, k: u64, t_s: f64) -> Result<Vec<Heard>> {
-        let samples = self
+        // A vehicle out of the formation (its process gone) sends nothing and hears nothing.
+        let samples: Vec<Option<Sample>> = self
             .fleet
             .members
             .iter()
             .map(|m| {
-                m.latest.map(|l| Sample {
+                m.latest.filter(|_| m.active).map(|l| Sample {
                     state: l.state(),
                     t_s: l.t_s,
                     medium_m: l.medium_position_m(),
                 })
             })
-            .collect::<Option<Vec<_>>>()
-            .ok_or_else(|| anyhow::anyhow!("tick {k}: a vehicle has no state"))?;
+            .collect();
+        let active = self.fleet.active_ids();
+        let positions = active
+            .iter()
+            .map(|&i| samples[i].map(|s| s.medium_m))
+            .collect::<Option<Vec<Vector2<f64>>>>()
+            .ok_or_else(|| anyhow::anyhow!("tick {k}: a vehicle of the formation has no state"))?;
         let Some(medium) = self.medium.as_mut() else {
             return Ok(Vec::new());
         };
         let heard = medium.step(k, t_s, &samples);
-        let positions: Vec<Vector2<f64>> = samples.iter().map(|s| s.medium_m).collect();
-        let mut step = shoal_core::onboard::true_figures(self.sc, t_s, &positions);
+        let mut step = shoal_core::onboard::true_figures(&self.fleet.controller, t_s, &positions);
         let n = self.sc.n();
         if self.sc.link.is_some() {
             step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();

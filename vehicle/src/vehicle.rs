@@ -153,6 +153,7 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             return Ok(order);
         }
         let t_s = self.sc.time_s(k);
+        let before = onboard.picture.members().to_vec();
         let u = onboard.picture.decide(
             self.sc,
             onboard.law.as_mut(),
@@ -160,6 +161,25 @@ impl<'a, Io: VehicleIo> Vehicle<'a, Io> {
             t_s,
             &mut onboard.orders,
         )?;
+        let members = onboard.picture.members();
+        if members != before.as_slice() {
+            // A vehicle went silent, or was heard again: this vehicle re-formed over the
+            // others it hears (said once per change).
+            let active: Vec<u32> = members.iter().map(|&j| j as u32 + 1).collect();
+            tracing::info!(?active, t_s, "re-formed over the vehicles heard");
+            let kind = EventKind::Reconfigured {
+                n_active: active.len(),
+                active,
+            };
+            let e = Event::new(
+                kind,
+                Source::Vehicle,
+                t_s,
+                self.io.monotonic_ns(),
+                Some(self.core.vehicle_id),
+            );
+            self.io.announce(e);
+        }
         Ok(Order::Follow(u))
     }
 

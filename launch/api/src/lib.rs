@@ -134,7 +134,7 @@ pub fn recover(dir: &Path) -> Result<RunOutcome, Error> {
 /// refusing what a run in `mode` would refuse.
 pub fn check(path: &Path, mode: Mode) -> Result<String, Error> {
     let sc = Scenario::load(path)?;
-    shoal_run::check::refuse_for_mode(&sc, mode, !sc.faults.is_empty())
+    shoal_run::check::refuse_for_mode(&sc, mode, &sc.faults)
         .map_err(|e| Error::Input(e.to_string()))?;
     Ok(shoal_run::check::describe(&sc))
 }

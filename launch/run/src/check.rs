@@ -5,16 +5,21 @@
 use shoal_base::choice::Choice as _;
 use shoal_base::error::BadInput;
 use shoal_base::mode::Mode;
+use shoal_core::faults::{Action, Fault, Target};
 use shoal_core::scenario::Scenario;
 use shoal_ipc::protocol::MAX_VEHICLES;
 use std::fmt::Write as _;
 
-/// Why a valid scenario cannot run in `mode` (`faults`: it has faults to inject, from the
+/// Why a valid scenario cannot run in `mode` (`faults`: the faults to inject, from the
 /// scenario or the command line): a formation law this program does not fly or whose
 /// parameters it refuses ([`crate::laws`]), a fleet larger than the protocol addresses or than this
 /// machine holds (its open files, maps, tasks, `/dev/shm` and memory:
 /// [`shoal_ipc::capacity`]), or faults in one process.
-pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), BadInput> {
+pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: &[Fault]) -> Result<(), BadInput> {
+    let kills_only = faults
+        .iter()
+        .all(|f| f.action == Action::Kill && matches!(f.target, Target::Vehicle(_)));
+    let faults = !faults.is_empty();
     crate::laws::laws_for(sc)?;
     let multi = mode != Mode::InProcess;
     if multi && sc.n() > MAX_VEHICLES {
@@ -45,10 +50,11 @@ pub fn refuse_for_mode(sc: &Scenario, mode: Mode, faults: bool) -> Result<(), Ba
             sc.source.display(),
         )));
     }
-    if onboard && faults {
+    if onboard && !kills_only {
         return Err(BadInput(format!(
-            "{}: `control.placement`: faults with the law on the vehicles (noticed by their \
-             silence) are not simulated yet: run it without faults",
+            "{}: `control.placement`: with the law on the vehicles a fault is a vehicle's kill \
+             so far (noticed by its silence); freezes, restarts and the coordinator's faults \
+             are not simulated yet",
             sc.source.display(),
         )));
     }

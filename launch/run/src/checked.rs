@@ -32,7 +32,16 @@ impl Checked {
         let mut faults = sc.faults.clone();
         faults.extend(opts.faults.iter().cloned());
         faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-        crate::check::refuse_for_mode(sc, opts.mode, !faults.is_empty())?;
+        crate::check::refuse_for_mode(sc, opts.mode, &faults)?;
+        if !opts.misbehave.is_empty()
+            && sc.placement == shoal_core::scenario::ControlPlacement::Vehicle
+        {
+            return Err(BadInput(
+                "--misbehave: with the law on the vehicles a misbehaving process is not simulated yet"
+                    .into(),
+            )
+            .into());
+        }
         if let Some((who, _)) = opts.misbehave.iter().find(|(who, _)| match who {
             Target::Vehicle(id) => !(1..=sc.n() as u32).contains(id),
             Target::Coordinator => false,

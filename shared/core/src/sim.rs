@@ -157,11 +157,13 @@ fn simulate_onboard(
                     medium_m: v.state.position_m(),
                 })
                 .collect();
-            for h in medium.step(k, t_s, &samples) {
+            // One process flies every vehicle: none falls silent.
+            let sending: Vec<Option<Sample>> = samples.iter().copied().map(Some).collect();
+            for h in medium.step(k, t_s, &sending) {
                 pictures[h.to].hear_all(&h, |j| medium.posted(j));
             }
             let positions: Vec<_> = samples.iter().map(|s| s.medium_m).collect();
-            let mut step = crate::onboard::true_figures(sc, t_s, &positions);
+            let mut step = crate::onboard::true_figures(&sc.formation, t_s, &positions);
             if sc.link.is_some() {
                 step.ages_s = (0..n).map(|j| medium.oldest_age_s(j, t_s)).collect();
                 step.packets = medium.counts().to_vec();

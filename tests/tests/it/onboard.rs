@@ -124,6 +124,56 @@ fn over_the_modem_every_vehicle_process_holds_the_hexagon_in_lockstep_exactly_as
 }
 
 #[test]
+fn a_killed_vehicle_is_noticed_by_its_silence_and_the_others_re_form_without_it_alike_in_every_run()
+{
+    let _heavy = heavy();
+    let dir = TempDir::new("onboard-kill");
+    let file = modem(&dir, "peer", 300.0);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    for out in [&a, &b] {
+        run_scenario(
+            &file,
+            out,
+            &["--mode", "lockstep", "--no-plots", "--fault", "kill:3@100"],
+            DEADLINE,
+        );
+    }
+    for f in ["trajectory.csv", "formation.csv"] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
+        assert!(x == y, "{f}: two runs with the same kill differ");
+    }
+    // Every survivor says once that it re-formed over the five it still hears, after 4 frames
+    // (112 s) of silence from vehicle 3 -- and not before.
+    let re_formed: Vec<serde_json::Value> = events(&a)
+        .into_iter()
+        .filter(|e| e["kind"] == "reconfigured" && e["source"] == "vehicle")
+        .collect();
+    let mut who: Vec<u64> = re_formed
+        .iter()
+        .map(|e| e["vehicle_id"].as_u64().unwrap())
+        .collect();
+    who.sort_unstable();
+    assert_eq!(who, [1, 2, 4, 5, 6], "{re_formed:?}");
+    for e in &re_formed {
+        assert_eq!(e["active"], serde_json::json!([1, 2, 4, 5, 6]), "{e}");
+        let t = e["t_s"].as_f64().unwrap();
+        assert!(
+            (100.0 + 28.0..=100.0 + 112.0 + 28.0).contains(&t),
+            "re-formed at {t} s"
+        );
+    }
+    // The five keep their slots: the survivors' formation (the coordinator's record) holds.
+    let rows = formation_rows(&a.join("formation.csv"));
+    let after: Vec<_> = rows.iter().filter(|r| r.t_s > 100.5).collect();
+    assert!(after.iter().all(|r| r.n_active == 5));
+    let worst = after.iter().map(|r| r.shape_error_m).fold(0.0, f64::max);
+    assert!(worst < 0.01, "the five's worst shape error {worst} m");
+}
+
+#[test]
 fn the_coordinators_law_over_the_same_modem_loses_the_formation() {
     let dir = TempDir::new("onboard-star");
     let file = modem(&dir, "star", 600.0);
@@ -153,8 +203,12 @@ fn what_the_law_on_the_vehicles_does_not_simulate_yet_is_refused_in_one_line() {
             "not in --mode realtime",
         ),
         (
-            vec!["run", f, "--out", o, "--fault", "kill:2@5"],
-            "faults with the law on the vehicles",
+            vec!["run", f, "--out", o, "--fault", "stop:2@5-6"],
+            "a fault is a vehicle's kill so far",
+        ),
+        (
+            vec!["run", f, "--out", o, "--fault", "kill:coordinator@5"],
+            "a fault is a vehicle's kill so far",
         ),
     ] {
         let r = shoal(&args, DEADLINE);

@@ -107,6 +107,8 @@ pub struct Medium {
     newest_s: Vec<Vec<f64>>,
     /// Each vehicle's packets so far.
     counts: Vec<PacketCounts>,
+    /// Which vehicles sent this step (the others' processes are gone).
+    alive: Vec<bool>,
 }
 
 impl Medium {
@@ -125,6 +127,7 @@ impl Medium {
             posted: vec![[None; POSTED_KEPT]; n],
             newest_s: vec![vec![0.0; n]; n],
             counts: vec![PacketCounts::default(); n],
+            alive: vec![true; n],
         }
     }
 
@@ -138,27 +141,32 @@ impl Medium {
         self.posted[j]
     }
 
-    /// How old, at `t_s`, the oldest picture any other vehicle holds of vehicle `j` is, s.
+    /// How old, at `t_s`, the oldest picture any other vehicle still flying holds of vehicle
+    /// `j` is, s.
     pub fn oldest_age_s(&self, j: usize, t_s: f64) -> f64 {
         self.newest_s
             .iter()
             .enumerate()
-            .filter(|(to, _)| *to != j)
+            .filter(|(to, _)| *to != j && self.alive[*to])
             .map(|(_, row)| t_s - row[j])
             .fold(0.0, f64::max)
     }
 
     /// Control step k (time `t_s`): every vehicle's state as it would send it (`samples[i]`:
-    /// its navigation's, with its true position for the ranges); returns the transmissions
-    /// that reach a vehicle now, in a fixed order (their states: [`Medium::posted`]).
-    pub fn step(&mut self, k: u64, t_s: f64, samples: &[Sample]) -> Vec<Heard> {
+    /// its navigation's, with its true position for the ranges; `None`: the vehicle is silent,
+    /// its process gone, and hears nothing either); returns the transmissions that reach a
+    /// vehicle now, in a fixed order (their states: [`Medium::posted`]).
+    pub fn step(&mut self, k: u64, t_s: f64, samples: &[Option<Sample>]) -> Vec<Heard> {
+        self.alive = samples.iter().map(Option::is_some).collect();
         match self.link.clone() {
             None => {
                 for (j, s) in samples.iter().enumerate() {
-                    self.post(j, k, *s);
+                    if let Some(s) = s {
+                        self.post(j, k, *s);
+                    }
                 }
                 let n = samples.len();
-                for to in 0..n {
+                for to in (0..n).filter(|&to| samples[to].is_some()) {
                     self.waves.push(Wave {
                         start_s: t_s,
                         end_s: t_s,
@@ -190,18 +198,18 @@ impl Medium {
         copies[0] = Some(Posted { sent_k: k, sample });
     }
 
-    fn send_peer(&mut self, link: &LinkParams, k: u64, t_s: f64, samples: &[Sample]) {
+    fn send_peer(&mut self, link: &LinkParams, k: u64, t_s: f64, samples: &[Option<Sample>]) {
         let c = link.sound_speed_mps;
         for (j, sj) in samples.iter().enumerate() {
-            if !link.uplink_at(j, k) {
+            let Some(sj) = sj.filter(|_| link.uplink_at(j, k)) else {
                 continue;
-            }
-            self.post(j, k, *sj);
+            };
+            self.post(j, k, sj);
             self.counts[j].sent += 1;
             for (i, si) in samples.iter().enumerate() {
-                if i == j {
+                let Some(si) = si.filter(|_| i != j) else {
                     continue;
-                }
+                };
                 let range = (sj.medium_m - si.medium_m).norm();
                 let Some(travel) = link.peer(j, i, k, range) else {
                     self.counts[i].missed += 1;
@@ -228,11 +236,12 @@ impl Medium {
 
     /// The surface node hears the reports as the coordinator would; at the frame's start it
     /// rebroadcasts the newest state it holds of each vehicle.
-    fn relay(&mut self, link: &LinkParams, k: u64, t_s: f64, samples: &[Sample]) {
+    fn relay(&mut self, link: &LinkParams, k: u64, t_s: f64, samples: &[Option<Sample>]) {
         let Some(relay) = self.relay.as_mut() else {
             return;
         };
         for (i, s) in samples.iter().enumerate() {
+            let Some(s) = s else { continue };
             if link.uplink_at(i, k) {
                 self.counts[i].sent += 1;
             }
@@ -250,6 +259,9 @@ impl Medium {
             }
         }
         for (to, fate) in fates.into_iter().enumerate() {
+            if !self.alive[to] {
+                continue;
+            }
             if fate.is_none() {
                 self.counts[to].missed += 1;
             }

@@ -9,19 +9,20 @@
 pub mod medium;
 pub mod picture;
 
-use crate::scenario::Scenario;
+use crate::formation::FormationController;
 use nalgebra::Vector2;
 
-/// The row of `formation.csv` at `t_s` of the fleet at its true positions `positions_m` (what
-/// the medium ranges from): its figures (center, shape and center errors) are of the
-/// positions alone, so the velocities are left at zero.
+/// The row of `formation.csv` at `t_s` of the `formation`'s vehicles (the scenario's, or the
+/// survivors') at their true positions `positions_m` (what the medium ranges from): its
+/// figures (center, shape and center errors) are of the positions alone, so the velocities
+/// are left at zero.
 pub fn true_figures(
-    sc: &Scenario,
+    formation: &FormationController,
     t_s: f64,
     positions_m: &[Vector2<f64>],
 ) -> crate::formation::FormationStep {
     let still = vec![Vector2::zeros(); positions_m.len()];
-    sc.formation.step(t_s, positions_m, &still)
+    formation.step(t_s, positions_m, &still)
 }
 
 #[cfg(test)]

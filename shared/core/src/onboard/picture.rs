@@ -5,8 +5,15 @@
 //! on every vehicle: what it gives the others is this vehicle's prediction of what they do).
 //! A packet that arrives resets that vehicle's prediction; before the first, the scenario's
 //! initial state stands for it as a sample of t = 0 (every vehicle knows the plan).
+//!
+//! A vehicle whose newest state is older than `[control] silence_frames` frames has gone
+//! silent (lost, or out of range): it leaves this vehicle's formation, which re-forms over the
+//! others by the keep-slots rule ([`FormationController::for_survivors`]), and it is avoided
+//! where it was last known ([`crate::barrier::Obstacle`]); a fresh state brings it back.
 
+use crate::barrier::Obstacle;
 use crate::exchange::{command_at, particle, plan, predict_particle, turned, Sample};
+use crate::formation::FormationController;
 use crate::law::{FormationLaw, Knowledge, LawError, Orders};
 use crate::model::VehicleState;
 use crate::scenario::Scenario;
@@ -27,7 +34,12 @@ pub struct Picture {
     /// Per vehicle: its predicted particle (position, velocity) at a time, carried on a step
     /// at a time (`None`: predict afresh from the sample, which a new packet asks for).
     tracks: Vec<Option<Track>>,
+    /// A state older than this is a silent vehicle's, s.
+    silence_s: f64,
+    /// The vehicles in this vehicle's formation now (those it has heard from lately, and
+    /// itself), ascending, and the formation over them (`None`: the whole fleet's).
     members: Vec<usize>,
+    survivors: Option<FormationController>,
     states: Vec<VehicleState>,
     ages_s: Vec<f64>,
     positions_m: Vec<Vector2<f64>>,
@@ -58,7 +70,12 @@ impl Picture {
                 .collect(),
             plans: vec![Vec::new(); n],
             tracks: vec![None; n],
+            silence_s: f64::from(sc.config.control.silence_frames)
+                * sc.link
+                    .as_ref()
+                    .map_or(sc.control_period_s(), |l| l.frame_s()),
             members: (0..n).collect(),
+            survivors: None,
             states: Vec::with_capacity(n),
             ages_s: Vec::with_capacity(n),
             positions_m: Vec::with_capacity(n),
@@ -73,6 +90,11 @@ impl Picture {
             self.seen[from] = sample;
             self.tracks[from] = None;
         }
+    }
+
+    /// The vehicles in this vehicle's formation at its last decision, by index, ascending.
+    pub fn members(&self) -> &[usize] {
+        &self.members
     }
 
     /// The fleet's size.
@@ -101,13 +123,50 @@ impl Picture {
         }
     }
 
-    /// The fleet as this vehicle sees it at `t_s`, its own state being `own_state`.
+    /// The vehicles this one has heard from within the silence, and itself; when they change,
+    /// the formation over them (keep-slots).
+    fn admit(&mut self, sc: &Scenario, t_s: f64) -> Result<(), LawError> {
+        let members: Vec<usize> = (0..self.n())
+            .filter(|&j| j == self.own || self.age_s(j, t_s) <= self.silence_s + 1e-9)
+            .collect();
+        if members != self.members {
+            self.survivors = if members.len() == self.n() {
+                None
+            } else {
+                let f = sc
+                    .formation
+                    .for_survivors(&sc.slots_m, &members)
+                    .map_err(|e| LawError::new(&sc.config.control.law, t_s, e.to_string()))?;
+                Some(f)
+            };
+            self.members = members;
+        }
+        Ok(())
+    }
+
+    /// The silent vehicles, where they were last known: what the safety filter keeps clear of.
+    fn obstacles(&self, t_s: f64) -> Vec<Obstacle> {
+        (0..self.n())
+            .filter(|j| self.members.binary_search(j).is_err())
+            .map(|j| {
+                let s = self.seen[j];
+                Obstacle {
+                    position_m: s.state.position_m(),
+                    velocity_mps: s.state.world_velocity_mps(),
+                    age_s: t_s - s.t_s,
+                }
+            })
+            .collect()
+    }
+
+    /// The members as this vehicle sees them at `t_s`, its own state being `own_state`.
     fn read(&mut self, own_state: VehicleState, t_s: f64) {
         self.states.clear();
         self.ages_s.clear();
         self.positions_m.clear();
         self.velocities_mps.clear();
-        for j in 0..self.seen.len() {
+        for m in 0..self.members.len() {
+            let j = self.members[m];
             let s = self.seen[j];
             let state = if j == self.own {
                 own_state
@@ -152,10 +211,10 @@ impl Picture {
         t_s: f64,
         orders: &mut Orders,
     ) -> Result<Vector2<f64>, LawError> {
+        self.admit(sc, t_s)?;
         self.read(own_state, t_s);
-        let step = sc
-            .formation
-            .step(t_s, &self.positions_m, &self.velocities_mps);
+        let formation = self.survivors.as_ref().unwrap_or(&sc.formation);
+        let step = formation.step(t_s, &self.positions_m, &self.velocities_mps);
         let know = Knowledge {
             t_s,
             period_s: sc.control_period_s(),
@@ -166,7 +225,7 @@ impl Picture {
             velocities_mps: &self.velocities_mps,
             steer_positions_m: &self.positions_m,
             steer_velocities_mps: &self.velocities_mps,
-            formation: &sc.formation,
+            formation,
             measured: &step,
             slots_m: &sc.slots_m,
         };
@@ -174,14 +233,22 @@ impl Picture {
         law.step(&know, orders)?;
         orders.check(&sc.config.control.law, &know)?;
         if let Some(cfg) = &sc.barrier {
-            // Every vehicle of the picture is in the law's hands.
-            orders.keep_clear(cfg, &know, &[]);
+            orders.keep_clear(cfg, &know, &self.obstacles(t_s));
         }
-        for (j, &u) in orders.particle_mps2.iter().enumerate() {
-            if j != self.own {
+        let mut own = Vector2::zeros();
+        for (m, (&u, &c)) in orders
+            .particle_mps2
+            .iter()
+            .zip(&orders.commands_mps2)
+            .enumerate()
+        {
+            let j = self.members[m];
+            if j == self.own {
+                own = c;
+            } else {
                 plan(&mut self.plans[j], t_s, u, Some(self.seen[j]));
             }
         }
-        Ok(orders.commands_mps2[self.own])
+        Ok(own)
     }
 }

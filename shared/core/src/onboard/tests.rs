@@ -1,7 +1,7 @@
 //! The vehicle-side loop against the coordinator's: alike where they must be, and holding the
 //! formation where the coordinator's cannot.
-use super::*;
 use crate::law::Laws;
+use crate::scenario::Scenario;
 use crate::sim::{run_in_process, RowSink};
 
 #[derive(Default)]

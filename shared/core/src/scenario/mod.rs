@@ -166,6 +166,11 @@ pub struct ControlConfig {
     /// Default: `vehicle` over a `peer` or `relay` link, else `coordinator` (resolved in
     /// [`Scenario::placement`]).
     pub placement: Option<ControlPlacement>,
+    /// With the law on the vehicles: a vehicle whose newest state a vehicle holds is older
+    /// than this many frames of the link (control periods over the ideal link) is silent, and
+    /// leaves that vehicle's formation until it is heard again. Default 4 (a relay's states are
+    /// a frame old when they arrive, and a lost packet adds one).
+    pub silence_frames: u32,
 }
 
 /// Where the formation law runs (`[control] placement`).
@@ -203,6 +208,7 @@ impl Default for ControlConfig {
             law: DEFAULT_LAW.to_owned(),
             law_params: toml::Table::new(),
             placement: None,
+            silence_frames: 4,
         }
     }
 }

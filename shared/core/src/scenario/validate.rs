@@ -146,6 +146,9 @@ fn control(
         c.center_ki_per_s3,
         format!("must be >= 0, got {}", c.center_ki_per_s3),
     )?;
+    if c.silence_frames == 0 {
+        return Err(f.invalid("control.silence_frames", "must be at least 1".to_owned()));
+    }
     f.non_negative(
         "control.shape_ki_per_s3",
         c.shape_ki_per_s3,
