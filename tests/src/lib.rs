@@ -347,6 +347,25 @@ pub fn formation_rows(path: &Path) -> Vec<FormationRow> {
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// `shoal run SCENARIO --out OUT --mode MODE --quiet --no-plots --force` within `deadline`,
+/// its outcome for the caller to judge.
+pub fn run_in_mode(scenario: &Path, out: &Path, mode: &str, deadline: Duration) -> Finished {
+    shoal(
+        &[
+            "run",
+            scenario.to_str().expect("a UTF-8 path"),
+            "--out",
+            out.to_str().expect("a UTF-8 path"),
+            "--mode",
+            mode,
+            "--quiet",
+            "--no-plots",
+            "--force",
+        ],
+        deadline,
+    )
+}
+
 /// `shoal run SCENARIO --out OUT --mode MODE --quiet --no-plots`, which must succeed within
 /// two minutes.
 pub fn run_quiet(scenario: &Path, out: &Path, mode: &str) {

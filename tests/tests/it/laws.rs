@@ -8,20 +8,7 @@ use std::time::Duration;
 const DEADLINE: Duration = Duration::from_secs(240);
 
 fn run(file: &std::path::Path, out: &std::path::Path, mode: &str) -> Finished {
-    shoal(
-        &[
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mode",
-            mode,
-            "--quiet",
-            "--no-plots",
-            "--force",
-        ],
-        DEADLINE,
-    )
+    run_in_mode(file, out, mode, DEADLINE)
 }
 
 #[test]

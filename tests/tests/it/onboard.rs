@@ -22,20 +22,7 @@ fn modem(dir: &TempDir, topology: &str, duration_s: f64) -> PathBuf {
 }
 
 fn run(file: &Path, out: &Path, mode: &str) -> Finished {
-    shoal(
-        &[
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mode",
-            mode,
-            "--quiet",
-            "--no-plots",
-            "--force",
-        ],
-        DEADLINE,
-    )
+    run_in_mode(file, out, mode, DEADLINE)
 }
 
 /// The worst true shape error over the second half (`summary.json`'s `true_formation`).

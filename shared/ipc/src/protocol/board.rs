@@ -103,18 +103,7 @@ impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> ReadBoard<V> {
         generation: u32,
         unwritten: V,
     ) -> Result<Self, ProtocolError> {
-        let service = ServiceName::new(name).map_err(ipc(format!("service name {name}")))?;
-        let board = node
-            .service_builder(&service)
-            .blackboard_opener::<Key>()
-            .max_readers(limits.readers)
-            .max_nodes(limits.nodes)
-            .open()
-            .map_err(ipc(format!("opening {name}")))?;
-        let reader = board
-            .reader_builder()
-            .create()
-            .map_err(ipc(format!("reader of {name}")))?;
+        let (board, reader) = open_reader(node, name, &limits)?;
         let entry = reader
             .entry::<V>(&key)
             .map_err(ipc(format!("entry {key} of {name}")))?;
@@ -157,18 +146,7 @@ impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> ReadEntries<V> {
         keys: impl Iterator<Item = Key>,
         generation: u32,
     ) -> Result<Self, ProtocolError> {
-        let service = ServiceName::new(name).map_err(ipc(format!("service name {name}")))?;
-        let board = node
-            .service_builder(&service)
-            .blackboard_opener::<Key>()
-            .max_readers(limits.readers)
-            .max_nodes(limits.nodes)
-            .open()
-            .map_err(ipc(format!("opening {name}")))?;
-        let reader = board
-            .reader_builder()
-            .create()
-            .map_err(ipc(format!("reader of {name}")))?;
+        let (board, reader) = open_reader(node, name, &limits)?;
         let entries = keys
             .map(|key| {
                 reader
@@ -188,6 +166,27 @@ impl<V: Copy + ZeroCopySend + std::fmt::Debug + 'static> ReadEntries<V> {
     pub(crate) fn get(&self, i: usize) -> Option<V> {
         self.entries.get(i).map(|e| *e.get())
     }
+}
+
+/// Opens the board `name` and a reader of it.
+fn open_reader(
+    node: &Node<ipc::Service>,
+    name: &str,
+    limits: &Limits,
+) -> Result<(Board, Reader<ipc::Service, Key>), ProtocolError> {
+    let service = ServiceName::new(name).map_err(ipc(format!("service name {name}")))?;
+    let board = node
+        .service_builder(&service)
+        .blackboard_opener::<Key>()
+        .max_readers(limits.readers)
+        .max_nodes(limits.nodes)
+        .open()
+        .map_err(ipc(format!("opening {name}")))?;
+    let reader = board
+        .reader_builder()
+        .create()
+        .map_err(ipc(format!("reader of {name}")))?;
+    Ok((board, reader))
 }
 
 /// `board` if it is the one `word` (a gate board word: generation + 1, 0 for none) announces,

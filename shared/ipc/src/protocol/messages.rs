@@ -349,11 +349,10 @@ impl MediumMsg {
         };
         for (c, p) in copies.iter().enumerate() {
             if let Some(p) = p {
-                let s = p.sample.state;
                 m.held[c] = 1;
                 m.sent_seq[c] = p.sent_k;
                 m.t_s[c] = p.sample.t_s;
-                m.state[c] = [s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps];
+                m.state[c] = p.sample.state.to_array();
             }
         }
         m
@@ -390,15 +389,7 @@ impl MediumMsg {
             if self.held[c] == 0 {
                 continue;
             }
-            let [x_m, y_m, psi_rad, u_mps, v_mps, r_radps] = self.state[c];
-            let state = shoal_core::model::VehicleState {
-                x_m,
-                y_m,
-                psi_rad,
-                u_mps,
-                v_mps,
-                r_radps,
-            };
+            let state = shoal_core::model::VehicleState::from_array(self.state[c]);
             bounds
                 .check_state(self.t_s[c], &state)
                 .map_err(|e| invalid(e.to_string()))?;
